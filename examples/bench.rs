@@ -1,0 +1,279 @@
+//! The benchmark program (DESIGN.md's contract): one JSON object per line on stdout.
+//!
+//! `cargo run --release --example bench -- <scenario> [--key value ...]`
+//!
+//! Scenarios:
+//! - `cantilever --res N --model linear|corotational --mass lumped|consistent --solver direct|cg`
+//! - `step --shape box|torus|sphere --tets N --model … --solver … --steps K`
+//! - `mesh --surface FILE.obj --tets N` (or `--shape torus|sphere` for a built-in surface)
+//! - `table`: the README's performance table (every variant above, in one run).
+
+use std::collections::HashMap;
+use std::time::Instant;
+
+use bevy_fracture::sim::mesh::{self, Resolution, TriSurface};
+use bevy_fracture::sim::{Body, BodySettings, ElementModel, LinearSolver, MassModel, Material, TetMesh, Vec3};
+use serde_json::{Value, json};
+
+type Args = HashMap<String, String>;
+
+fn parse_args(rest: &[String]) -> Args {
+    let mut a = Args::new();
+    let mut it = rest.iter();
+    while let Some(k) = it.next() {
+        if let Some(k) = k.strip_prefix("--") {
+            a.insert(k.to_string(), it.next().cloned().unwrap_or_default());
+        }
+    }
+    a
+}
+
+fn get<'a>(a: &'a Args, k: &str, default: &'a str) -> &'a str {
+    a.get(k).map(String::as_str).unwrap_or(default)
+}
+
+fn num<T: std::str::FromStr>(a: &Args, k: &str, default: T) -> T {
+    a.get(k).and_then(|v| v.parse().ok()).unwrap_or(default)
+}
+
+fn model(a: &Args) -> ElementModel {
+    match get(a, "model", "linear") {
+        "corotational" | "corot" => ElementModel::Corotational,
+        _ => ElementModel::Linear,
+    }
+}
+
+fn mass(a: &Args) -> MassModel {
+    match get(a, "mass", "lumped") {
+        "consistent" => MassModel::Consistent,
+        _ => MassModel::Lumped,
+    }
+}
+
+fn solver(a: &Args) -> LinearSolver {
+    match get(a, "solver", "direct") {
+        "cg" => LinearSolver::ConjugateGradient {
+            tolerance: num(a, "tol", 1e-8),
+            max_iterations: num(a, "max-iter", 20000),
+        },
+        _ => LinearSolver::Direct,
+    }
+}
+
+fn name_of<T: std::fmt::Debug>(t: T) -> String {
+    format!("{t:?}")
+        .to_lowercase()
+        .split(' ')
+        .next()
+        .unwrap_or("")
+        .to_string()
+}
+
+/// Peak resident set size of this process, MB (Linux `VmHWM`).
+fn peak_rss_mb() -> f64 {
+    std::fs::read_to_string("/proc/self/status")
+        .ok()
+        .and_then(|s| s.lines().find(|l| l.starts_with("VmHWM:")).map(|l| l.to_string()))
+        .and_then(|l| l.split_whitespace().nth(1).and_then(|kb| kb.parse::<f64>().ok()))
+        .map_or(f64::NAN, |kb| kb / 1024.0)
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    if v.is_empty() { f64::NAN } else { v[v.len() / 2] }
+}
+
+fn emit(v: Value) {
+    println!("{v}");
+}
+
+/// A clamped cantilever (L = 1 m, h = 0.1 m, ν = 0) under a small tip load, settled to
+/// static equilibrium by implicit Euler steps far longer than its first period.
+fn cantilever(a: &Args) -> Value {
+    let res: usize = num(a, "res", 4);
+    let (l, h) = (1.0, 0.1);
+    let material = Material::new(1e9, 0.0, 1000.0);
+    let mesh = mesh::box_lattice(Vec3::zeros(), Vec3::new(l, h, h), [10 * res, res, res]).expect("box is valid");
+    let tets = mesh.tet_count();
+    let t0 = Instant::now();
+    let settings = BodySettings {
+        model: model(a),
+        mass: mass(a),
+        solver: solver(a),
+        gravity: Vec3::zeros(),
+    };
+    let mut body = Body::new(mesh, material, settings).expect("valid body");
+    body.pin_where(|p| p.x < 1e-9);
+    let p = 1.0; // N, downwards: tip deflection 4 µm ≪ h, well inside the linear range.
+    let tip_nodes = body.mesh().nodes_where(|x| (x.x - l).abs() < 1e-9);
+    distribute_tip_load(&mut body, &tip_nodes, l, p);
+    let steps = body.settle(1.0, 1e-15, 200).expect("cantilever settles");
+    let tip: Vec<f64> = tip_nodes
+        .iter()
+        .map(|&i| -(body.position(i as usize).y - body.mesh().nodes()[i as usize].y))
+        .collect();
+    let deflection = tip.iter().sum::<f64>() / tip.len() as f64;
+    let inertia = h * h.powi(3) / 12.0;
+    let analytic = p * l.powi(3) / (3.0 * material.youngs_modulus * inertia);
+    let shear = p * l / ((5.0 / 6.0) * material.mu() * h * h);
+    json!({
+        "scenario": "cantilever", "res": res, "model": name_of(settings.model), "mass": name_of(settings.mass),
+        "solver": name_of(settings.solver), "tets": tets, "dofs": body.dof_count(), "settle_steps": steps,
+        "tip_deflection_m": deflection, "analytic_m": analytic, "timoshenko_m": analytic + shear,
+        "rel_error": (deflection - analytic).abs() / analytic, "ms_total": t0.elapsed().as_secs_f64() * 1e3,
+    })
+}
+
+/// The consistent nodal load of a uniform traction on the tip face: each boundary
+/// triangle on x = L gives a third of its share to each of its nodes.
+fn distribute_tip_load(body: &mut Body, tip: &[u32], l: f64, p: f64) {
+    let nodes = body.mesh().nodes().to_vec();
+    let on_tip = |i: u32| (nodes[i as usize].x - l).abs() < 1e-9;
+    let faces: Vec<[u32; 3]> = body
+        .mesh()
+        .boundary_faces()
+        .into_iter()
+        .filter(|f| f.iter().all(|&i| on_tip(i)))
+        .collect();
+    let area: f64 = faces
+        .iter()
+        .map(|f| {
+            (nodes[f[1] as usize] - nodes[f[0] as usize])
+                .cross(&(nodes[f[2] as usize] - nodes[f[0] as usize]))
+                .norm()
+                / 2.0
+        })
+        .sum();
+    for f in &faces {
+        let a = (nodes[f[1] as usize] - nodes[f[0] as usize])
+            .cross(&(nodes[f[2] as usize] - nodes[f[0] as usize]))
+            .norm()
+            / 2.0;
+        for &i in f {
+            body.apply_force(i as usize, Vec3::new(0.0, -p * a / area / 3.0, 0.0));
+        }
+    }
+    debug_assert!(!tip.is_empty());
+}
+
+fn shape_mesh(shape: &str, tets: usize) -> TetMesh {
+    match shape {
+        "torus" => mesh::torus(0.5, 0.2, Resolution::TargetTets(tets)).expect("torus"),
+        "sphere" => mesh::sphere(0.5, Resolution::TargetTets(tets)).expect("sphere"),
+        _ => {
+            // A 2:1:1 box with about `tets` elements.
+            let n = ((tets as f64 / 12.0).cbrt().round() as usize).max(1);
+            mesh::box_lattice(Vec3::zeros(), Vec3::new(2.0, 1.0, 1.0), [2 * n, n, n]).expect("box")
+        }
+    }
+}
+
+/// A body pinned at its lowest tenth, sagging and swinging under gravity: times the
+/// factorisation and the median step.
+fn step(a: &Args) -> Value {
+    let shape = get(a, "shape", "torus").to_string();
+    let tets: usize = num(a, "tets", 10_000);
+    let steps: usize = num(a, "steps", 30);
+    let dt: f64 = num(a, "dt", 1.0 / 60.0);
+    let t_mesh = Instant::now();
+    let mesh = shape_mesh(&shape, tets);
+    let mesh_ms = t_mesh.elapsed().as_secs_f64() * 1e3;
+    let settings = BodySettings {
+        model: model(a),
+        mass: mass(a),
+        solver: solver(a),
+        ..Default::default()
+    };
+    let mut body = Body::new(mesh, Material::new(1e7, 0.3, 1000.0), settings).expect("valid body");
+    let (lo, hi) = body.mesh().bounds();
+    let cut = lo.y + 0.1 * (hi.y - lo.y);
+    body.pin_where(|p| p.y <= cut);
+    let t = Instant::now();
+    let first = body.step(dt).expect("first step");
+    let first_ms = t.elapsed().as_secs_f64() * 1e3;
+    let mut times = Vec::with_capacity(steps);
+    let mut iters = Vec::with_capacity(steps);
+    for _ in 0..steps {
+        let t = Instant::now();
+        let s = body.step(dt).expect("step");
+        times.push(t.elapsed().as_secs_f64() * 1e3);
+        iters.push(s.iterations as f64);
+    }
+    json!({
+        "scenario": "step", "shape": shape, "tets": body.mesh().tet_count(), "dofs": body.dof_count(),
+        "model": name_of(settings.model), "mass": name_of(settings.mass), "solver": name_of(settings.solver),
+        "dt_s": dt, "steps": steps, "mesh_ms": mesh_ms, "factor_ms": first_ms, "first_refactored": first.refactored,
+        "ms_per_step": median(times), "cg_iterations_median": median(iters), "peak_rss_mb": peak_rss_mb(),
+    })
+}
+
+fn mesh_scenario(a: &Args) -> Value {
+    let tets: usize = num(a, "tets", 100_000);
+    let (surface, name): (TriSurface, String) = match a.get("surface") {
+        Some(path) => {
+            let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("cannot read {path}: {e}"));
+            (
+                mesh::read_obj_surface(&bytes).unwrap_or_else(|e| panic!("{path}: {e}")),
+                path.clone(),
+            )
+        }
+        None => match get(a, "shape", "torus") {
+            "sphere" => (mesh::sphere_surface(0.5, 6), "sphere".into()),
+            _ => (mesh::torus_surface(0.5, 0.2, 256, 96), "torus".into()),
+        },
+    };
+    let t = Instant::now();
+    let m = mesh::tetrahedralize_surface(&surface, Resolution::TargetTets(tets)).expect("surface meshes");
+    let ms = t.elapsed().as_secs_f64() * 1e3;
+    json!({
+        "scenario": "mesh", "surface": name, "target_tets": tets, "tets": m.tet_count(), "nodes": m.node_count(),
+        "surface_triangles": surface.triangles.len(), "embedded_vertices": m.surface().vertex_count(), "ms": ms,
+        "volume_m3": m.volume(), "surface_volume_m3": surface.enclosed_volume(), "peak_rss_mb": peak_rss_mb(),
+    })
+}
+
+fn args_of(s: &str) -> Args {
+    parse_args(&s.split_whitespace().map(str::to_string).collect::<Vec<_>>())
+}
+
+fn main() {
+    let argv: Vec<String> = std::env::args().skip(1).collect();
+    let Some(scenario) = argv.first() else {
+        eprintln!("usage: bench <cantilever|step|mesh|table> [--key value ...]");
+        std::process::exit(2);
+    };
+    let a = parse_args(&argv[1..]);
+    match scenario.as_str() {
+        "cantilever" => emit(cantilever(&a)),
+        "step" => emit(step(&a)),
+        "mesh" => emit(mesh_scenario(&a)),
+        "table" => {
+            for res in [1, 2, 4, 8] {
+                emit(cantilever(&args_of(&format!("--res {res}"))));
+            }
+            emit(cantilever(&args_of("--res 4 --mass consistent")));
+            emit(cantilever(&args_of("--res 4 --model corotational")));
+            emit(cantilever(&args_of("--res 4 --solver cg --tol 1e-12")));
+            for spec in [
+                "--shape torus --tets 10000",
+                "--shape torus --tets 10000 --model corotational",
+                "--shape torus --tets 10000 --solver cg",
+                "--shape torus --tets 10000 --model corotational --solver cg",
+                "--shape torus --tets 10000 --mass consistent",
+                "--shape box --tets 10000",
+                "--shape sphere --tets 10000",
+                "--shape torus --tets 100000 --steps 10",
+                "--shape torus --tets 100000 --model corotational --solver cg --steps 5",
+                "--shape torus --tets 500000 --steps 3",
+            ] {
+                eprintln!("step {spec}");
+                emit(step(&args_of(spec)));
+            }
+            emit(mesh_scenario(&args_of("--shape torus --tets 500000")));
+        }
+        other => {
+            eprintln!("unknown scenario {other:?}");
+            std::process::exit(2);
+        }
+    }
+}

@@ -1,0 +1,26 @@
+//! # bevy_fracture
+//!
+//! Real-time finite-element fracture for Bevy. Bodies are tetrahedral linear-elastic
+//! solids (optionally corotational) stepped by implicit Euler with a cached sparse
+//! Cholesky factorisation; see `shared/paper.md` for the method.
+//!
+//! - [`sim`]: the simulation core, free of Bevy: meshes, materials, FEM, bodies.
+//! - [`plugin`]: the ECS glue — [`FracturePlugins`], [`FracturableBody`], system sets.
+
+// Numerical kernels index several parallel per-node arrays in one loop; iterator
+// chains there would hide the formulas.
+#![allow(clippy::needless_range_loop)]
+
+pub mod plugin;
+pub mod sim;
+
+pub use plugin::{FracturableBody, FracturePlugins, FractureSettings, FractureSystems};
+
+/// The usual imports.
+pub mod prelude {
+    pub use crate::plugin::{
+        ApplyForce, ApplyImpulse, BodyFrozen, FracturableBody, FractureMesh, FracturePlugins, FractureSettings,
+        FractureSystems, Frozen, NodeRegion, PinRegion, SimBody,
+    };
+    pub use crate::sim::{Body, BodySettings, ElementModel, LinearSolver, MassModel, Material, TetMesh};
+}

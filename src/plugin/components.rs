@@ -1,0 +1,205 @@
+//! Components, resources and messages of the plugin.
+
+use std::sync::Arc;
+
+use bevy::asset::Handle;
+use bevy::math::Vec3;
+use bevy::mesh::Mesh;
+use bevy::prelude::*;
+
+use crate::sim::{Body, BodySettings, ElementModel, LinearSolver, MassModel, Material, TetMesh, Vec3 as SimVec3};
+
+/// Global simulation settings (a resource; change it at any time, new bodies and the
+/// next step pick it up).
+#[derive(Resource, Debug, Clone, PartialEq)]
+pub struct FractureSettings {
+    /// Implicit Euler steps per schedule run; each covers `Δt / substeps`. Default 1.
+    /// More substeps: less numerical damping, proportionally more cost (the system is
+    /// refactored once for the new Δt).
+    pub substeps: u32,
+    /// Element model for new bodies. Default linear.
+    pub model: ElementModel,
+    /// Mass model for new bodies. Default lumped.
+    pub mass: MassModel,
+    /// Linear solver for new bodies. Default direct (sparse Cholesky).
+    pub solver: LinearSolver,
+    /// Gravity, m/s². Default `(0, −9.81, 0)`.
+    pub gravity: Vec3,
+}
+
+impl Default for FractureSettings {
+    fn default() -> Self {
+        let b = BodySettings::default();
+        Self {
+            substeps: 1,
+            model: b.model,
+            mass: b.mass,
+            solver: b.solver,
+            gravity: Vec3::new(0.0, -9.81, 0.0),
+        }
+    }
+}
+
+impl FractureSettings {
+    pub(crate) fn body_settings(&self) -> BodySettings {
+        BodySettings {
+            model: self.model,
+            mass: self.mass,
+            solver: self.solver,
+            gravity: SimVec3::new(self.gravity.x as f64, self.gravity.y as f64, self.gravity.z as f64),
+        }
+    }
+}
+
+/// A region of a body's nodes, in the body's own rest (mesh) coordinates, m.
+#[derive(Debug, Clone, PartialEq)]
+pub enum NodeRegion {
+    /// Every node.
+    All,
+    /// Nodes by index.
+    Nodes(Vec<u32>),
+    /// Nodes inside the axis-aligned box `[min, max]`.
+    Aabb {
+        /// Lower corner, m.
+        min: Vec3,
+        /// Upper corner, m.
+        max: Vec3,
+    },
+    /// Nodes on the side of the plane through `point` that `normal` points away from
+    /// (`(x − point) · normal ≤ 0`).
+    HalfSpace {
+        /// A point of the plane, m.
+        point: Vec3,
+        /// The plane's normal (need not be unit).
+        normal: Vec3,
+    },
+    /// Nodes within `radius` m of `center`.
+    Sphere {
+        /// Centre, m.
+        center: Vec3,
+        /// Radius, m.
+        radius: f32,
+    },
+}
+
+impl NodeRegion {
+    /// The nodes of `mesh` in the region.
+    pub fn nodes(&self, mesh: &TetMesh) -> Vec<u32> {
+        let v = |p: Vec3| SimVec3::new(p.x as f64, p.y as f64, p.z as f64);
+        match self {
+            NodeRegion::All => (0..mesh.node_count() as u32).collect(),
+            NodeRegion::Nodes(n) => n
+                .iter()
+                .copied()
+                .filter(|&i| (i as usize) < mesh.node_count())
+                .collect(),
+            NodeRegion::Aabb { min, max } => {
+                let (lo, hi) = (v(*min), v(*max));
+                mesh.nodes_where(|p| (0..3).all(|k| p[k] >= lo[k] && p[k] <= hi[k]))
+            }
+            NodeRegion::HalfSpace { point, normal } => {
+                let (o, n) = (v(*point), v(*normal));
+                mesh.nodes_where(|p| (p - o).dot(&n) <= 0.0)
+            }
+            NodeRegion::Sphere { center, radius } => {
+                let (c, r) = (v(*center), *radius as f64);
+                mesh.nodes_where(|p| (p - c).norm() <= r)
+            }
+        }
+    }
+}
+
+/// Nodes held fixed in place.
+pub type PinRegion = NodeRegion;
+
+/// A deformable body: add it to an entity (with a `Transform` placing the mesh in the
+/// world) and the plugin simulates it. Removing it removes the simulation.
+///
+/// The simulation runs in world space. Each step the entity's `Transform` is set to
+/// the body's centre of mass (no rotation or scale) and its `Mesh` holds the deformed
+/// surface relative to that point; the `Transform` given at spawn places and orients
+/// the rest shape (its scale scales the rest shape).
+#[derive(Component, Debug, Clone)]
+pub struct FracturableBody {
+    /// The rest mesh, in the entity's local coordinates, m.
+    pub mesh: Arc<TetMesh>,
+    /// The material.
+    pub material: Material,
+    /// Regions pinned in place (in mesh coordinates).
+    pub pins: Vec<PinRegion>,
+    /// Initial velocity of every node, m/s. Default zero.
+    pub initial_velocity: Vec3,
+}
+
+impl FracturableBody {
+    /// A free body of `mesh` and `material`.
+    pub fn new(mesh: impl Into<Arc<TetMesh>>, material: Material) -> Self {
+        Self {
+            mesh: mesh.into(),
+            material,
+            pins: Vec::new(),
+            initial_velocity: Vec3::ZERO,
+        }
+    }
+
+    /// Pins the nodes of `region`.
+    pub fn with_pin(mut self, region: PinRegion) -> Self {
+        self.pins.push(region);
+        self
+    }
+
+    /// Sets the initial velocity, m/s.
+    pub fn with_velocity(mut self, v: Vec3) -> Self {
+        self.initial_velocity = v;
+        self
+    }
+}
+
+/// The simulated state of a [`FracturableBody`], inserted by the plugin. Read it for
+/// positions, energies and stresses; change it only between fixed steps.
+#[derive(Component)]
+pub struct SimBody(pub Body);
+
+/// The `Mesh` asset the plugin writes a body's deformed surface into.
+#[derive(Component, Debug, Clone)]
+pub struct FractureMesh(pub Handle<Mesh>);
+
+/// A body that failed (a non-finite step, an unsolvable system, an invalid mesh or
+/// material) and is no longer stepped; the reason is kept.
+#[derive(Component, Debug, Clone, PartialEq)]
+pub struct Frozen {
+    /// What went wrong.
+    pub reason: String,
+}
+
+/// Sent when a body is frozen (see [`Frozen`]); also triggered as an entity event.
+#[derive(Message, EntityEvent, Debug, Clone, PartialEq)]
+pub struct BodyFrozen {
+    /// The body's entity.
+    pub entity: Entity,
+    /// What went wrong.
+    pub reason: String,
+}
+
+/// Applies a force to a body for the next step, spread over `region` in proportion to
+/// node mass (so `region: All` is like a uniform body force).
+#[derive(Message, Debug, Clone, PartialEq)]
+pub struct ApplyForce {
+    /// The body's entity.
+    pub body: Entity,
+    /// Total force, N (world frame).
+    pub force: Vec3,
+    /// Where it acts.
+    pub region: NodeRegion,
+}
+
+/// Applies an impulse to a body at the next step, spread like [`ApplyForce`].
+#[derive(Message, Debug, Clone, PartialEq)]
+pub struct ApplyImpulse {
+    /// The body's entity.
+    pub body: Entity,
+    /// Total impulse, N·s (world frame).
+    pub impulse: Vec3,
+    /// Where it acts.
+    pub region: NodeRegion,
+}

@@ -1,0 +1,155 @@
+//! Body creation and removal (observers), requests and the solve.
+
+use bevy::prelude::*;
+
+use super::components::*;
+use crate::sim::{Body, Vec3 as SimVec3};
+
+fn to_sim(v: Vec3) -> SimVec3 {
+    SimVec3::new(v.x as f64, v.y as f64, v.z as f64)
+}
+
+/// Creates the simulation of a new [`FracturableBody`], placed by its `Transform`.
+pub(crate) fn create_body(
+    add: On<Add, FracturableBody>,
+    bodies: Query<(&FracturableBody, Option<&Transform>)>,
+    settings: Res<FractureSettings>,
+    meshes: Option<ResMut<Assets<Mesh>>>,
+    mut frozen: MessageWriter<BodyFrozen>,
+    mut commands: Commands,
+) {
+    let entity = add.entity;
+    let Ok((spec, transform)) = bodies.get(entity) else {
+        return;
+    };
+    let transform = transform.copied().unwrap_or_default();
+    let matrix = transform.to_matrix().as_dmat4();
+    let mut mesh = (*spec.mesh).clone();
+    let result = {
+        let nodes: Vec<SimVec3> = mesh
+            .nodes()
+            .iter()
+            .map(|p| {
+                let w = matrix.transform_point3(bevy::math::DVec3::new(p.x, p.y, p.z));
+                SimVec3::new(w.x, w.y, w.z)
+            })
+            .collect();
+        // A mirroring transform would invert every element: keep the rest shape then.
+        if matrix.determinant() > 0.0 {
+            match crate::sim::TetMesh::with_surface(nodes, mesh.tets().to_vec(), mesh.surface().clone()) {
+                Ok(m) => mesh = m,
+                Err(e) => warn!(
+                    "bevy_fracture: body {entity} could not be placed by its Transform ({e}); using its rest coordinates"
+                ),
+            }
+        }
+        Body::new(mesh, spec.material, settings.body_settings())
+    };
+    match result {
+        Ok(mut body) => {
+            for region in &spec.pins {
+                body.pin_nodes(region.nodes(&spec.mesh));
+            }
+            let v = to_sim(spec.initial_velocity);
+            body.set_velocities(|_, _| v);
+            let mut e = commands.entity(entity);
+            if let Some(mut meshes) = meshes {
+                let handle = meshes.add(super::writeback::surface_mesh(&body));
+                e.insert((FractureMesh(handle.clone()), Mesh3d(handle)));
+            }
+            e.insert(SimBody(body));
+        }
+        Err(err) => {
+            let reason = format!("could not create the body: {err}");
+            error!("bevy_fracture: {entity}: {reason}");
+            frozen.write(BodyFrozen {
+                entity,
+                reason: reason.clone(),
+            });
+            commands.trigger(BodyFrozen {
+                entity,
+                reason: reason.clone(),
+            });
+            commands.entity(entity).insert(Frozen { reason });
+        }
+    }
+}
+
+/// Removes the simulation when its [`FracturableBody`] goes (despawn included).
+pub(crate) fn remove_body(remove: On<Remove, FracturableBody>, mut commands: Commands) {
+    if let Ok(mut e) = commands.get_entity(remove.entity) {
+        e.try_remove::<(SimBody, FractureMesh, Frozen)>();
+    }
+}
+
+/// Applies the forces and impulses the game asked for.
+pub(crate) fn apply_requests(
+    mut forces: MessageReader<ApplyForce>,
+    mut impulses: MessageReader<ApplyImpulse>,
+    mut bodies: Query<(&FracturableBody, &mut SimBody)>,
+) {
+    for f in forces.read() {
+        if let Ok((spec, mut sim)) = bodies.get_mut(f.body) {
+            let nodes = f.region.nodes(&spec.mesh);
+            spread(&mut sim.0, &nodes, to_sim(f.force), false);
+        }
+    }
+    for j in impulses.read() {
+        if let Ok((spec, mut sim)) = bodies.get_mut(j.body) {
+            let nodes = j.region.nodes(&spec.mesh);
+            spread(&mut sim.0, &nodes, to_sim(j.impulse), true);
+        }
+    }
+}
+
+fn spread(body: &mut Body, nodes: &[u32], total: SimVec3, impulse: bool) {
+    let m: f64 = nodes.iter().map(|&i| body.node_mass(i as usize)).sum();
+    if m <= 0.0 || !total.iter().all(|c| c.is_finite()) {
+        return;
+    }
+    for &i in nodes {
+        let share = total * (body.node_mass(i as usize) / m);
+        if impulse {
+            body.apply_impulse(i as usize, share);
+        } else {
+            body.apply_force(i as usize, share);
+        }
+    }
+}
+
+/// One implicit Euler step (or `substeps` of them) per body; a body whose step fails
+/// is frozen and reported, never left to poison the world.
+pub(crate) fn step_bodies(
+    time: Res<Time>,
+    settings: Res<FractureSettings>,
+    mut bodies: Query<(Entity, &mut SimBody), Without<Frozen>>,
+    mut frozen: MessageWriter<BodyFrozen>,
+    mut commands: Commands,
+) {
+    let dt = time.delta_secs_f64();
+    if dt <= 0.0 {
+        return;
+    }
+    let substeps = settings.substeps.max(1);
+    let h = dt / substeps as f64;
+    let gravity = to_sim(settings.gravity);
+    for (entity, mut sim) in &mut bodies {
+        sim.0.set_gravity(gravity);
+        for _ in 0..substeps {
+            if let Err(err) = sim.0.step(h) {
+                let reason = format!("step failed: {err}");
+                warn!("bevy_fracture: body {entity} frozen: {reason}");
+                frozen.write(BodyFrozen {
+                    entity,
+                    reason: reason.clone(),
+                });
+                commands.trigger(BodyFrozen {
+                    entity,
+                    reason: reason.clone(),
+                });
+                commands.entity(entity).insert(Frozen { reason });
+                break;
+            }
+        }
+    }
+}

@@ -1,0 +1,643 @@
+//! One simulated body: state, assembled matrices and the cached factorisation, stepped
+//! by implicit Euler (paper eq. 19):
+//!
+//! `(M + Δt C + Δt² K) v' = M v + J − Δt (K (p − x) − f_ext)`,  `p' = p + Δt v'`
+//!
+//! with `J` the impulses applied since the last step. (The paper prints `K p`; the
+//! elastic force is `K (p − x)`.)
+//!
+//! # Degrees of freedom
+//! The state is three components per node, node-major (`[p0x, p0y, p0z, p1x, …]`), and
+//! every matrix is a node-block [`SymMatrix`] on one pattern. The system is assembled
+//! and solved in that space by [`Body::step`] alone, so a reduced basis (the paper's
+//! multiresolution `u = W c`, `K_c = Wᵀ K W`) or the extra nodes of the virtual node
+//! algorithm change only the assembly, not the solver.
+
+use std::sync::Arc;
+
+use faer::sparse::linalg::solvers::SymbolicLlt;
+use nalgebra::UnitQuaternion;
+
+use crate::sim::fem::{
+    BlockPattern, ElementModel, ElementShape, LinearSolver, MassModel, SolveError, SymMatrix, SystemSolver,
+    extract_rotation, principal_stress,
+};
+use crate::sim::{Damping, Mat3, Material, MaterialError, MeshError, Real, TetMesh, Vec3};
+
+/// How a body is simulated.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BodySettings {
+    /// Element model. Default [`ElementModel::Linear`].
+    pub model: ElementModel,
+    /// Mass model. Default [`MassModel::Lumped`].
+    pub mass: MassModel,
+    /// Linear solver. Default [`LinearSolver::Direct`].
+    pub solver: LinearSolver,
+    /// Gravitational acceleration, m/s². Default `(0, −9.81, 0)` (Bevy's y-up).
+    pub gravity: Vec3,
+}
+
+impl Default for BodySettings {
+    fn default() -> Self {
+        Self {
+            model: ElementModel::Linear,
+            mass: MassModel::Lumped,
+            solver: LinearSolver::Direct,
+            gravity: Vec3::new(0.0, -9.81, 0.0),
+        }
+    }
+}
+
+/// Why a body could not be made.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum BodyError {
+    /// The material is impossible.
+    #[error(transparent)]
+    Material(#[from] MaterialError),
+    /// The mesh is invalid.
+    #[error(transparent)]
+    Mesh(#[from] MeshError),
+}
+
+/// Why a step failed. The body's state is left as it was before the step.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum StepError {
+    /// Δt must be positive and finite.
+    #[error("time step must be positive and finite, got {0} s")]
+    InvalidTimeStep(Real),
+    /// The linear system could not be solved.
+    #[error(transparent)]
+    Solve(#[from] SolveError),
+    /// The new state would hold NaN or infinity (e.g. a non-finite force was applied).
+    #[error("the step produced a non-finite state")]
+    NonFinite,
+}
+
+/// What a step did.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct StepStats {
+    /// Whether the system matrix was rebuilt (and refactored, for the direct solver).
+    pub refactored: bool,
+    /// Conjugate-gradient iterations (0 for the direct solver).
+    pub iterations: usize,
+}
+
+struct System {
+    dt: Real,
+    a: SymMatrix,
+    solver: SystemSolver,
+}
+
+/// A deformable body: a [`TetMesh`], a [`Material`] and the simulation state.
+pub struct Body {
+    mesh: TetMesh,
+    material: Material,
+    settings: BodySettings,
+    shapes: Vec<ElementShape>,
+    slots: Vec<[u32; 16]>,
+    pattern: Arc<BlockPattern>,
+    rest: Vec<Real>,
+    positions: Vec<Real>,
+    velocities: Vec<Real>,
+    pinned: Vec<bool>,
+    forces: Vec<Real>,
+    impulses: Vec<Real>,
+    mass: SymMatrix,
+    node_mass: Vec<Real>,
+    stiffness: SymMatrix,
+    rotations: Vec<UnitQuaternion<Real>>,
+    system: Option<System>,
+    symbolic: Option<SymbolicLlt<usize>>,
+    time: Real,
+}
+
+fn to_flat(v: &[Vec3]) -> Vec<Real> {
+    v.iter().flat_map(|p| [p.x, p.y, p.z]).collect()
+}
+
+fn vec3(flat: &[Real], i: usize) -> Vec3 {
+    Vec3::new(flat[3 * i], flat[3 * i + 1], flat[3 * i + 2])
+}
+
+impl Body {
+    /// A body at rest in its rest shape.
+    pub fn new(mesh: TetMesh, material: Material, settings: BodySettings) -> Result<Self, BodyError> {
+        material.validate()?;
+        let nodes = mesh.node_count();
+        let pattern = Arc::new(BlockPattern::from_elements(nodes, mesh.tets()));
+        let shapes: Vec<ElementShape> = mesh
+            .tets()
+            .iter()
+            .map(|t| ElementShape::new(&t.map(|i| mesh.nodes()[i as usize])))
+            .collect();
+        let slots = mesh.tets().iter().map(|t| pattern.element_slots(t)).collect();
+        let rest = to_flat(mesh.nodes());
+        let mut body = Self {
+            positions: rest.clone(),
+            velocities: vec![0.0; 3 * nodes],
+            pinned: vec![false; 3 * nodes],
+            forces: vec![0.0; 3 * nodes],
+            impulses: vec![0.0; 3 * nodes],
+            mass: SymMatrix::zeros(pattern.clone()),
+            node_mass: vec![0.0; nodes],
+            stiffness: SymMatrix::zeros(pattern.clone()),
+            rotations: vec![UnitQuaternion::identity(); mesh.tet_count()],
+            rest,
+            shapes,
+            slots,
+            pattern,
+            mesh,
+            material,
+            settings,
+            system: None,
+            symbolic: None,
+            time: 0.0,
+        };
+        body.assemble_material();
+        Ok(body)
+    }
+
+    fn assemble_material(&mut self) {
+        let rho = self.material.density;
+        let mut mass = SymMatrix::zeros(self.pattern.clone());
+        let mut node_mass = vec![0.0; self.mesh.node_count()];
+        for (e, t) in self.mesh.tets().iter().enumerate() {
+            let m = rho * self.shapes[e].volume;
+            for a in 0..4 {
+                node_mass[t[a] as usize] += m / 4.0;
+            }
+            for b in 0..4 {
+                for a in 0..4 {
+                    let w = match self.settings.mass {
+                        MassModel::Lumped if a == b => m / 4.0,
+                        MassModel::Lumped => continue,
+                        MassModel::Consistent => m * if a == b { 2.0 } else { 1.0 } / 20.0,
+                    };
+                    mass.add_block(t[b], self.slots[e][4 * b + a], &(Mat3::identity() * w));
+                }
+            }
+        }
+        self.mass = mass;
+        self.node_mass = node_mass;
+        self.stiffness = self.assemble_stiffness(|e, g| *g = self.shapes[e].grads);
+        self.system = None;
+    }
+
+    /// Assembles `K` from per-element shape gradients (rest ones for the linear model,
+    /// rotated ones for the corotational: `R K_ab Rᵀ` is the closed form with `R g`).
+    fn assemble_stiffness(&self, grads: impl Fn(usize, &mut [Vec3; 4])) -> SymMatrix {
+        let (lambda, mu) = (self.material.lambda(), self.material.mu());
+        let mut k = SymMatrix::zeros(self.pattern.clone());
+        let mut g = [Vec3::zeros(); 4];
+        for (e, t) in self.mesh.tets().iter().enumerate() {
+            grads(e, &mut g);
+            let v = self.shapes[e].volume;
+            for b in 0..4 {
+                for a in 0..4 {
+                    let (ga, gb) = (&g[a], &g[b]);
+                    let block = (ga * gb.transpose() * lambda + gb * ga.transpose() * mu) * v
+                        + Mat3::identity() * (mu * v * ga.dot(gb));
+                    k.add_block(t[b], self.slots[e][4 * b + a], &block);
+                }
+            }
+        }
+        k
+    }
+
+    /// The mesh.
+    pub fn mesh(&self) -> &TetMesh {
+        &self.mesh
+    }
+
+    /// The material.
+    pub fn material(&self) -> &Material {
+        &self.material
+    }
+
+    /// The settings.
+    pub fn settings(&self) -> &BodySettings {
+        &self.settings
+    }
+
+    /// Replaces the material (matrices are reassembled and refactored on the next step).
+    pub fn set_material(&mut self, material: Material) -> Result<(), MaterialError> {
+        material.validate()?;
+        self.material = material;
+        self.assemble_material();
+        Ok(())
+    }
+
+    /// Sets the gravitational acceleration, m/s².
+    pub fn set_gravity(&mut self, gravity: Vec3) {
+        self.settings.gravity = gravity;
+    }
+
+    /// Number of nodes.
+    pub fn node_count(&self) -> usize {
+        self.mesh.node_count()
+    }
+
+    /// Degrees of freedom (three per node).
+    pub fn dof_count(&self) -> usize {
+        3 * self.mesh.node_count()
+    }
+
+    /// Simulated time, s.
+    pub fn time(&self) -> Real {
+        self.time
+    }
+
+    /// Current position of node `i`, m.
+    pub fn position(&self, i: usize) -> Vec3 {
+        vec3(&self.positions, i)
+    }
+
+    /// Current velocity of node `i`, m/s.
+    pub fn velocity(&self, i: usize) -> Vec3 {
+        vec3(&self.velocities, i)
+    }
+
+    /// All current node positions, m.
+    pub fn positions(&self) -> Vec<Vec3> {
+        (0..self.node_count()).map(|i| self.position(i)).collect()
+    }
+
+    /// Node positions as a flat, node-major slice.
+    pub fn positions_flat(&self) -> &[Real] {
+        &self.positions
+    }
+
+    /// Node velocities as a flat, node-major slice.
+    pub fn velocities_flat(&self) -> &[Real] {
+        &self.velocities
+    }
+
+    /// Lumped mass of node `i` (a quarter of each adjacent element's mass), kg.
+    pub fn node_mass(&self, i: usize) -> Real {
+        self.node_mass[i]
+    }
+
+    /// Total mass, kg.
+    pub fn total_mass(&self) -> Real {
+        self.node_mass.iter().sum()
+    }
+
+    /// Centre of mass of the current configuration, m.
+    pub fn center_of_mass(&self) -> Vec3 {
+        let m = self.total_mass();
+        (0..self.node_count())
+            .map(|i| self.position(i) * self.node_mass[i])
+            .sum::<Vec3>()
+            / m
+    }
+
+    /// Moves every node (rest shape unchanged) by `f(rest position)`; velocities kept.
+    pub fn set_positions(&mut self, f: impl Fn(usize, &Vec3) -> Vec3) {
+        for i in 0..self.node_count() {
+            let p = f(i, &self.mesh.nodes()[i]);
+            self.positions[3 * i..3 * i + 3].copy_from_slice(p.as_slice());
+        }
+    }
+
+    /// Sets every free node's velocity to `f(node, rest position)`, m/s.
+    pub fn set_velocities(&mut self, f: impl Fn(usize, &Vec3) -> Vec3) {
+        for i in 0..self.node_count() {
+            let v = f(i, &self.mesh.nodes()[i]);
+            for c in 0..3 {
+                self.velocities[3 * i + c] = if self.pinned[3 * i + c] { 0.0 } else { v[c] };
+            }
+        }
+    }
+
+    /// Pins nodes in place (zero velocity from now on).
+    pub fn pin_nodes(&mut self, nodes: impl IntoIterator<Item = u32>) {
+        for i in nodes {
+            let i = i as usize;
+            if i < self.node_count() {
+                for c in 0..3 {
+                    self.pinned[3 * i + c] = true;
+                    self.velocities[3 * i + c] = 0.0;
+                }
+            }
+        }
+        self.system = None;
+    }
+
+    /// Pins the nodes whose rest position satisfies `inside`; returns how many.
+    pub fn pin_where(&mut self, inside: impl Fn(&Vec3) -> bool) -> usize {
+        let nodes = self.mesh.nodes_where(inside);
+        let n = nodes.len();
+        self.pin_nodes(nodes);
+        n
+    }
+
+    /// Frees every pinned node.
+    pub fn unpin_all(&mut self) {
+        self.pinned.iter_mut().for_each(|p| *p = false);
+        self.system = None;
+    }
+
+    /// Whether node `i` is pinned.
+    pub fn is_pinned(&self, i: usize) -> bool {
+        self.pinned[3 * i]
+    }
+
+    /// Adds a force on node `i` for the next step only, N.
+    pub fn apply_force(&mut self, i: usize, force: Vec3) {
+        for c in 0..3 {
+            self.forces[3 * i + c] += force[c];
+        }
+    }
+
+    /// Adds an impulse on node `i`, applied at the next step, N·s.
+    pub fn apply_impulse(&mut self, i: usize, impulse: Vec3) {
+        for c in 0..3 {
+            self.impulses[3 * i + c] += impulse[c];
+        }
+    }
+
+    /// Spreads a total force over the nodes whose rest position satisfies `inside`,
+    /// in proportion to their mass (so it acts like a body force there); returns the
+    /// number of nodes. For the next step only, N.
+    pub fn apply_force_where(&mut self, force: Vec3, inside: impl Fn(&Vec3) -> bool) -> usize {
+        self.spread(force, inside, false)
+    }
+
+    /// Spreads a total impulse like [`Body::apply_force_where`], N·s.
+    pub fn apply_impulse_where(&mut self, impulse: Vec3, inside: impl Fn(&Vec3) -> bool) -> usize {
+        self.spread(impulse, inside, true)
+    }
+
+    fn spread(&mut self, total: Vec3, inside: impl Fn(&Vec3) -> bool, impulse: bool) -> usize {
+        let nodes = self.mesh.nodes_where(inside);
+        let m: Real = nodes.iter().map(|&i| self.node_mass[i as usize]).sum();
+        if m <= 0.0 {
+            return 0;
+        }
+        for &i in &nodes {
+            let share = total * (self.node_mass[i as usize] / m);
+            if impulse {
+                self.apply_impulse(i as usize, share);
+            } else {
+                self.apply_force(i as usize, share);
+            }
+        }
+        nodes.len()
+    }
+
+    /// The elastic force term `g` of the step: `K (p − x)` for linear elements,
+    /// `Σ_e R K_e (Rᵀ p − x)` for corotational ones, N (the force on the nodes is `−g`).
+    fn elastic_term(&self, rotations: &[UnitQuaternion<Real>], out: &mut [Real]) {
+        match self.settings.model {
+            ElementModel::Linear => {
+                let u: Vec<Real> = self.positions.iter().zip(&self.rest).map(|(p, x)| p - x).collect();
+                self.stiffness.mul_vec(&u, out);
+            }
+            ElementModel::Corotational => {
+                out.iter_mut().for_each(|v| *v = 0.0);
+                let (lambda, mu) = (self.material.lambda(), self.material.mu());
+                for (e, t) in self.mesh.tets().iter().enumerate() {
+                    let r = rotations[e].to_rotation_matrix().into_inner();
+                    let sigma = self.corotated_stress(e, t, &r, lambda, mu);
+                    for a in 0..4 {
+                        let f = sigma * (r * self.shapes[e].grads[a]) * self.shapes[e].volume;
+                        let i = 3 * t[a] as usize;
+                        out[i] += f.x;
+                        out[i + 1] += f.y;
+                        out[i + 2] += f.z;
+                    }
+                }
+            }
+        }
+    }
+
+    /// World-frame stress of a corotated element: the linear stress of `p − R x`
+    /// measured with rotated gradients.
+    fn corotated_stress(&self, e: usize, t: &[u32; 4], r: &Mat3, lambda: Real, mu: Real) -> Mat3 {
+        let mut grad_u = Mat3::zeros();
+        for a in 0..4 {
+            let i = t[a] as usize;
+            let d = vec3(&self.positions, i) - r * vec3(&self.rest, i);
+            grad_u += d * (r * self.shapes[e].grads[a]).transpose();
+        }
+        let eps = (grad_u + grad_u.transpose()) * 0.5;
+        Mat3::identity() * (lambda * eps.trace()) + eps * (2.0 * mu)
+    }
+
+    fn deformation_gradient(&self, e: usize) -> Mat3 {
+        let t = self.mesh.tets()[e];
+        let mut f = Mat3::zeros();
+        for a in 0..4 {
+            f += vec3(&self.positions, t[a] as usize) * self.shapes[e].grads[a].transpose();
+        }
+        f
+    }
+
+    /// Element rotations for the current positions, warm-started from `from`.
+    fn current_rotations(&self, from: &[UnitQuaternion<Real>]) -> Vec<UnitQuaternion<Real>> {
+        (0..self.mesh.tet_count())
+            .map(|e| {
+                let mut q = from[e];
+                extract_rotation(&self.deformation_gradient(e), &mut q, 20);
+                q
+            })
+            .collect()
+    }
+
+    /// Builds `A = (1 + Δt α) M + (Δt β + Δt²) K + Δt μ I` with pinned rows and
+    /// columns replaced by the identity (their velocity is prescribed to zero).
+    fn build_system(&mut self, dt: Real) -> Result<(), SolveError> {
+        let (cm, ck, ci) = match self.material.damping {
+            Damping::None => (1.0, dt * dt, 0.0),
+            Damping::Uniform(mu) => (1.0, dt * dt, dt * mu),
+            Damping::Rayleigh { alpha, beta } => (1.0 + dt * alpha, dt * beta + dt * dt, 0.0),
+        };
+        let p = &self.pattern;
+        let mut a = SymMatrix::zeros(p.clone());
+        for col in 0..p.dim() {
+            for k in p.col_ptr[col]..p.col_ptr[col + 1] {
+                let row = p.row_idx[k];
+                a.values[k] = if self.pinned[row] || self.pinned[col] {
+                    if row == col { 1.0 } else { 0.0 }
+                } else {
+                    cm * self.mass.values[k] + ck * self.stiffness.values[k] + if row == col { ci } else { 0.0 }
+                };
+            }
+        }
+        let solver = SystemSolver::new(&a, self.settings.solver, &mut self.symbolic)?;
+        self.system = Some(System { dt, a, solver });
+        Ok(())
+    }
+
+    /// Advances the body by `dt` seconds with one implicit Euler step. On error the
+    /// state (positions, velocities, pending forces and impulses) is unchanged.
+    pub fn step(&mut self, dt: Real) -> Result<StepStats, StepError> {
+        if !(dt.is_finite() && dt > 0.0) {
+            return Err(StepError::InvalidTimeStep(dt));
+        }
+        let n = self.dof_count();
+        let mut stats = StepStats::default();
+        let rotations = match self.settings.model {
+            ElementModel::Linear => None,
+            ElementModel::Corotational => {
+                let rot = self.current_rotations(&self.rotations);
+                self.stiffness = self.assemble_stiffness(|e, g| {
+                    let r = rot[e].to_rotation_matrix().into_inner();
+                    for a in 0..4 {
+                        g[a] = r * self.shapes[e].grads[a];
+                    }
+                });
+                self.system = None;
+                Some(rot)
+            }
+        };
+        if self.system.as_ref().is_none_or(|s| s.dt.to_bits() != dt.to_bits()) {
+            self.build_system(dt)?;
+            stats.refactored = true;
+        }
+        let mut elastic = vec![0.0; n];
+        self.elastic_term(rotations.as_deref().unwrap_or(&self.rotations), &mut elastic);
+        let mut rhs = vec![0.0; n];
+        self.mass.mul_vec(&self.velocities, &mut rhs);
+        let g = self.settings.gravity;
+        for i in 0..n {
+            let f_ext = self.forces[i] + self.node_mass[i / 3] * g[i % 3];
+            rhs[i] += self.impulses[i] - dt * (elastic[i] - f_ext);
+            if self.pinned[i] {
+                rhs[i] = 0.0;
+            }
+        }
+        let system = self.system.as_ref().expect("built above");
+        let mut v = self.velocities.clone();
+        stats.iterations = system.solver.solve(&system.a, &rhs, &mut v)?;
+        let p: Vec<Real> = self.positions.iter().zip(&v).map(|(p, v)| p + dt * v).collect();
+        if !v.iter().chain(&p).all(|x| x.is_finite()) {
+            return Err(StepError::NonFinite);
+        }
+        self.velocities = v;
+        self.positions = p;
+        if let Some(rot) = rotations {
+            self.rotations = rot;
+        }
+        self.forces.iter_mut().for_each(|f| *f = 0.0);
+        self.impulses.iter_mut().for_each(|f| *f = 0.0);
+        self.time += dt;
+        Ok(stats)
+    }
+
+    /// Steps with `dt` until the fastest node moves less than `tolerance` m in a step
+    /// (static equilibrium under the current loads, which are then kept applied) or
+    /// `max_steps` pass; returns the steps taken. Forces set with `apply_force*` are
+    /// held constant throughout.
+    pub fn settle(&mut self, dt: Real, tolerance: Real, max_steps: usize) -> Result<usize, StepError> {
+        let held = self.forces.clone();
+        for s in 1..=max_steps {
+            self.forces.copy_from_slice(&held);
+            self.step(dt)?;
+            let vmax = self.velocities.iter().fold(0.0, |m: Real, v| m.max(v.abs()));
+            if vmax * dt < tolerance {
+                return Ok(s);
+            }
+        }
+        Ok(max_steps)
+    }
+
+    /// Kinetic energy ½ vᵀ M v, J.
+    pub fn kinetic_energy(&self) -> Real {
+        self.mass.half_quadratic_form(&self.velocities)
+    }
+
+    /// Elastic (strain) energy of the current configuration, J: `½ uᵀ K u` for linear
+    /// elements, the sum of corotated element energies for corotational ones.
+    pub fn elastic_energy(&self) -> Real {
+        match self.settings.model {
+            ElementModel::Linear => {
+                let u: Vec<Real> = self.positions.iter().zip(&self.rest).map(|(p, x)| p - x).collect();
+                self.stiffness.half_quadratic_form(&u)
+            }
+            ElementModel::Corotational => {
+                let rot = self.current_rotations(&self.rotations);
+                let (lambda, mu) = (self.material.lambda(), self.material.mu());
+                let mut energy = 0.0;
+                for (e, t) in self.mesh.tets().iter().enumerate() {
+                    let r = rot[e].to_rotation_matrix().into_inner();
+                    let sigma = self.corotated_stress(e, t, &r, lambda, mu);
+                    // ½ V σ : ε with ε = (σ − λ tr ε I)/(2μ): use ε from σ directly.
+                    let tr = sigma.trace() / (3.0 * lambda + 2.0 * mu);
+                    let eps = (sigma - Mat3::identity() * (lambda * tr)) / (2.0 * mu);
+                    energy += 0.5 * self.shapes[e].volume * sigma.component_mul(&eps).sum();
+                }
+                energy
+            }
+        }
+    }
+
+    /// Gravitational potential energy `−Σ m_i g · p_i`, J (zero at the origin).
+    pub fn gravitational_energy(&self) -> Real {
+        (0..self.node_count())
+            .map(|i| -self.node_mass[i] * self.settings.gravity.dot(&self.position(i)))
+            .sum()
+    }
+
+    /// Kinetic + elastic + gravitational energy, J.
+    pub fn total_energy(&self) -> Real {
+        self.kinetic_energy() + self.elastic_energy() + self.gravitational_energy()
+    }
+
+    /// Elastic forces on every node at the current configuration, N (`−g`).
+    pub fn elastic_forces(&self) -> Vec<Vec3> {
+        let rot = match self.settings.model {
+            ElementModel::Linear => self.rotations.clone(),
+            ElementModel::Corotational => self.current_rotations(&self.rotations),
+        };
+        let mut g = vec![0.0; self.dof_count()];
+        self.elastic_term(&rot, &mut g);
+        (0..self.node_count()).map(|i| -vec3(&g, i)).collect()
+    }
+
+    /// Cauchy stress of element `e`, Pa (world frame; corotated for corotational
+    /// elements). Constant over a linear element (eq. 15).
+    pub fn element_stress(&self, e: usize) -> Mat3 {
+        let t = self.mesh.tets()[e];
+        let (lambda, mu) = (self.material.lambda(), self.material.mu());
+        let r = match self.settings.model {
+            ElementModel::Linear => Mat3::identity(),
+            ElementModel::Corotational => {
+                let mut q = self.rotations[e];
+                extract_rotation(&self.deformation_gradient(e), &mut q, 20);
+                q.to_rotation_matrix().into_inner()
+            }
+        };
+        self.corotated_stress(e, &t, &r, lambda, mu)
+    }
+
+    /// Largest principal stress τ_max of element `e`, Pa, and its direction n_max
+    /// (paper §1.4): the quantities fracture compares with `d_max`.
+    pub fn principal_stress(&self, e: usize) -> (Real, Vec3) {
+        principal_stress(&self.element_stress(e))
+    }
+
+    /// Current positions of the embedded surface's vertices, m.
+    pub fn surface_positions(&self) -> Vec<Vec3> {
+        let s = self.mesh.surface();
+        s.vertex_tet
+            .iter()
+            .zip(&s.vertex_bary)
+            .map(|(&e, w)| {
+                let t = self.mesh.tets()[e as usize];
+                (0..4).map(|k| self.position(t[k] as usize) * w[k]).sum()
+            })
+            .collect()
+    }
+
+    /// The assembled stiffness matrix (the corotated one of the last step for
+    /// corotational elements).
+    pub fn stiffness(&self) -> &SymMatrix {
+        &self.stiffness
+    }
+
+    /// The assembled mass matrix.
+    pub fn mass_matrix(&self) -> &SymMatrix {
+        &self.mass
+    }
+}

@@ -1,0 +1,26 @@
+//! Rotation extraction for corotational elements.
+
+use nalgebra::{Unit, UnitQuaternion};
+
+use crate::sim::{Mat3, Real, Vec3};
+
+/// The rotation part of a deformation gradient `f`, by the iteration of Müller et al.,
+/// "A Robust Method to Extract the Rotational Part of Deformations" (MIG 2016), warm
+/// started from `q` (the previous step's rotation): robust for inverted and degenerate
+/// elements, where a polar decomposition is not, and a few iterations when warm.
+pub fn extract_rotation(f: &Mat3, q: &mut UnitQuaternion<Real>, max_iterations: usize) {
+    for _ in 0..max_iterations {
+        let r = q.to_rotation_matrix();
+        let r = r.matrix();
+        let num = r.column(0).cross(&f.column(0)) + r.column(1).cross(&f.column(1)) + r.column(2).cross(&f.column(2));
+        let den = (r.column(0).dot(&f.column(0)) + r.column(1).dot(&f.column(1)) + r.column(2).dot(&f.column(2))).abs()
+            + 1e-9;
+        let omega: Vec3 = num / den;
+        let w = omega.norm();
+        if w < 1e-9 {
+            break;
+        }
+        *q = UnitQuaternion::from_axis_angle(&Unit::new_unchecked(omega / w), w) * *q;
+        q.renormalize();
+    }
+}

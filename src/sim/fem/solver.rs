@@ -1,0 +1,192 @@
+//! Solving the implicit Euler system `A v = b` (A symmetric positive definite):
+//! faer's sparse Cholesky with its symbolic analysis computed once per pattern, or a
+//! Jacobi-preconditioned conjugate gradient.
+
+use faer::linalg::solvers::Solve;
+use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
+use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
+use faer::{MatMut, Side};
+
+use super::SymMatrix;
+use crate::sim::Real;
+
+/// Which linear solver the implicit step uses.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum LinearSolver {
+    /// Sparse Cholesky (faer): exact to round-off; the factorisation is reused while
+    /// Δt, material and topology stay the same. Default.
+    #[default]
+    Direct,
+    /// Conjugate gradient with a Jacobi preconditioner, warm-started from the previous
+    /// velocities: no factorisation, memory linear in the mesh, accuracy set by
+    /// `tolerance` (relative residual ‖b − Av‖/‖b‖).
+    ConjugateGradient {
+        /// Relative residual to stop at; default 1e-8.
+        tolerance: Real,
+        /// Iteration cap; default 2000. Not converging is an error.
+        max_iterations: usize,
+    },
+}
+
+impl LinearSolver {
+    /// Conjugate gradient with the default tolerance 1e-8 and at most 2000 iterations.
+    pub fn cg() -> Self {
+        Self::ConjugateGradient {
+            tolerance: 1e-8,
+            max_iterations: 2000,
+        }
+    }
+}
+
+/// Why a solve failed.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SolveError {
+    /// The matrix is not positive definite (or is singular) to working precision.
+    #[error("the system matrix is not positive definite")]
+    NotPositiveDefinite,
+    /// The sparse factorisation could not run (e.g. out of memory).
+    #[error("sparse factorisation failed: {0}")]
+    Factorization(String),
+    /// The iterative solver stopped before reaching its tolerance.
+    #[error("conjugate gradient did not converge: relative residual {residual:e} after {iterations} iterations")]
+    NotConverged { iterations: usize, residual: Real },
+}
+
+/// A solver bound to one system matrix.
+pub enum SystemSolver {
+    /// A numeric Cholesky factor.
+    Direct(Llt<usize, Real>),
+    /// The Jacobi preconditioner (inverse diagonal) and tolerances.
+    Cg {
+        inv_diag: Vec<Real>,
+        tolerance: Real,
+        max_iterations: usize,
+    },
+}
+
+impl SystemSolver {
+    /// Prepares to solve with `a`: factors it (reusing `symbolic` when given, or computing
+    /// and storing it) or builds the preconditioner.
+    pub fn new(
+        a: &SymMatrix,
+        kind: LinearSolver,
+        symbolic: &mut Option<SymbolicLlt<usize>>,
+    ) -> Result<Self, SolveError> {
+        match kind {
+            LinearSolver::Direct => {
+                let p = &a.pattern;
+                let sym = SymbolicSparseColMatRef::new_checked(p.dim(), p.dim(), &p.col_ptr, None, &p.row_idx);
+                if symbolic.is_none() {
+                    *symbolic = Some(
+                        SymbolicLlt::try_new(sym, Side::Lower)
+                            .map_err(|e| SolveError::Factorization(format!("{e:?}")))?,
+                    );
+                }
+                let mat = SparseColMatRef::new(sym, &a.values);
+                let llt = Llt::try_new_with_symbolic(symbolic.clone().expect("set above"), mat, Side::Lower)
+                    .map_err(|_| SolveError::NotPositiveDefinite)?;
+                Ok(Self::Direct(llt))
+            }
+            LinearSolver::ConjugateGradient {
+                tolerance,
+                max_iterations,
+            } => {
+                let inv_diag = a
+                    .diagonal()
+                    .iter()
+                    .map(|&d| {
+                        if d > 0.0 {
+                            Ok(1.0 / d)
+                        } else {
+                            Err(SolveError::NotPositiveDefinite)
+                        }
+                    })
+                    .collect::<Result<_, _>>()?;
+                Ok(Self::Cg {
+                    inv_diag,
+                    tolerance,
+                    max_iterations,
+                })
+            }
+        }
+    }
+
+    /// Solves `a x = b`; `x` holds the initial guess for CG on entry. Returns the
+    /// iteration count (0 for the direct solver).
+    pub fn solve(&self, a: &SymMatrix, b: &[Real], x: &mut [Real]) -> Result<usize, SolveError> {
+        match self {
+            Self::Direct(llt) => {
+                x.copy_from_slice(b);
+                let n = x.len();
+                llt.solve_in_place(MatMut::from_column_major_slice_mut(x, n, 1));
+                Ok(0)
+            }
+            Self::Cg {
+                inv_diag,
+                tolerance,
+                max_iterations,
+            } => pcg(a, inv_diag, b, x, *tolerance, *max_iterations),
+        }
+    }
+}
+
+fn dot(a: &[Real], b: &[Real]) -> Real {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
+}
+
+/// Jacobi-preconditioned conjugate gradient.
+fn pcg(
+    a: &SymMatrix,
+    inv_diag: &[Real],
+    b: &[Real],
+    x: &mut [Real],
+    tol: Real,
+    max_it: usize,
+) -> Result<usize, SolveError> {
+    let n = b.len();
+    let b_norm = dot(b, b).sqrt();
+    if b_norm == 0.0 {
+        x.iter_mut().for_each(|v| *v = 0.0);
+        return Ok(0);
+    }
+    let mut r = vec![0.0; n];
+    a.mul_vec(x, &mut r);
+    r.iter_mut().zip(b).for_each(|(ri, bi)| *ri = bi - *ri);
+    let mut z: Vec<Real> = r.iter().zip(inv_diag).map(|(ri, d)| ri * d).collect();
+    let mut p = z.clone();
+    let mut ap = vec![0.0; n];
+    let mut rz = dot(&r, &z);
+    for it in 0..=max_it {
+        let res = dot(&r, &r).sqrt() / b_norm;
+        if !res.is_finite() {
+            return Err(SolveError::NotPositiveDefinite);
+        }
+        if res <= tol {
+            return Ok(it);
+        }
+        if it == max_it {
+            return Err(SolveError::NotConverged {
+                iterations: it,
+                residual: res,
+            });
+        }
+        a.mul_vec(&p, &mut ap);
+        let pap = dot(&p, &ap);
+        if pap <= 0.0 {
+            return Err(SolveError::NotPositiveDefinite);
+        }
+        let alpha = rz / pap;
+        for i in 0..n {
+            x[i] += alpha * p[i];
+            r[i] -= alpha * ap[i];
+            z[i] = r[i] * inv_diag[i];
+        }
+        let rz_new = dot(&r, &z);
+        let beta = rz_new / rz;
+        rz = rz_new;
+        for i in 0..n {
+            p[i] = z[i] + beta * p[i];
+        }
+    }
+    unreachable!("the loop returns at it == max_it")
+}

@@ -1,0 +1,169 @@
+//! Global sparse matrices with 3×3 node blocks, stored as a full symmetric CSC pattern
+//! so faer can factor them and a matrix–vector product is one pass.
+//!
+//! Column `3j + c` holds, for each node `i` adjacent to node `j` (sorted, `j` included),
+//! the three rows `3i, 3i+1, 3i+2`. Every matrix of a body (stiffness, mass, the
+//! implicit Euler system) shares one pattern, so they combine entry by entry.
+
+use std::sync::Arc;
+
+use crate::sim::{Mat3, Real};
+
+/// The sparsity of every node-block matrix of a mesh.
+#[derive(Debug)]
+pub struct BlockPattern {
+    /// Node count; the matrices are `3n × 3n`.
+    pub nodes: usize,
+    /// CSC column pointers, `3n + 1` entries.
+    pub col_ptr: Vec<usize>,
+    /// CSC row indices, sorted within each column.
+    pub row_idx: Vec<usize>,
+    adj_ptr: Vec<usize>,
+    adj: Vec<u32>,
+}
+
+impl BlockPattern {
+    /// The pattern of node pairs that share an element.
+    pub fn from_elements(nodes: usize, tets: &[[u32; 4]]) -> Self {
+        let mut pairs: Vec<(u32, u32)> = Vec::with_capacity(tets.len() * 16);
+        for t in tets {
+            for &a in t {
+                for &b in t {
+                    pairs.push((b, a)); // (column node, row node)
+                }
+            }
+        }
+        pairs.sort_unstable();
+        pairs.dedup();
+        let mut adj_ptr = vec![0usize; nodes + 1];
+        for &(j, _) in &pairs {
+            adj_ptr[j as usize + 1] += 1;
+        }
+        for j in 0..nodes {
+            adj_ptr[j + 1] += adj_ptr[j];
+        }
+        let adj: Vec<u32> = pairs.iter().map(|p| p.1).collect();
+        let mut col_ptr = Vec::with_capacity(3 * nodes + 1);
+        let mut row_idx = Vec::with_capacity(9 * adj.len());
+        col_ptr.push(0);
+        for j in 0..nodes {
+            for _c in 0..3 {
+                for &i in &adj[adj_ptr[j]..adj_ptr[j + 1]] {
+                    row_idx.extend([3 * i as usize, 3 * i as usize + 1, 3 * i as usize + 2]);
+                }
+                col_ptr.push(row_idx.len());
+            }
+        }
+        Self {
+            nodes,
+            col_ptr,
+            row_idx,
+            adj_ptr,
+            adj,
+        }
+    }
+
+    /// Number of stored entries.
+    pub fn nnz(&self) -> usize {
+        self.row_idx.len()
+    }
+
+    /// Dimension `3n`.
+    pub fn dim(&self) -> usize {
+        3 * self.nodes
+    }
+
+    /// Position of row node `i` in the adjacency of column node `j`.
+    pub fn block_slot(&self, i: u32, j: u32) -> Option<u32> {
+        let list = &self.adj[self.adj_ptr[j as usize]..self.adj_ptr[j as usize + 1]];
+        list.binary_search(&i).ok().map(|p| p as u32)
+    }
+
+    /// The sixteen block slots of an element, indexed `[4 * b + a]` for row node `a`
+    /// and column node `b`; precomputed so re-assembly does no searching.
+    pub fn element_slots(&self, t: &[u32; 4]) -> [u32; 16] {
+        let mut s = [0u32; 16];
+        for b in 0..4 {
+            for a in 0..4 {
+                s[4 * b + a] = self
+                    .block_slot(t[a], t[b])
+                    .expect("element nodes are adjacent in their own pattern");
+            }
+        }
+        s
+    }
+}
+
+/// A symmetric matrix on a [`BlockPattern`] (both triangles stored).
+#[derive(Debug, Clone)]
+pub struct SymMatrix {
+    /// The shared pattern.
+    pub pattern: Arc<BlockPattern>,
+    /// Values, aligned with `pattern.row_idx`.
+    pub values: Vec<Real>,
+}
+
+impl SymMatrix {
+    /// The zero matrix on `pattern`.
+    pub fn zeros(pattern: Arc<BlockPattern>) -> Self {
+        let values = vec![0.0; pattern.nnz()];
+        Self { pattern, values }
+    }
+
+    /// Adds the 3×3 block `m` at (row node `i`, column node `j`), `slot` being `i`'s
+    /// position in `j`'s adjacency ([`BlockPattern::block_slot`]).
+    #[inline]
+    pub fn add_block(&mut self, j: u32, slot: u32, m: &Mat3) {
+        for c in 0..3 {
+            let base = self.pattern.col_ptr[3 * j as usize + c] + 3 * slot as usize;
+            for r in 0..3 {
+                self.values[base + r] += m[(r, c)];
+            }
+        }
+    }
+
+    /// `y = A x`.
+    pub fn mul_vec(&self, x: &[Real], y: &mut [Real]) {
+        y.iter_mut().for_each(|v| *v = 0.0);
+        let p = &self.pattern;
+        for (col, &xc) in x.iter().enumerate() {
+            if xc == 0.0 {
+                continue;
+            }
+            for k in p.col_ptr[col]..p.col_ptr[col + 1] {
+                y[p.row_idx[k]] += self.values[k] * xc;
+            }
+        }
+    }
+
+    /// The diagonal.
+    pub fn diagonal(&self) -> Vec<Real> {
+        let p = &self.pattern;
+        (0..p.dim())
+            .map(|col| {
+                (p.col_ptr[col]..p.col_ptr[col + 1])
+                    .find(|&k| p.row_idx[k] == col)
+                    .map_or(0.0, |k| self.values[k])
+            })
+            .collect()
+    }
+
+    /// `½ xᵀ A x`.
+    pub fn half_quadratic_form(&self, x: &[Real]) -> Real {
+        let mut y = vec![0.0; x.len()];
+        self.mul_vec(x, &mut y);
+        0.5 * x.iter().zip(&y).map(|(a, b)| a * b).sum::<Real>()
+    }
+
+    /// Dense copy, for tests on small meshes.
+    pub fn to_dense(&self) -> nalgebra::DMatrix<Real> {
+        let p = &self.pattern;
+        let mut d = nalgebra::DMatrix::zeros(p.dim(), p.dim());
+        for col in 0..p.dim() {
+            for k in p.col_ptr[col]..p.col_ptr[col + 1] {
+                d[(p.row_idx[k], col)] = self.values[k];
+            }
+        }
+        d
+    }
+}

@@ -1,0 +1,13 @@
+//! Tetrahedral meshes: the container and its validation, builders and file readers.
+
+mod builders;
+mod embedded;
+mod readers;
+mod surface_to_tets;
+mod tet_mesh;
+
+pub use builders::{box_lattice, sphere, sphere_surface, torus, torus_surface};
+pub use embedded::EmbeddedSurface;
+pub use readers::{ReadError, read_gmsh, read_obj_surface, read_tetgen};
+pub use surface_to_tets::{Resolution, TriSurface, tetrahedralize_surface};
+pub use tet_mesh::{DEGENERATE_VOLUME_TOLERANCE, MeshError, TetMesh, tet_signed_volume};

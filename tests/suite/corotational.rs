@@ -1,0 +1,136 @@
+//! Corotational elements: a rigid 90° rotation costs no elastic force; linear elements
+//! feel a spurious one.
+
+use bevy_fracture::sim::{Body, BodySettings, ElementModel, Material, Vec3};
+use nalgebra::Rotation3;
+
+use crate::boxed;
+
+fn max_force_after_rigid_rotation(model: ElementModel, angle: f64) -> f64 {
+    let settings = BodySettings {
+        model,
+        gravity: Vec3::zeros(),
+        ..Default::default()
+    };
+    let mut body = Body::new(
+        boxed([1.0, 0.4, 0.2], [5, 2, 1]),
+        Material::new(1e6, 0.3, 1000.0),
+        settings,
+    )
+    .unwrap();
+    let r = Rotation3::from_axis_angle(&Vec3::z_axis(), angle) * Rotation3::from_axis_angle(&Vec3::x_axis(), 0.3);
+    body.set_positions(|_, x| r * x + Vec3::new(0.5, -1.0, 2.0));
+    body.elastic_forces().iter().map(|f| f.norm()).fold(0.0, f64::max)
+}
+
+#[test]
+fn rigid_rotation_by_90_degrees_gives_zero_corotated_force_and_a_spurious_linear_one() {
+    let angle = std::f64::consts::FRAC_PI_2;
+    let linear = max_force_after_rigid_rotation(ElementModel::Linear, angle);
+    let corot = max_force_after_rigid_rotation(ElementModel::Corotational, angle);
+    // Scale: the force of a 1 % stretch of the same body.
+    let settings = BodySettings {
+        gravity: Vec3::zeros(),
+        ..Default::default()
+    };
+    let mut body = Body::new(
+        boxed([1.0, 0.4, 0.2], [5, 2, 1]),
+        Material::new(1e6, 0.3, 1000.0),
+        settings,
+    )
+    .unwrap();
+    body.set_positions(|_, x| Vec3::new(1.01 * x.x, x.y, x.z));
+    let stretch = body.elastic_forces().iter().map(|f| f.norm()).fold(0.0, f64::max);
+    eprintln!("90° rotation: linear max |f| = {linear:.3e} N, corotational {corot:.3e} N, 1 % stretch {stretch:.3e} N");
+    assert!(
+        corot < 1e-9 * stretch,
+        "corotational force under rigid rotation: {corot:e} N"
+    );
+    assert!(
+        linear > 10.0 * stretch,
+        "linear elements feel a spurious force of order 100 % strain: {linear:e} N"
+    );
+}
+
+#[test]
+fn corotational_matches_linear_for_small_deformations() {
+    let stretch = |model| {
+        let settings = BodySettings {
+            model,
+            gravity: Vec3::zeros(),
+            ..Default::default()
+        };
+        let mut body = Body::new(
+            boxed([1.0, 0.4, 0.2], [5, 2, 1]),
+            Material::new(1e6, 0.3, 1000.0),
+            settings,
+        )
+        .unwrap();
+        body.set_positions(|_, x| Vec3::new(x.x * (1.0 + 1e-6) + 1e-7 * x.y, x.y, x.z));
+        body.elastic_forces()
+    };
+    let (l, c) = (stretch(ElementModel::Linear), stretch(ElementModel::Corotational));
+    let scale = l.iter().map(|f| f.norm()).fold(0.0, f64::max);
+    let diff = l.iter().zip(&c).map(|(a, b)| (a - b).norm()).fold(0.0, f64::max);
+    assert!(
+        diff < 1e-4 * scale,
+        "small strains: the two models agree ({diff:e} vs {scale:e})"
+    );
+}
+
+#[test]
+fn a_spinning_corotational_body_keeps_spinning_and_its_shape_a_linear_one_does_not() {
+    // A free body spinning at 2 rad/s for half a turn. Corotational elements keep it
+    // spinning near its rest shape; linear elements treat the rotation as strain and
+    // fight it. What the corotational body does store is physical: centrifugal strain
+    // ρω²L²/E ≈ 1e-3, plus the stretch of implicit Euler's straight-line update
+    // p' = p + Δt v (≈ (ωΔt)²/2 per step, which is why the step here is small).
+    let run = |model| {
+        let settings = BodySettings {
+            model,
+            gravity: Vec3::zeros(),
+            ..Default::default()
+        };
+        let mut body = Body::new(
+            boxed([1.0, 0.4, 0.2], [5, 2, 1]),
+            Material::new(1e6, 0.3, 1000.0),
+            settings,
+        )
+        .unwrap();
+        let c = Vec3::new(0.5, 0.2, 0.1);
+        body.set_velocities(|_, x| Vec3::z().cross(&(x - c)) * 2.0);
+        let k0 = body.kinetic_energy();
+        for _ in 0..377 {
+            body.step(1.0 / 240.0).unwrap();
+        }
+        // The long axis, from the two end centroids: it should have turned by π.
+        let end = |x0: f64| {
+            let nodes = body.mesh().nodes_where(|p| (p.x - x0).abs() < 1e-9);
+            nodes.iter().map(|&i| body.position(i as usize)).sum::<Vec3>() / nodes.len() as f64
+        };
+        let axis = end(1.0) - end(0.0);
+        (
+            body.kinetic_energy() / k0,
+            body.elastic_energy() / k0,
+            axis.y.atan2(axis.x),
+            axis.norm(),
+        )
+    };
+    let (lin, cor) = (run(ElementModel::Linear), run(ElementModel::Corotational));
+    eprintln!(
+        "after half a turn (kinetic kept, elastic/kinetic₀, axis angle, axis length): linear {lin:.3?}, corotational {cor:.3?}"
+    );
+    assert!(cor.0 > 0.9, "corotational keeps spinning: {cor:?}");
+    assert!(
+        cor.1 < 1e-3,
+        "corotational: little strain energy while spinning: {cor:?}"
+    );
+    assert!((cor.3 - 1.0).abs() < 0.01, "corotational keeps its length: {cor:?}");
+    assert!(
+        cor.2.cos() < -0.999,
+        "corotational has turned by π (2 rad/s × 1.57 s): {cor:?}"
+    );
+    // An infinitesimal rotation is in K's null space, so linear nodes fly off along
+    // their tangents unresisted: the body balloons (length √(1 + (ωt)²) ≈ 3.3).
+    assert!(lin.3 > 3.0, "linear elements balloon under rotation: {lin:?}");
+}

@@ -1,0 +1,80 @@
+//! Implicit Euler: dissipative (never gains energy) and damps a mode of frequency ω by
+//! exactly 1/√(1 + (ωΔt)²) per step.
+
+use bevy_fracture::sim::{Body, BodySettings, Material, TetMesh, Vec3};
+use nalgebra::{Matrix3, SymmetricEigen};
+
+use crate::{Rng, boxed};
+
+#[test]
+fn implicit_euler_never_gains_energy_without_external_work() {
+    let settings = BodySettings {
+        gravity: Vec3::zeros(),
+        ..Default::default()
+    };
+    let mut body = Body::new(
+        boxed([1.0, 0.3, 0.3], [6, 2, 2]),
+        Material::new(1e6, 0.3, 1000.0),
+        settings,
+    )
+    .unwrap();
+    let mut rng = Rng(42);
+    let v: Vec<Vec3> = (0..body.node_count())
+        .map(|_| Vec3::new(rng.signed(), rng.signed(), rng.signed()))
+        .collect();
+    body.set_velocities(|i, _| v[i]);
+    let mut e = body.total_energy();
+    for dt in [1e-4, 1e-3, 1.0 / 60.0] {
+        for _ in 0..50 {
+            body.step(dt).unwrap();
+            let e2 = body.total_energy();
+            // Rigid motion dissipates nothing, so round-off of the solve (≈ 1e-12 of
+            // the energy here) is what remains to allow for.
+            assert!(e2 <= e * (1.0 + 1e-10), "energy rose from {e} to {e2} at Δt = {dt}");
+            e = e2;
+        }
+    }
+}
+
+#[test]
+fn single_mode_decays_by_one_over_sqrt_one_plus_omega_dt_squared() {
+    // One free node on three pinned ones: a 3-DOF oscillator whose modes are the
+    // eigenvectors of its 3×3 stiffness block (lumped mass is isotropic per node).
+    let nodes = vec![Vec3::zeros(), Vec3::x(), Vec3::y(), Vec3::new(0.2, 0.3, 1.0)];
+    let mesh = TetMesh::new(nodes, vec![[0, 1, 2, 3]]).unwrap();
+    let material = Material::new(1e5, 0.25, 1000.0);
+    let settings = BodySettings {
+        gravity: Vec3::zeros(),
+        ..Default::default()
+    };
+    let k = {
+        let body = Body::new(mesh.clone(), material, settings).unwrap();
+        let d = body.stiffness().to_dense();
+        Matrix3::from_fn(|r, c| d[(9 + r, 9 + c)])
+    };
+    let m = Body::new(mesh.clone(), material, settings).unwrap().node_mass(3);
+    let eig = SymmetricEigen::new(k);
+    for mode in 0..3 {
+        let omega = (eig.eigenvalues[mode] / m).sqrt();
+        let shape = eig.eigenvectors.column(mode).into_owned();
+        for omega_dt in [0.1, 1.0, 10.0] {
+            let dt = omega_dt / omega;
+            let mut body = Body::new(mesh.clone(), material, settings).unwrap();
+            body.pin_nodes([0, 1, 2]);
+            body.set_velocities(|i, _| if i == 3 { shape } else { Vec3::zeros() });
+            let e0 = body.total_energy();
+            // Stop while the amplitude is well above round-off of p − x.
+            let expected = 1.0 / (1.0 + omega_dt * omega_dt).sqrt();
+            let steps = ((10.0 / -expected.log10()) as usize).clamp(1, 20);
+            for _ in 0..steps {
+                body.step(dt).unwrap();
+            }
+            // Amplitude ∝ √E; compare the per-step factor over many steps.
+            let factor = (body.total_energy() / e0).sqrt().powf(1.0 / steps as f64);
+            assert!(
+                (factor - expected).abs() < 0.1 * expected,
+                "mode {mode}, ωΔt = {omega_dt}: per-step factor {factor:.5} vs {expected:.5}"
+            );
+        }
+    }
+}

@@ -1,0 +1,37 @@
+//! The integration tests, in one binary so Bevy is linked once. Each module checks one
+//! group of physical facts; each test is named after the fact it checks.
+
+mod bad_input;
+mod cantilever;
+mod corotational;
+mod element;
+mod extremes;
+mod implicit_euler;
+mod meshing;
+mod plugin_app;
+mod vibration;
+
+use bevy_fracture::sim::mesh::box_lattice;
+use bevy_fracture::sim::{TetMesh, Vec3};
+
+/// A box mesh `[0, size]` with `cells` cubes along each axis.
+pub fn boxed(size: [f64; 3], cells: [usize; 3]) -> TetMesh {
+    box_lattice(Vec3::zeros(), Vec3::from(size), cells).expect("a box lattice is valid")
+}
+
+/// A tiny deterministic generator (SplitMix64), so tests need no extra crate.
+pub struct Rng(pub u64);
+
+impl Rng {
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    /// Uniform in [-1, 1).
+    pub fn signed(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64 * 2.0 - 1.0
+    }
+}

@@ -1,0 +1,183 @@
+//! The plugin in a headless Bevy app (`MinimalPlugins`, manual time): bodies are
+//! created by observers, stepped in `FixedUpdate`, written back to their `Mesh`,
+//! frozen with a message when they fail, and removed with their component.
+
+use std::time::Duration;
+
+use bevy::prelude::*;
+use bevy::time::TimeUpdateStrategy;
+use bevy_fracture::prelude::*;
+use bevy_fracture::sim::Vec3 as SimVec3;
+use bevy_fracture::sim::mesh::box_lattice;
+
+fn app() -> App {
+    let mut app = App::new();
+    app.add_plugins((
+        MinimalPlugins,
+        AssetPlugin::default(),
+        bevy::mesh::MeshPlugin,
+        FracturePlugins::default(),
+    ))
+    .insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f64(1.0 / 60.0)))
+    .insert_resource(Time::<Fixed>::from_hz(60.0));
+    app.finish();
+    app.cleanup();
+    app
+}
+
+fn beam() -> FracturableBody {
+    let mesh = box_lattice(SimVec3::zeros(), SimVec3::new(1.0, 0.1, 0.1), [10, 1, 1]).unwrap();
+    FracturableBody::new(mesh, Material::new(1e6, 0.3, 1000.0)).with_pin(PinRegion::HalfSpace {
+        point: Vec3::new(0.001, 0.0, 0.0),
+        normal: Vec3::X,
+    })
+}
+
+#[test]
+fn headless_app_steps_a_pinned_beam_in_fixed_update_and_updates_its_mesh() {
+    let mut app = app();
+    let e = app.world_mut().spawn((beam(), Transform::from_xyz(0.0, 2.0, 0.0))).id();
+    assert!(
+        app.world().get::<SimBody>(e).is_some(),
+        "the observer created the simulation on spawn"
+    );
+    let handle = app
+        .world()
+        .get::<FractureMesh>(e)
+        .expect("a mesh asset is made")
+        .0
+        .clone();
+    let first: Vec<[f32; 3]> = mesh_positions(&app, &handle);
+    for _ in 0..30 {
+        app.update();
+    }
+    let body = &app.world().get::<SimBody>(e).unwrap().0;
+    assert!(body.time() > 0.3, "FixedUpdate stepped the body ({} s)", body.time());
+    // The free end sags under gravity; the pinned end does not move.
+    let tip = body.mesh().nodes_where(|p| p.x > 0.999);
+    let sag: f64 = tip
+        .iter()
+        .map(|&i| 2.0 + body.mesh().nodes()[i as usize].y - body.position(i as usize).y)
+        .sum::<f64>()
+        / tip.len() as f64;
+    assert!(sag > 1e-3, "the tip sags ({sag} m)");
+    let root = body.mesh().nodes_where(|p| p.x < 1e-9);
+    assert!(root.iter().all(|&i| body.velocity(i as usize).norm() == 0.0));
+    let com = body.center_of_mass();
+    let t = app.world().get::<Transform>(e).unwrap().translation;
+    assert!(
+        (t - Vec3::new(com.x as f32, com.y as f32, com.z as f32)).length() < 1e-5,
+        "Transform follows the centre of mass"
+    );
+    let after = mesh_positions(&app, &handle);
+    let moved = first
+        .iter()
+        .zip(&after)
+        .map(|(a, b)| (Vec3::from(*a) - Vec3::from(*b)).length())
+        .fold(0.0, f32::max);
+    assert!(
+        moved > 1e-4,
+        "the Mesh asset holds the deformed surface (moved {moved} m)"
+    );
+}
+
+fn mesh_positions(app: &App, handle: &Handle<Mesh>) -> Vec<[f32; 3]> {
+    let meshes = app.world().resource::<Assets<Mesh>>();
+    let mesh = meshes.get(handle).expect("mesh asset exists");
+    mesh.attribute(Mesh::ATTRIBUTE_POSITION)
+        .and_then(|a| a.as_float3())
+        .expect("positions")
+        .to_vec()
+}
+
+#[test]
+fn impulse_messages_push_a_free_body() {
+    let mut app = app();
+    app.insert_resource(FractureSettings {
+        gravity: Vec3::ZERO,
+        ..default()
+    });
+    let mesh = box_lattice(SimVec3::zeros(), SimVec3::new(0.2, 0.2, 0.2), [2, 2, 2]).unwrap();
+    let e = app
+        .world_mut()
+        .spawn(FracturableBody::new(mesh, Material::new(1e6, 0.3, 1000.0)))
+        .id();
+    let mass = app.world().get::<SimBody>(e).unwrap().0.total_mass();
+    app.world_mut().write_message(ApplyImpulse {
+        body: e,
+        impulse: Vec3::new(mass as f32 * 2.0, 0.0, 0.0),
+        region: NodeRegion::All,
+    });
+    for _ in 0..10 {
+        app.update();
+    }
+    let body = &app.world().get::<SimBody>(e).unwrap().0;
+    let p: SimVec3 = (0..body.node_count())
+        .map(|i| body.velocity(i) * body.node_mass(i))
+        .sum();
+    assert!(
+        (p.x - 2.0 * mass).abs() < 1e-9 * mass,
+        "momentum equals the impulse: {p}"
+    );
+}
+
+#[test]
+fn a_failing_body_is_frozen_and_reported_and_the_world_goes_on() {
+    let mut app = app();
+    let bad = FracturableBody::new(
+        box_lattice(SimVec3::zeros(), SimVec3::repeat(1.0), [1, 1, 1]).unwrap(),
+        Material::new(-1.0, 0.3, 1000.0),
+    );
+    let e_bad = app.world_mut().spawn(bad).id();
+    assert!(
+        app.world().get::<Frozen>(e_bad).is_some(),
+        "an impossible material freezes the body at creation"
+    );
+    let e = app.world_mut().spawn(beam()).id();
+    app.init_resource::<Observed>();
+    app.add_observer(|frozen: On<BodyFrozen>, mut seen: ResMut<Observed>| seen.0.push(frozen.entity));
+    app.update();
+    app.world_mut()
+        .get_mut::<SimBody>(e)
+        .unwrap()
+        .0
+        .apply_force(5, SimVec3::new(f64::NAN, 0.0, 0.0));
+    app.update();
+    let frozen = app
+        .world()
+        .get::<Frozen>(e)
+        .expect("a non-finite step freezes the body");
+    assert!(frozen.reason.contains("non-finite"), "{}", frozen.reason);
+    let messages = app.world().resource::<Messages<BodyFrozen>>();
+    let sent: Vec<Entity> = messages.get_cursor().read(messages).map(|m| m.entity).collect();
+    assert!(sent.contains(&e), "a BodyFrozen message names the body: {sent:?}");
+    assert_eq!(
+        app.world().resource::<Observed>().0,
+        vec![e],
+        "observers see the event once"
+    );
+    let time = app.world().get::<SimBody>(e).unwrap().0.time();
+    for _ in 0..5 {
+        app.update();
+    }
+    let body = &app.world().get::<SimBody>(e).unwrap().0;
+    assert_eq!(body.time(), time, "a frozen body is no longer stepped");
+    assert!(
+        body.positions_flat().iter().all(|x| x.is_finite()),
+        "the frozen state is the last good one"
+    );
+}
+
+#[derive(Resource, Default)]
+struct Observed(Vec<Entity>);
+
+#[test]
+fn removing_the_component_removes_the_simulation() {
+    let mut app = app();
+    let e = app.world_mut().spawn(beam()).id();
+    app.update();
+    app.world_mut().entity_mut(e).remove::<FracturableBody>();
+    app.update();
+    assert!(app.world().get::<SimBody>(e).is_none());
+    assert!(app.world().get::<FractureMesh>(e).is_none());
+}

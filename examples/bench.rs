@@ -11,6 +11,7 @@
 use std::collections::HashMap;
 use std::time::Instant;
 
+use bevy_fracture::sim::fem::FillOrdering;
 use bevy_fracture::sim::mesh::{self, Resolution, TriSurface};
 use bevy_fracture::sim::{Body, BodySettings, ElementModel, LinearSolver, MassModel, Material, TetMesh, Vec3};
 use serde_json::{Value, json};
@@ -60,6 +61,13 @@ fn solver(a: &Args) -> LinearSolver {
     }
 }
 
+fn ordering(a: &Args) -> FillOrdering {
+    match get(a, "ordering", "nd") {
+        "amd" => FillOrdering::MinimumDegree,
+        _ => FillOrdering::NestedDissection,
+    }
+}
+
 fn name_of<T: std::fmt::Debug>(t: T) -> String {
     format!("{t:?}")
         .to_lowercase()
@@ -101,6 +109,7 @@ fn cantilever(a: &Args) -> Value {
         mass: mass(a),
         solver: solver(a),
         gravity: Vec3::zeros(),
+        ordering: ordering(a),
     };
     let mut body = Body::new(mesh, material, settings).expect("valid body");
     body.pin_where(|p| p.x < 1e-9);
@@ -182,6 +191,7 @@ fn step(a: &Args) -> Value {
         model: model(a),
         mass: mass(a),
         solver: solver(a),
+        ordering: ordering(a),
         ..Default::default()
     };
     let mut body = Body::new(mesh, Material::new(1e7, 0.3, 1000.0), settings).expect("valid body");
@@ -203,6 +213,7 @@ fn step(a: &Args) -> Value {
         "scenario": "step", "shape": shape, "tets": body.mesh().tet_count(), "dofs": body.dof_count(),
         "model": name_of(settings.model), "mass": name_of(settings.mass), "solver": name_of(settings.solver),
         "dt_s": dt, "steps": steps, "mesh_ms": mesh_ms, "factor_ms": first_ms, "first_refactored": first.refactored,
+        "ordering": name_of(settings.ordering), "factor_nnz": body.factor_nnz(),
         "ms_per_step": median(times), "cg_iterations_median": median(iters), "peak_rss_mb": peak_rss_mb(),
     })
 }
@@ -256,6 +267,7 @@ fn main() {
             emit(cantilever(&args_of("--res 4 --solver cg --tol 1e-12")));
             for spec in [
                 "--shape torus --tets 10000",
+                "--shape torus --tets 10000 --ordering amd",
                 "--shape torus --tets 10000 --model corotational",
                 "--shape torus --tets 10000 --solver cg",
                 "--shape torus --tets 10000 --model corotational --solver cg",
@@ -263,6 +275,7 @@ fn main() {
                 "--shape box --tets 10000",
                 "--shape sphere --tets 10000",
                 "--shape torus --tets 100000 --steps 10",
+                "--shape torus --tets 100000 --steps 10 --ordering amd",
                 "--shape torus --tets 100000 --model corotational --solver cg --steps 5",
                 "--shape torus --tets 500000 --steps 3",
             ] {

@@ -7,6 +7,7 @@ use bevy::math::Vec3;
 use bevy::mesh::Mesh;
 use bevy::prelude::*;
 
+use crate::sim::fem::FillOrdering;
 use crate::sim::{Body, BodySettings, ElementModel, LinearSolver, MassModel, Material, TetMesh, Vec3 as SimVec3};
 
 /// Global simulation settings (a resource; change it at any time, new bodies and the
@@ -25,6 +26,9 @@ pub struct FractureSettings {
     pub solver: LinearSolver,
     /// Gravity, m/s². Default `(0, −9.81, 0)`.
     pub gravity: Vec3,
+    /// Fill-reducing ordering of the direct solver for new bodies. Default nested
+    /// dissection.
+    pub ordering: FillOrdering,
 }
 
 impl Default for FractureSettings {
@@ -36,6 +40,7 @@ impl Default for FractureSettings {
             mass: b.mass,
             solver: b.solver,
             gravity: Vec3::new(0.0, -9.81, 0.0),
+            ordering: b.ordering,
         }
     }
 }
@@ -47,6 +52,7 @@ impl FractureSettings {
             mass: self.mass,
             solver: self.solver,
             gravity: SimVec3::new(self.gravity.x as f64, self.gravity.y as f64, self.gravity.z as f64),
+            ordering: self.ordering,
         }
     }
 }

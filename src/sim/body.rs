@@ -15,12 +15,11 @@
 
 use std::sync::Arc;
 
-use faer::sparse::linalg::solvers::SymbolicLlt;
 use nalgebra::UnitQuaternion;
 
 use crate::sim::fem::{
-    BlockPattern, ElementModel, ElementShape, LinearSolver, MassModel, SolveError, SymMatrix, SystemSolver,
-    extract_rotation, principal_stress,
+    BlockPattern, ElementModel, ElementShape, FillOrdering, LinearSolver, MassModel, SolveError, SymMatrix,
+    SymbolicFactor, SystemSolver, analyse, dof_permutation, extract_rotation, nested_dissection, principal_stress,
 };
 use crate::sim::{Damping, Mat3, Material, MaterialError, MeshError, Real, TetMesh, Vec3};
 
@@ -35,6 +34,8 @@ pub struct BodySettings {
     pub solver: LinearSolver,
     /// Gravitational acceleration, m/s². Default `(0, −9.81, 0)` (Bevy's y-up).
     pub gravity: Vec3,
+    /// Fill-reducing ordering of the direct solver. Default nested dissection.
+    pub ordering: FillOrdering,
 }
 
 impl Default for BodySettings {
@@ -44,6 +45,7 @@ impl Default for BodySettings {
             mass: MassModel::Lumped,
             solver: LinearSolver::Direct,
             gravity: Vec3::new(0.0, -9.81, 0.0),
+            ordering: FillOrdering::NestedDissection,
         }
     }
 }
@@ -107,7 +109,7 @@ pub struct Body {
     stiffness: SymMatrix,
     rotations: Vec<UnitQuaternion<Real>>,
     system: Option<System>,
-    symbolic: Option<SymbolicLlt<usize>>,
+    symbolic: Option<SymbolicFactor>,
     time: Real,
 }
 
@@ -464,7 +466,16 @@ impl Body {
                 };
             }
         }
-        let solver = SystemSolver::new(&a, self.settings.solver, &mut self.symbolic)?;
+        if self.settings.solver == LinearSolver::Direct && self.symbolic.is_none() {
+            let order = match self.settings.ordering {
+                FillOrdering::NestedDissection => {
+                    Some(dof_permutation(&nested_dissection(self.mesh.nodes(), &self.pattern)))
+                }
+                FillOrdering::MinimumDegree => None,
+            };
+            self.symbolic = Some(analyse(&self.pattern, order.as_ref())?);
+        }
+        let solver = SystemSolver::new(&a, self.settings.solver, self.symbolic.as_ref())?;
         self.system = Some(System { dt, a, solver });
         Ok(())
     }
@@ -634,6 +645,12 @@ impl Body {
     /// corotational elements).
     pub fn stiffness(&self) -> &SymMatrix {
         &self.stiffness
+    }
+
+    /// Stored entries of the current Cholesky factor (0 before the first step or with
+    /// CG); 8 bytes each.
+    pub fn factor_nnz(&self) -> usize {
+        self.system.as_ref().map_or(0, |s| s.solver.factor_nnz())
     }
 
     /// The assembled mass matrix.

@@ -1,6 +1,9 @@
 //! The integration tests, in one binary so Bevy is linked once. Each module checks one
 //! group of physical facts; each test is named after the fact it checks.
 
+// Tests index parallel per-node arrays, as the solver does.
+#![allow(clippy::needless_range_loop)]
+
 mod bad_input;
 mod cantilever;
 mod corotational;

@@ -3,6 +3,7 @@
 
 mod corotation;
 mod element;
+mod ordering;
 mod solver;
 mod sparse;
 
@@ -11,7 +12,8 @@ pub use element::{
     ElementShape, elasticity_matrix, element_stiffness, element_stiffness_block, principal_stress, strain_displacement,
     stress_from_strain,
 };
-pub use solver::{LinearSolver, SolveError, SystemSolver};
+pub use ordering::{dof_permutation, nested_dissection};
+pub use solver::{FillOrdering, LinearSolver, SolveError, SymbolicFactor, SystemSolver, analyse};
 pub use sparse::{BlockPattern, SymMatrix};
 
 /// How element forces are computed.

@@ -2,10 +2,13 @@
 //! faer's sparse Cholesky with its symbolic analysis computed once per pattern, or a
 //! Jacobi-preconditioned conjugate gradient.
 
-use faer::linalg::solvers::Solve;
-use faer::sparse::linalg::solvers::{Llt, SymbolicLlt};
+use std::sync::Arc;
+
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::perm::PermRef;
+use faer::sparse::linalg::cholesky::{LltRef, SymbolicCholesky, SymmetricOrdering, factorize_symbolic_cholesky};
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
-use faer::{MatMut, Side};
+use faer::{Conj, MatMut, Side};
 
 use super::SymMatrix;
 use crate::sim::Real;
@@ -52,10 +55,47 @@ pub enum SolveError {
     NotConverged { iterations: usize, residual: Real },
 }
 
+/// The fill-reducing ordering of the direct solver.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum FillOrdering {
+    /// Geometric nested dissection of the mesh's nodes (see [`nested_dissection`]).
+    /// Default: less fill than minimum degree on 3D meshes.
+    ///
+    /// [`nested_dissection`]: super::nested_dissection
+    #[default]
+    NestedDissection,
+    /// faer's approximate minimum degree on the scalar matrix.
+    MinimumDegree,
+}
+
+/// The symbolic Cholesky analysis of a pattern (ordering, elimination tree,
+/// supernodes): computed once, shared by every numeric factorisation on it.
+pub type SymbolicFactor = Arc<SymbolicCholesky<usize>>;
+
+/// Computes the symbolic factor of `pattern`'s matrices; `dof_order` is a fill-reducing
+/// permutation `(forward, inverse)`, or `None` for minimum degree.
+pub fn analyse(
+    pattern: &super::BlockPattern,
+    dof_order: Option<&(Vec<usize>, Vec<usize>)>,
+) -> Result<SymbolicFactor, SolveError> {
+    let sym =
+        SymbolicSparseColMatRef::new_checked(pattern.dim(), pattern.dim(), &pattern.col_ptr, None, &pattern.row_idx);
+    let ordering = match dof_order {
+        Some((fwd, inv)) => SymmetricOrdering::Custom(PermRef::new_checked(fwd, inv, pattern.dim())),
+        None => SymmetricOrdering::Amd,
+    };
+    factorize_symbolic_cholesky(sym, Side::Lower, ordering, Default::default())
+        .map(Arc::new)
+        .map_err(|e| SolveError::Factorization(format!("{e:?}")))
+}
+
 /// A solver bound to one system matrix.
 pub enum SystemSolver {
-    /// A numeric Cholesky factor.
-    Direct(Llt<usize, Real>),
+    /// A numeric Cholesky factor on a shared symbolic one.
+    Direct {
+        symbolic: SymbolicFactor,
+        values: Vec<Real>,
+    },
     /// The Jacobi preconditioner (inverse diagonal) and tolerances.
     Cg {
         inv_diag: Vec<Real>,
@@ -65,27 +105,38 @@ pub enum SystemSolver {
 }
 
 impl SystemSolver {
-    /// Prepares to solve with `a`: factors it (reusing `symbolic` when given, or computing
-    /// and storing it) or builds the preconditioner.
-    pub fn new(
-        a: &SymMatrix,
-        kind: LinearSolver,
-        symbolic: &mut Option<SymbolicLlt<usize>>,
-    ) -> Result<Self, SolveError> {
+    /// Prepares to solve with `a`: factors it numerically on `symbolic` (required for
+    /// the direct solver) or builds the preconditioner.
+    pub fn new(a: &SymMatrix, kind: LinearSolver, symbolic: Option<&SymbolicFactor>) -> Result<Self, SolveError> {
         match kind {
             LinearSolver::Direct => {
+                let symbolic = symbolic
+                    .ok_or_else(|| SolveError::Factorization("no symbolic analysis".into()))?
+                    .clone();
                 let p = &a.pattern;
                 let sym = SymbolicSparseColMatRef::new_checked(p.dim(), p.dim(), &p.col_ptr, None, &p.row_idx);
-                if symbolic.is_none() {
-                    *symbolic = Some(
-                        SymbolicLlt::try_new(sym, Side::Lower)
-                            .map_err(|e| SolveError::Factorization(format!("{e:?}")))?,
-                    );
-                }
                 let mat = SparseColMatRef::new(sym, &a.values);
-                let llt = Llt::try_new_with_symbolic(symbolic.clone().expect("set above"), mat, Side::Lower)
+                let mut values = Vec::new();
+                values
+                    .try_reserve_exact(symbolic.len_val())
+                    .map_err(|_| SolveError::Factorization("out of memory".into()))?;
+                values.resize(symbolic.len_val(), 0.0);
+                let par = faer::get_global_parallelism();
+                let mut mem =
+                    MemBuffer::try_new(symbolic.factorize_numeric_llt_scratch::<Real>(par, Default::default()))
+                        .map_err(|_| SolveError::Factorization("out of memory".into()))?;
+                symbolic
+                    .factorize_numeric_llt(
+                        &mut values,
+                        mat,
+                        Side::Lower,
+                        Default::default(),
+                        par,
+                        MemStack::new(&mut mem),
+                        Default::default(),
+                    )
                     .map_err(|_| SolveError::NotPositiveDefinite)?;
-                Ok(Self::Direct(llt))
+                Ok(Self::Direct { symbolic, values })
             }
             LinearSolver::ConjugateGradient {
                 tolerance,
@@ -111,14 +162,29 @@ impl SystemSolver {
         }
     }
 
+    /// Stored entries of the Cholesky factor (0 for CG): its memory is 8 bytes each.
+    pub fn factor_nnz(&self) -> usize {
+        match self {
+            Self::Direct { values, .. } => values.len(),
+            Self::Cg { .. } => 0,
+        }
+    }
+
     /// Solves `a x = b`; `x` holds the initial guess for CG on entry. Returns the
     /// iteration count (0 for the direct solver).
     pub fn solve(&self, a: &SymMatrix, b: &[Real], x: &mut [Real]) -> Result<usize, SolveError> {
         match self {
-            Self::Direct(llt) => {
+            Self::Direct { symbolic, values } => {
                 x.copy_from_slice(b);
                 let n = x.len();
-                llt.solve_in_place(MatMut::from_column_major_slice_mut(x, n, 1));
+                let par = faer::get_global_parallelism();
+                let mut mem = MemBuffer::new(symbolic.solve_in_place_scratch::<Real>(1, par));
+                LltRef::new(symbolic, values).solve_in_place_with_conj(
+                    Conj::No,
+                    MatMut::from_column_major_slice_mut(x, n, 1),
+                    par,
+                    MemStack::new(&mut mem),
+                );
                 Ok(0)
             }
             Self::Cg {

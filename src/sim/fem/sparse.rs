@@ -73,6 +73,11 @@ impl BlockPattern {
         3 * self.nodes
     }
 
+    /// The nodes adjacent to node `j` (sharing an element with it, `j` included).
+    pub fn neighbours(&self, j: u32) -> &[u32] {
+        &self.adj[self.adj_ptr[j as usize]..self.adj_ptr[j as usize + 1]]
+    }
+
     /// Position of row node `i` in the adjacency of column node `j`.
     pub fn block_slot(&self, i: u32, j: u32) -> Option<u32> {
         let list = &self.adj[self.adj_ptr[j as usize]..self.adj_ptr[j as usize + 1]];

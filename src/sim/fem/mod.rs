@@ -26,8 +26,9 @@ pub enum ElementModel {
     Linear,
     /// Corotational (stiffness warping, Müller et al. 2002): each element's rotation R
     /// is extracted from its deformation and `f_e = R K_e (Rᵀ p − x)`; rigid rotations
-    /// cost no energy. The system matrix changes every step (numeric refactorisation
-    /// or an iterative solve each step).
+    /// cost no energy. The system matrix changes every step: with the direct solver,
+    /// an earlier step's factor preconditions CG on it (relative residual 1e-8) and is
+    /// refactored when that takes more than six iterations.
     Corotational,
 }
 

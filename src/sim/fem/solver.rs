@@ -174,24 +174,62 @@ impl SystemSolver {
     /// iteration count (0 for the direct solver).
     pub fn solve(&self, a: &SymMatrix, b: &[Real], x: &mut [Real]) -> Result<usize, SolveError> {
         match self {
-            Self::Direct { symbolic, values } => {
+            Self::Direct { .. } => {
                 x.copy_from_slice(b);
-                let n = x.len();
-                let par = faer::get_global_parallelism();
-                let mut mem = MemBuffer::new(symbolic.solve_in_place_scratch::<Real>(1, par));
-                LltRef::new(symbolic, values).solve_in_place_with_conj(
-                    Conj::No,
-                    MatMut::from_column_major_slice_mut(x, n, 1),
-                    par,
-                    MemStack::new(&mut mem),
-                );
+                self.apply_inverse(x);
                 Ok(0)
             }
             Self::Cg {
                 inv_diag,
                 tolerance,
                 max_iterations,
-            } => pcg(a, inv_diag, b, x, *tolerance, *max_iterations),
+            } => pcg(
+                a,
+                |r, z| z.iter_mut().zip(r).zip(inv_diag).for_each(|((z, r), d)| *z = r * d),
+                b,
+                x,
+                *tolerance,
+                *max_iterations,
+            ),
+        }
+    }
+
+    /// Solves `a x = b` by conjugate gradient preconditioned with this solver's factor
+    /// of a *nearby* matrix (e.g. last step's corotated system): a few iterations when
+    /// the matrices are close. `x` is the initial guess. Errors if not converged.
+    pub fn solve_nearby(
+        &self,
+        a: &SymMatrix,
+        b: &[Real],
+        x: &mut [Real],
+        tolerance: Real,
+        max_iterations: usize,
+    ) -> Result<usize, SolveError> {
+        pcg(
+            a,
+            |r, z| {
+                z.copy_from_slice(r);
+                self.apply_inverse(z);
+            },
+            b,
+            x,
+            tolerance,
+            max_iterations,
+        )
+    }
+
+    /// `x ← A⁻¹ x` with the factor (identity for CG).
+    fn apply_inverse(&self, x: &mut [Real]) {
+        if let Self::Direct { symbolic, values } = self {
+            let n = x.len();
+            let par = faer::get_global_parallelism();
+            let mut mem = MemBuffer::new(symbolic.solve_in_place_scratch::<Real>(1, par));
+            LltRef::new(symbolic, values).solve_in_place_with_conj(
+                Conj::No,
+                MatMut::from_column_major_slice_mut(x, n, 1),
+                par,
+                MemStack::new(&mut mem),
+            );
         }
     }
 }
@@ -200,10 +238,10 @@ fn dot(a: &[Real], b: &[Real]) -> Real {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
-/// Jacobi-preconditioned conjugate gradient.
+/// Preconditioned conjugate gradient; `precond(r, z)` sets `z = P⁻¹ r`.
 fn pcg(
     a: &SymMatrix,
-    inv_diag: &[Real],
+    precond: impl Fn(&[Real], &mut [Real]),
     b: &[Real],
     x: &mut [Real],
     tol: Real,
@@ -218,7 +256,8 @@ fn pcg(
     let mut r = vec![0.0; n];
     a.mul_vec(x, &mut r);
     r.iter_mut().zip(b).for_each(|(ri, bi)| *ri = bi - *ri);
-    let mut z: Vec<Real> = r.iter().zip(inv_diag).map(|(ri, d)| ri * d).collect();
+    let mut z = vec![0.0; n];
+    precond(&r, &mut z);
     let mut p = z.clone();
     let mut ap = vec![0.0; n];
     let mut rz = dot(&r, &z);
@@ -245,8 +284,8 @@ fn pcg(
         for i in 0..n {
             x[i] += alpha * p[i];
             r[i] -= alpha * ap[i];
-            z[i] = r[i] * inv_diag[i];
         }
+        precond(&r, &mut z);
         let rz_new = dot(&r, &z);
         let beta = rz_new / rz;
         rz = rz_new;

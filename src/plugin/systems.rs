@@ -59,19 +59,12 @@ pub(crate) fn create_body(
             }
             e.insert(SimBody(body));
         }
-        Err(err) => {
-            let reason = format!("could not create the body: {err}");
-            error!("bevy_fracture: {entity}: {reason}");
-            frozen.write(BodyFrozen {
-                entity,
-                reason: reason.clone(),
-            });
-            commands.trigger(BodyFrozen {
-                entity,
-                reason: reason.clone(),
-            });
-            commands.entity(entity).insert(Frozen { reason });
-        }
+        Err(err) => freeze(
+            entity,
+            format!("could not create the body: {err}"),
+            &mut frozen,
+            &mut commands,
+        ),
     }
 }
 
@@ -90,29 +83,12 @@ pub(crate) fn apply_requests(
 ) {
     for f in forces.read() {
         if let Ok((spec, mut sim)) = bodies.get_mut(f.body) {
-            let nodes = f.region.nodes(&spec.mesh);
-            spread(&mut sim.0, &nodes, to_sim(f.force), false);
+            sim.0.apply_force_to(&f.region.nodes(&spec.mesh), to_sim(f.force));
         }
     }
     for j in impulses.read() {
         if let Ok((spec, mut sim)) = bodies.get_mut(j.body) {
-            let nodes = j.region.nodes(&spec.mesh);
-            spread(&mut sim.0, &nodes, to_sim(j.impulse), true);
-        }
-    }
-}
-
-fn spread(body: &mut Body, nodes: &[u32], total: SimVec3, impulse: bool) {
-    let m: f64 = nodes.iter().map(|&i| body.node_mass(i as usize)).sum();
-    if m <= 0.0 || !total.iter().all(|c| c.is_finite()) {
-        return;
-    }
-    for &i in nodes {
-        let share = total * (body.node_mass(i as usize) / m);
-        if impulse {
-            body.apply_impulse(i as usize, share);
-        } else {
-            body.apply_force(i as usize, share);
+            sim.0.apply_impulse_to(&j.region.nodes(&spec.mesh), to_sim(j.impulse));
         }
     }
 }
@@ -137,19 +113,23 @@ pub(crate) fn step_bodies(
         sim.0.set_gravity(gravity);
         for _ in 0..substeps {
             if let Err(err) = sim.0.step(h) {
-                let reason = format!("step failed: {err}");
-                warn!("bevy_fracture: body {entity} frozen: {reason}");
-                frozen.write(BodyFrozen {
-                    entity,
-                    reason: reason.clone(),
-                });
-                commands.trigger(BodyFrozen {
-                    entity,
-                    reason: reason.clone(),
-                });
-                commands.entity(entity).insert(Frozen { reason });
+                freeze(entity, format!("step failed: {err}"), &mut frozen, &mut commands);
                 break;
             }
         }
     }
+}
+
+/// Marks a body [`Frozen`], logs why, and reports it as a message and an event.
+fn freeze(entity: Entity, reason: String, frozen: &mut MessageWriter<BodyFrozen>, commands: &mut Commands) {
+    warn!("bevy_fracture: body {entity} frozen: {reason}");
+    frozen.write(BodyFrozen {
+        entity,
+        reason: reason.clone(),
+    });
+    commands.trigger(BodyFrozen {
+        entity,
+        reason: reason.clone(),
+    });
+    commands.entity(entity).insert(Frozen { reason });
 }

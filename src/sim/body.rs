@@ -370,26 +370,43 @@ impl Body {
     /// in proportion to their mass (so it acts like a body force there); returns the
     /// number of nodes. For the next step only, N.
     pub fn apply_force_where(&mut self, force: Vec3, inside: impl Fn(&Vec3) -> bool) -> usize {
-        self.spread(force, inside, false)
+        let nodes = self.mesh.nodes_where(inside);
+        self.spread(&nodes, force, false)
     }
 
     /// Spreads a total impulse like [`Body::apply_force_where`], N·s.
     pub fn apply_impulse_where(&mut self, impulse: Vec3, inside: impl Fn(&Vec3) -> bool) -> usize {
-        self.spread(impulse, inside, true)
+        let nodes = self.mesh.nodes_where(inside);
+        self.spread(&nodes, impulse, true)
     }
 
-    fn spread(&mut self, total: Vec3, inside: impl Fn(&Vec3) -> bool, impulse: bool) -> usize {
-        let nodes = self.mesh.nodes_where(inside);
-        let m: Real = nodes.iter().map(|&i| self.node_mass[i as usize]).sum();
-        if m <= 0.0 {
+    /// Spreads a total force (N) over `nodes` in proportion to their mass, for the next
+    /// step; a non-finite force is ignored. Returns how many nodes received a share.
+    pub fn apply_force_to(&mut self, nodes: &[u32], force: Vec3) -> usize {
+        self.spread(nodes, force, false)
+    }
+
+    /// Spreads a total impulse (N·s) over `nodes` like [`Body::apply_force_to`].
+    pub fn apply_impulse_to(&mut self, nodes: &[u32], impulse: Vec3) -> usize {
+        self.spread(nodes, impulse, true)
+    }
+
+    fn spread(&mut self, nodes: &[u32], total: Vec3, impulse: bool) -> usize {
+        let nodes: Vec<usize> = nodes
+            .iter()
+            .map(|&i| i as usize)
+            .filter(|&i| i < self.node_count())
+            .collect();
+        let m: Real = nodes.iter().map(|&i| self.node_mass[i]).sum();
+        if m <= 0.0 || !total.iter().all(|c| c.is_finite()) {
             return 0;
         }
         for &i in &nodes {
-            let share = total * (self.node_mass[i as usize] / m);
+            let share = total * (self.node_mass[i] / m);
             if impulse {
-                self.apply_impulse(i as usize, share);
+                self.apply_impulse(i, share);
             } else {
-                self.apply_force(i as usize, share);
+                self.apply_force(i, share);
             }
         }
         nodes.len()

@@ -6,18 +6,23 @@ use nalgebra::Rotation3;
 
 use crate::boxed;
 
-fn max_force_after_rigid_rotation(model: ElementModel, angle: f64) -> f64 {
+/// A free 1 m × 0.4 m × 0.2 m block (E = 1 MPa, ν = 0.3) without gravity.
+fn block(model: ElementModel) -> Body {
     let settings = BodySettings {
         model,
         gravity: Vec3::zeros(),
         ..Default::default()
     };
-    let mut body = Body::new(
+    Body::new(
         boxed([1.0, 0.4, 0.2], [5, 2, 1]),
         Material::new(1e6, 0.3, 1000.0),
         settings,
     )
-    .unwrap();
+    .unwrap()
+}
+
+fn max_force_after_rigid_rotation(model: ElementModel, angle: f64) -> f64 {
+    let mut body = block(model);
     let r = Rotation3::from_axis_angle(&Vec3::z_axis(), angle) * Rotation3::from_axis_angle(&Vec3::x_axis(), 0.3);
     body.set_positions(|_, x| r * x + Vec3::new(0.5, -1.0, 2.0));
     body.elastic_forces().iter().map(|f| f.norm()).fold(0.0, f64::max)
@@ -29,16 +34,7 @@ fn rigid_rotation_by_90_degrees_gives_zero_corotated_force_and_a_spurious_linear
     let linear = max_force_after_rigid_rotation(ElementModel::Linear, angle);
     let corot = max_force_after_rigid_rotation(ElementModel::Corotational, angle);
     // Scale: the force of a 1 % stretch of the same body.
-    let settings = BodySettings {
-        gravity: Vec3::zeros(),
-        ..Default::default()
-    };
-    let mut body = Body::new(
-        boxed([1.0, 0.4, 0.2], [5, 2, 1]),
-        Material::new(1e6, 0.3, 1000.0),
-        settings,
-    )
-    .unwrap();
+    let mut body = block(ElementModel::Linear);
     body.set_positions(|_, x| Vec3::new(1.01 * x.x, x.y, x.z));
     let stretch = body.elastic_forces().iter().map(|f| f.norm()).fold(0.0, f64::max);
     eprintln!("90° rotation: linear max |f| = {linear:.3e} N, corotational {corot:.3e} N, 1 % stretch {stretch:.3e} N");
@@ -55,17 +51,7 @@ fn rigid_rotation_by_90_degrees_gives_zero_corotated_force_and_a_spurious_linear
 #[test]
 fn corotational_matches_linear_for_small_deformations() {
     let stretch = |model| {
-        let settings = BodySettings {
-            model,
-            gravity: Vec3::zeros(),
-            ..Default::default()
-        };
-        let mut body = Body::new(
-            boxed([1.0, 0.4, 0.2], [5, 2, 1]),
-            Material::new(1e6, 0.3, 1000.0),
-            settings,
-        )
-        .unwrap();
+        let mut body = block(model);
         body.set_positions(|_, x| Vec3::new(x.x * (1.0 + 1e-6) + 1e-7 * x.y, x.y, x.z));
         body.elastic_forces()
     };
@@ -86,17 +72,7 @@ fn a_spinning_corotational_body_keeps_spinning_and_its_shape_a_linear_one_does_n
     // ρω²L²/E ≈ 1e-3, plus the stretch of implicit Euler's straight-line update
     // p' = p + Δt v (≈ (ωΔt)²/2 per step, which is why the step here is small).
     let run = |model| {
-        let settings = BodySettings {
-            model,
-            gravity: Vec3::zeros(),
-            ..Default::default()
-        };
-        let mut body = Body::new(
-            boxed([1.0, 0.4, 0.2], [5, 2, 1]),
-            Material::new(1e6, 0.3, 1000.0),
-            settings,
-        )
-        .unwrap();
+        let mut body = block(model);
         let c = Vec3::new(0.5, 0.2, 0.1);
         body.set_velocities(|_, x| Vec3::z().cross(&(x - c)) * 2.0);
         let k0 = body.kinetic_energy();

@@ -86,7 +86,7 @@ pub struct StepStats {
 
 /// Corotational elements with the direct solver: CG iterations allowed with a stale
 /// factor as preconditioner before the matrix is refactored.
-const REUSE_ITERATIONS: usize = 6;
+const REUSE_ITERATIONS: usize = 8;
 /// ... and the relative residual ‖b − Av‖/‖b‖ they must reach: far below the
 /// linearly implicit step's own truncation error (measured: 4 iterations median on a
 /// swinging 10K-element torus, 3× faster than refactoring every step).

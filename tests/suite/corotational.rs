@@ -110,3 +110,45 @@ fn a_spinning_corotational_body_keeps_spinning_and_its_shape_a_linear_one_does_n
     // their tangents unresisted: the body balloons (length √(1 + (ωt)²) ≈ 3.3).
     assert!(lin.3 > 3.0, "linear elements balloon under rotation: {lin:?}");
 }
+
+#[test]
+fn corotational_steps_reusing_an_old_factor_match_a_fresh_solve() {
+    use bevy_fracture::sim::LinearSolver;
+    // A pinned beam swinging down under gravity: rotations change every step.
+    let run = |youngs, solver| {
+        let settings = BodySettings {
+            model: ElementModel::Corotational,
+            solver,
+            ..Default::default()
+        };
+        let material = Material::new(youngs, 0.3, 1000.0);
+        let mut body = Body::new(boxed([1.0, 0.1, 0.1], [10, 1, 1]), material, settings).unwrap();
+        body.pin_where(|p| p.x < 1e-9);
+        let refactors = (0..40).filter(|_| body.step(1.0 / 60.0).unwrap().refactored).count();
+        (body.positions_flat().to_vec(), refactors)
+    };
+    let converged = LinearSolver::ConjugateGradient {
+        tolerance: 1e-13,
+        max_iterations: 20_000,
+    };
+    for youngs in [3e6, 1e8] {
+        let (direct, refactors) = run(youngs, LinearSolver::Direct);
+        let (cg, _) = run(youngs, converged);
+        let rest = boxed([1.0, 0.1, 0.1], [10, 1, 1]);
+        let sag = direct
+            .chunks(3)
+            .zip(rest.nodes())
+            .map(|(p, x)| x.y - p[1])
+            .fold(0.0, f64::max);
+        let diff = direct.iter().zip(&cg).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+        eprintln!("E = {youngs:e}: {refactors} of 40 steps refactored, sag {sag:.2e} m, |direct − CG| = {diff:.2e} m");
+        assert!(
+            diff < 1e-6 * sag,
+            "E = {youngs:e}: reused-factor steps agree with converged CG: {diff:e} m"
+        );
+        if youngs > 1e7 {
+            // Small rotations: the first factor serves every later step.
+            assert_eq!(refactors, 1, "E = {youngs:e}");
+        }
+    }
+}

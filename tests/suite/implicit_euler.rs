@@ -78,3 +78,100 @@ fn single_mode_decays_by_one_over_sqrt_one_plus_omega_dt_squared() {
         }
     }
 }
+
+#[test]
+fn rayleigh_alpha_damps_rigid_motion_by_one_over_one_plus_alpha_dt() {
+    use bevy_fracture::sim::Damping;
+    let (alpha, dt) = (3.0, 0.01);
+    let settings = BodySettings {
+        gravity: Vec3::zeros(),
+        ..Default::default()
+    };
+    let material = Material::new(1e6, 0.3, 1000.0).with_damping(Damping::Rayleigh { alpha, beta: 0.0 });
+    let mut body = Body::new(boxed([1.0, 0.5, 0.5], [2, 1, 1]), material, settings).unwrap();
+    body.set_velocities(|_, _| Vec3::new(1.0, -2.0, 0.5));
+    for _ in 0..10 {
+        body.step(dt).unwrap();
+    }
+    // (M + Δt α M) v' = M v for a uniform velocity (K annihilates translations).
+    let expected = (1.0 + alpha * dt).powi(-10);
+    for i in 0..body.node_count() {
+        let v = body.velocity(i);
+        assert!(
+            (v - Vec3::new(1.0, -2.0, 0.5) * expected).norm() < 1e-12,
+            "node {i}: {v}"
+        );
+    }
+}
+
+#[test]
+fn uniform_damping_c_equals_mu_i_drags_each_node_by_mu() {
+    use bevy_fracture::sim::Damping;
+    // One node free on a pinned base, moving along a stiffness eigenvector: the
+    // paper's C = μI adds μ to the node's "mass" term and nothing else.
+    let nodes = vec![Vec3::zeros(), Vec3::x(), Vec3::y(), Vec3::new(0.2, 0.3, 1.0)];
+    let mesh = TetMesh::new(nodes, vec![[0, 1, 2, 3]]).unwrap();
+    let (mu, dt) = (50.0, 1e-3);
+    let settings = BodySettings {
+        gravity: Vec3::zeros(),
+        ..Default::default()
+    };
+    let material = Material::new(1e3, 0.25, 1000.0).with_damping(Damping::Uniform(mu));
+    let mut body = Body::new(mesh, material, settings).unwrap();
+    body.pin_nodes([0, 1, 2]);
+    let m = body.node_mass(3);
+    let d = body.stiffness().to_dense();
+    let k = Matrix3::from_fn(|r, c| d[(9 + r, 9 + c)]);
+    body.set_velocities(|i, _| {
+        if i == 3 {
+            Vec3::new(0.0, 0.0, 1.0)
+        } else {
+            Vec3::zeros()
+        }
+    });
+    body.step(dt).unwrap();
+    // (m + Δt μ + Δt² K) v' = m v, solved by hand.
+    let a = Matrix3::identity() * (m + dt * mu) + k * (dt * dt);
+    let expected = a.try_inverse().unwrap() * Vec3::new(0.0, 0.0, m);
+    assert!(
+        (body.velocity(3) - expected).norm() < 1e-12 * expected.norm(),
+        "{} vs {expected}",
+        body.velocity(3)
+    );
+}
+
+#[test]
+fn conjugate_gradient_matches_the_direct_solve_to_its_tolerance() {
+    use bevy_fracture::sim::LinearSolver;
+    let run = |solver| {
+        let settings = BodySettings {
+            solver,
+            ..Default::default()
+        };
+        let mut body = Body::new(
+            boxed([1.0, 0.2, 0.2], [10, 2, 2]),
+            Material::new(1e7, 0.3, 1000.0),
+            settings,
+        )
+        .unwrap();
+        body.pin_where(|p| p.x < 1e-9);
+        for _ in 0..10 {
+            body.step(1.0 / 60.0).unwrap();
+        }
+        body.positions_flat().to_vec()
+    };
+    let direct = run(LinearSolver::Direct);
+    let cg = run(LinearSolver::ConjugateGradient {
+        tolerance: 1e-12,
+        max_iterations: 5000,
+    });
+    let rest = boxed([1.0, 0.2, 0.2], [10, 2, 2]);
+    let u_max = direct
+        .chunks(3)
+        .zip(rest.nodes())
+        .map(|(p, x)| (Vec3::new(p[0], p[1], p[2]) - x).norm())
+        .fold(0.0, f64::max);
+    let diff = direct.iter().zip(&cg).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    assert!(u_max > 1e-4, "the beam moved ({u_max} m)");
+    assert!(diff < 1e-8 * u_max, "CG and Cholesky agree: {diff:e} m of {u_max:e} m");
+}

@@ -28,7 +28,7 @@ pub enum ElementModel {
     /// is extracted from its deformation and `f_e = R K_e (Rᵀ p − x)`; rigid rotations
     /// cost no energy. The system matrix changes every step: with the direct solver,
     /// an earlier step's factor preconditions CG on it (relative residual 1e-8) and is
-    /// refactored when that takes more than six iterations.
+    /// refactored when that takes more than eight iterations.
     Corotational,
 }
 

@@ -554,7 +554,7 @@ impl Body {
         let mut elastic = vec![0.0; n];
         self.elastic_term(rotations.as_deref().unwrap_or(&self.rotations), &mut elastic);
         let mut rhs = vec![0.0; n];
-        self.mass.mul_vec(&self.velocities, &mut rhs);
+        self.mass_times(&self.velocities, &mut rhs);
         let g = self.settings.gravity;
         for i in 0..n {
             let f_ext = self.forces[i] + self.node_mass[i / 3] * g[i % 3];
@@ -618,9 +618,23 @@ impl Body {
         Ok(max_steps)
     }
 
+    /// `y = M x`; the lumped mass is diagonal, so skip the sparse product.
+    fn mass_times(&self, x: &[Real], y: &mut [Real]) {
+        match self.settings.mass {
+            MassModel::Lumped => {
+                for (i, (y, x)) in y.iter_mut().zip(x).enumerate() {
+                    *y = self.node_mass[i / 3] * x;
+                }
+            }
+            MassModel::Consistent => self.mass.mul_vec(x, y),
+        }
+    }
+
     /// Kinetic energy ½ vᵀ M v, J.
     pub fn kinetic_energy(&self) -> Real {
-        self.mass.half_quadratic_form(&self.velocities)
+        let mut mv = vec![0.0; self.dof_count()];
+        self.mass_times(&self.velocities, &mut mv);
+        0.5 * mv.iter().zip(&self.velocities).map(|(a, b)| a * b).sum::<Real>()
     }
 
     /// Elastic (strain) energy of the current configuration, J: `½ uᵀ K u` for linear

@@ -162,3 +162,18 @@ fn lumped_and_consistent_mass_both_total_rho_v() {
         assert!((total - 1200.0 * 0.125).abs() < 1e-12, "{mass:?}: 1ᵀ M 1 = {total}");
     }
 }
+
+#[test]
+fn uniaxial_tension_has_its_principal_stress_along_the_load_axis() {
+    // Stretch along a tilted axis n with ν = 0: σ = E ε n nᵀ, so τ_max = E ε along ±n.
+    let n = Vec3::new(1.0, 2.0, -0.5).normalize();
+    let strain = 1e-4;
+    let material = Material::new(3e9, 0.0, 1000.0);
+    let mut body = Body::new(boxed([1.0, 1.0, 1.0], [2, 2, 2]), material, BodySettings::default()).unwrap();
+    body.set_positions(|_, x| x + n * (strain * n.dot(x)));
+    for e in 0..body.mesh().tet_count() {
+        let (tau, dir) = body.principal_stress(e);
+        assert!((tau - 3e9 * strain).abs() < 1e-6 * 3e9 * strain, "τ_max = {tau}");
+        assert!(dir.dot(&n).abs() > 1.0 - 1e-9, "n_max = {dir} vs {n}");
+    }
+}

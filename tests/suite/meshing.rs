@@ -127,3 +127,20 @@ fn obj_surface_reads_and_meshes_with_its_vertices_embedded() {
     // OBJ stores f32-rounded text; compare with what was read.
     assert_surface_embedded(&mesh, &read.vertices);
 }
+
+#[test]
+fn a_knotted_obj_surface_meshes_into_a_valid_solid_that_covers_it() {
+    let bytes = std::fs::read("assets/trefoil.obj").unwrap();
+    let surface = read_obj_surface(&bytes).unwrap();
+    let inside = surface.enclosed_volume();
+    assert!(inside > 0.0, "the OBJ is outward-oriented ({inside} m³)");
+    let mesh = tetrahedralize_surface(&surface, Resolution::TargetTets(20_000)).unwrap();
+    assert_boundary_encloses_volume(&mesh);
+    assert_surface_embedded(&mesh, &surface.vertices);
+    assert!(mesh.volume() > inside, "the lattice covers the knot");
+    assert!(
+        (mesh.tet_count() as f64 / 20_000.0 - 1.0).abs() < 0.1,
+        "{} tets",
+        mesh.tet_count()
+    );
+}

@@ -13,7 +13,7 @@ use std::time::Instant;
 
 use bevy_fracture::sim::fem::FillOrdering;
 use bevy_fracture::sim::mesh::{self, Resolution, TriSurface};
-use bevy_fracture::sim::{Body, BodySettings, ElementModel, LinearSolver, MassModel, Material, TetMesh, Vec3};
+use bevy_fracture::sim::{Body, BodySettings, ElasticMaterial, ElementModel, LinearSolver, MassModel, TetMesh, Vec3};
 use serde_json::{Value, json};
 
 type Args = HashMap<String, String>;
@@ -100,7 +100,7 @@ fn emit(v: Value) {
 fn cantilever(a: &Args) -> Value {
     let res: usize = num(a, "res", 4);
     let (l, h) = (1.0, 0.1);
-    let material = Material::new(1e9, 0.0, 1000.0);
+    let material = ElasticMaterial::new(1e9, 0.0, 1000.0);
     let mesh = mesh::box_lattice(Vec3::zeros(), Vec3::new(l, h, h), [10 * res, res, res]).expect("box is valid");
     let tets = mesh.tet_count();
     let t0 = Instant::now();
@@ -194,7 +194,7 @@ fn step(a: &Args) -> Value {
         ordering: ordering(a),
         ..Default::default()
     };
-    let mut body = Body::new(mesh, Material::new(1e7, 0.3, 1000.0), settings).expect("valid body");
+    let mut body = Body::new(mesh, ElasticMaterial::new(1e7, 0.3, 1000.0), settings).expect("valid body");
     let (lo, hi) = body.mesh().bounds();
     let cut = lo.y + 0.1 * (hi.y - lo.y);
     body.pin_where(|p| p.y <= cut);

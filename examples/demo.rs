@@ -19,7 +19,7 @@ use bevy_fracture::sim::mesh::box_lattice;
 /// about 12 cm and swings at about 1.8 Hz.
 fn beam() -> FracturableBody {
     let mesh = box_lattice(SimVec3::zeros(), SimVec3::new(2.0, 0.2, 0.2), [40, 4, 4]).expect("valid box");
-    FracturableBody::new(mesh, Material::new(5e7, 0.3, 1000.0)).with_pin(PinRegion::HalfSpace {
+    FracturableBody::new(mesh, ElasticMaterial::new(5e7, 0.3, 1000.0)).with_pin(PinRegion::HalfSpace {
         point: Vec3::new(1e-3, 0.0, 0.0),
         normal: Vec3::X,
     })

@@ -22,5 +22,5 @@ pub mod prelude {
         ApplyForce, ApplyImpulse, BodyFrozen, FracturableBody, FractureMesh, FracturePlugins, FractureSettings,
         FractureSystems, Frozen, NodeRegion, PinRegion, SimBody,
     };
-    pub use crate::sim::{Body, BodySettings, ElementModel, LinearSolver, MassModel, Material, TetMesh};
+    pub use crate::sim::{Body, BodySettings, ElasticMaterial, ElementModel, LinearSolver, MassModel, TetMesh};
 }

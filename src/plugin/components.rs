@@ -8,7 +8,9 @@ use bevy::mesh::Mesh;
 use bevy::prelude::*;
 
 use crate::sim::fem::FillOrdering;
-use crate::sim::{Body, BodySettings, ElementModel, LinearSolver, MassModel, Material, TetMesh, Vec3 as SimVec3};
+use crate::sim::{
+    Body, BodySettings, ElasticMaterial, ElementModel, LinearSolver, MassModel, TetMesh, Vec3 as SimVec3,
+};
 
 /// Global simulation settings (a resource; change it at any time, new bodies and the
 /// next step pick it up).
@@ -130,7 +132,7 @@ pub struct FracturableBody {
     /// The rest mesh, in the entity's local coordinates, m.
     pub mesh: Arc<TetMesh>,
     /// The material.
-    pub material: Material,
+    pub material: ElasticMaterial,
     /// Regions pinned in place (in mesh coordinates).
     pub pins: Vec<PinRegion>,
     /// Initial velocity of every node, m/s. Default zero.
@@ -139,7 +141,7 @@ pub struct FracturableBody {
 
 impl FracturableBody {
     /// A free body of `mesh` and `material`.
-    pub fn new(mesh: impl Into<Arc<TetMesh>>, material: Material) -> Self {
+    pub fn new(mesh: impl Into<Arc<TetMesh>>, material: ElasticMaterial) -> Self {
         Self {
             mesh: mesh.into(),
             material,

@@ -21,7 +21,7 @@ use crate::sim::fem::{
     BlockPattern, ElementModel, ElementShape, FillOrdering, LinearSolver, MassModel, SolveError, SymMatrix,
     SymbolicFactor, SystemSolver, analyse, dof_permutation, extract_rotation, nested_dissection, principal_stress,
 };
-use crate::sim::{Damping, Mat3, Material, MaterialError, MeshError, Real, TetMesh, Vec3};
+use crate::sim::{Damping, ElasticMaterial, Mat3, MaterialError, MeshError, Real, TetMesh, Vec3};
 
 /// How a body is simulated.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -55,7 +55,7 @@ impl Default for BodySettings {
 pub enum BodyError {
     /// The material is impossible.
     #[error(transparent)]
-    Material(#[from] MaterialError),
+    ElasticMaterial(#[from] MaterialError),
     /// The mesh is invalid.
     #[error(transparent)]
     Mesh(#[from] MeshError),
@@ -98,10 +98,10 @@ struct System {
     solver: SystemSolver,
 }
 
-/// A deformable body: a [`TetMesh`], a [`Material`] and the simulation state.
+/// A deformable body: a [`TetMesh`], a [`ElasticMaterial`] and the simulation state.
 pub struct Body {
     mesh: TetMesh,
-    material: Material,
+    material: ElasticMaterial,
     settings: BodySettings,
     shapes: Vec<ElementShape>,
     slots: Vec<[u32; 16]>,
@@ -131,7 +131,7 @@ fn vec3(flat: &[Real], i: usize) -> Vec3 {
 
 impl Body {
     /// A body at rest in its rest shape.
-    pub fn new(mesh: TetMesh, material: Material, settings: BodySettings) -> Result<Self, BodyError> {
+    pub fn new(mesh: TetMesh, material: ElasticMaterial, settings: BodySettings) -> Result<Self, BodyError> {
         material.validate()?;
         let nodes = mesh.node_count();
         let pattern = Arc::new(BlockPattern::from_elements(nodes, mesh.tets()));
@@ -220,7 +220,7 @@ impl Body {
     }
 
     /// The material.
-    pub fn material(&self) -> &Material {
+    pub fn material(&self) -> &ElasticMaterial {
         &self.material
     }
 
@@ -230,7 +230,7 @@ impl Body {
     }
 
     /// Replaces the material (matrices are reassembled and refactored on the next step).
-    pub fn set_material(&mut self, material: Material) -> Result<(), MaterialError> {
+    pub fn set_material(&mut self, material: ElasticMaterial) -> Result<(), MaterialError> {
         material.validate()?;
         self.material = material;
         self.assemble_material();

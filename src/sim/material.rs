@@ -47,7 +47,7 @@ pub enum Damping {
 
 /// An isotropic, linear elastic material.
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Material {
+pub struct ElasticMaterial {
     /// Young's modulus E, Pa. Default 1e7 (a stiff rubber).
     pub youngs_modulus: Real,
     /// Poisson's ratio ν, dimensionless, in [0, 0.5). Default 0.3.
@@ -61,7 +61,7 @@ pub struct Material {
     pub fracture_stress: Real,
 }
 
-impl Default for Material {
+impl Default for ElasticMaterial {
     fn default() -> Self {
         Self {
             youngs_modulus: 1e7,
@@ -73,7 +73,7 @@ impl Default for Material {
     }
 }
 
-impl Material {
+impl ElasticMaterial {
     /// A material with the given E (Pa), ν and ρ (kg/m³), no damping and no fracture.
     pub fn new(youngs_modulus: Real, poisson_ratio: Real, density: Real) -> Self {
         Self {

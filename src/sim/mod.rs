@@ -10,7 +10,7 @@ pub mod mesh;
 
 pub use body::{Body, BodyError, BodySettings, StepError, StepStats};
 pub use fem::{ElementModel, LinearSolver, MassModel};
-pub use material::{Damping, Material, MaterialError};
+pub use material::{Damping, ElasticMaterial, MaterialError};
 pub use mesh::{EmbeddedSurface, MeshError, TetMesh};
 
 /// The solver's scalar. One alias so the precision is stated once.

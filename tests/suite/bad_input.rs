@@ -2,7 +2,7 @@
 //! each reader return an error, never a panic.
 
 use bevy_fracture::sim::mesh::{MeshError, ReadError, read_gmsh, read_obj_surface, read_tetgen};
-use bevy_fracture::sim::{Body, BodyError, BodySettings, Damping, Material, MaterialError, TetMesh, Vec3};
+use bevy_fracture::sim::{Body, BodyError, BodySettings, Damping, ElasticMaterial, MaterialError, TetMesh, Vec3};
 
 use crate::Rng;
 
@@ -76,54 +76,54 @@ fn every_invalid_mesh_returns_its_typed_error() {
 
 #[test]
 fn every_impossible_material_returns_its_typed_error() {
-    let ok = Material::new(1e6, 0.3, 1000.0);
+    let ok = ElasticMaterial::new(1e6, 0.3, 1000.0);
     assert_eq!(ok.validate(), Ok(()));
     let cases = [
         (
-            Material {
+            ElasticMaterial {
                 youngs_modulus: 0.0,
                 ..ok
             },
             MaterialError::YoungsModulus(0.0),
         ),
         (
-            Material {
+            ElasticMaterial {
                 youngs_modulus: -1.0,
                 ..ok
             },
             MaterialError::YoungsModulus(-1.0),
         ),
         (
-            Material {
+            ElasticMaterial {
                 poisson_ratio: 0.5,
                 ..ok
             },
             MaterialError::PoissonRatio(0.5),
         ),
         (
-            Material {
+            ElasticMaterial {
                 poisson_ratio: -0.1,
                 ..ok
             },
             MaterialError::PoissonRatio(-0.1),
         ),
-        (Material { density: 0.0, ..ok }, MaterialError::Density(0.0)),
+        (ElasticMaterial { density: 0.0, ..ok }, MaterialError::Density(0.0)),
         (
-            Material {
+            ElasticMaterial {
                 damping: Damping::Uniform(-1.0),
                 ..ok
             },
             MaterialError::Damping(-1.0),
         ),
         (
-            Material {
+            ElasticMaterial {
                 damping: Damping::Rayleigh { alpha: 0.0, beta: -2.0 },
                 ..ok
             },
             MaterialError::Damping(-2.0),
         ),
         (
-            Material {
+            ElasticMaterial {
                 fracture_stress: 0.0,
                 ..ok
             },
@@ -134,7 +134,7 @@ fn every_impossible_material_returns_its_typed_error() {
         assert_eq!(m.validate(), Err(err));
     }
     assert!(matches!(
-        Material {
+        ElasticMaterial {
             youngs_modulus: f64::NAN,
             ..ok
         }
@@ -142,20 +142,20 @@ fn every_impossible_material_returns_its_typed_error() {
         Err(MaterialError::YoungsModulus(_))
     ));
     let mesh = TetMesh::new(unit_tet(), vec![[0, 1, 2, 3]]).unwrap();
-    let bad = Material { density: -5.0, ..ok };
+    let bad = ElasticMaterial { density: -5.0, ..ok };
     assert!(matches!(
         Body::new(mesh, bad, BodySettings::default()),
-        Err(BodyError::Material(MaterialError::Density(_)))
+        Err(BodyError::ElasticMaterial(MaterialError::Density(_)))
     ));
     for preset in [
-        Material::glass(),
-        Material::ceramic(),
-        Material::marble(),
-        Material::concrete(),
-        Material::acrylic(),
-        Material::steel(),
-        Material::rubber(),
-        Material::ice(),
+        ElasticMaterial::glass(),
+        ElasticMaterial::ceramic(),
+        ElasticMaterial::marble(),
+        ElasticMaterial::concrete(),
+        ElasticMaterial::acrylic(),
+        ElasticMaterial::steel(),
+        ElasticMaterial::rubber(),
+        ElasticMaterial::ice(),
     ] {
         assert_eq!(preset.validate(), Ok(()), "{preset:?}");
     }
@@ -164,7 +164,7 @@ fn every_impossible_material_returns_its_typed_error() {
 #[test]
 fn a_non_finite_step_is_an_error_and_leaves_the_state_intact() {
     let mesh = TetMesh::new(unit_tet(), vec![[0, 1, 2, 3]]).unwrap();
-    let mut body = Body::new(mesh, Material::new(1e6, 0.3, 1000.0), BodySettings::default()).unwrap();
+    let mut body = Body::new(mesh, ElasticMaterial::new(1e6, 0.3, 1000.0), BodySettings::default()).unwrap();
     body.step(0.01).unwrap();
     let before = (body.positions_flat().to_vec(), body.velocities_flat().to_vec());
     body.apply_force(3, Vec3::new(f64::INFINITY, 0.0, 0.0));

@@ -3,14 +3,14 @@
 //! Linear tetrahedra lock in bending. Measured errors (`cargo run --release --example
 //! bench -- cantilever --res N`): N = 1: 75 %, 2: 45 %, 4: 17 %, 8: 4.6 % too stiff.
 
-use bevy_fracture::sim::{Body, BodySettings, Material, Vec3};
+use bevy_fracture::sim::{Body, BodySettings, ElasticMaterial, Vec3};
 
 use crate::boxed;
 
 /// Tip deflection of the L = 1 m, h = 0.1 m, ν = 0 cantilever under a 1 N tip load.
 fn tip_deflection(res: usize) -> f64 {
     let (l, h) = (1.0, 0.1);
-    let material = Material::new(1e9, 0.0, 1000.0);
+    let material = ElasticMaterial::new(1e9, 0.0, 1000.0);
     let settings = BodySettings {
         gravity: Vec3::zeros(),
         ..Default::default()

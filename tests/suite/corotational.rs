@@ -1,7 +1,7 @@
 //! Corotational elements: a rigid 90° rotation costs no elastic force; linear elements
 //! feel a spurious one.
 
-use bevy_fracture::sim::{Body, BodySettings, ElementModel, Material, Vec3};
+use bevy_fracture::sim::{Body, BodySettings, ElasticMaterial, ElementModel, Vec3};
 use nalgebra::Rotation3;
 
 use crate::boxed;
@@ -15,7 +15,7 @@ fn block(model: ElementModel) -> Body {
     };
     Body::new(
         boxed([1.0, 0.4, 0.2], [5, 2, 1]),
-        Material::new(1e6, 0.3, 1000.0),
+        ElasticMaterial::new(1e6, 0.3, 1000.0),
         settings,
     )
     .unwrap()
@@ -121,7 +121,7 @@ fn corotational_steps_reusing_an_old_factor_match_a_fresh_solve() {
             solver,
             ..Default::default()
         };
-        let material = Material::new(youngs, 0.3, 1000.0);
+        let material = ElasticMaterial::new(youngs, 0.3, 1000.0);
         let mut body = Body::new(boxed([1.0, 0.1, 0.1], [10, 1, 1]), material, settings).unwrap();
         body.pin_where(|p| p.x < 1e-9);
         let refactors = (0..40).filter(|_| body.step(1.0 / 60.0).unwrap().refactored).count();

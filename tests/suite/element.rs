@@ -1,7 +1,7 @@
 //! Element stiffness: symmetry, rigid modes, consistency with the energy, patch test.
 
 use bevy_fracture::sim::fem::{ElementShape, element_stiffness, element_stiffness_block, stress_from_strain};
-use bevy_fracture::sim::{Body, BodySettings, Material, Vec3};
+use bevy_fracture::sim::{Body, BodySettings, ElasticMaterial, Vec3};
 use nalgebra::{SVector, SymmetricEigen};
 
 use crate::{Rng, boxed};
@@ -17,7 +17,7 @@ fn irregular_tet() -> [Vec3; 4] {
 
 #[test]
 fn element_stiffness_is_symmetric_psd_with_exactly_six_rigid_modes() {
-    let material = Material::new(5e9, 0.3, 2000.0);
+    let material = ElasticMaterial::new(5e9, 0.3, 2000.0);
     let shape = ElementShape::new(&irregular_tet());
     let k = element_stiffness(&shape, &material);
     let scale = k.abs().max();
@@ -40,7 +40,7 @@ fn element_stiffness_is_symmetric_psd_with_exactly_six_rigid_modes() {
 
 #[test]
 fn closed_form_blocks_equal_the_papers_v_bt_e_b() {
-    let material = Material::new(7e10, 0.22, 2500.0);
+    let material = ElasticMaterial::new(7e10, 0.22, 2500.0);
     let shape = ElementShape::new(&irregular_tet());
     let k = element_stiffness(&shape, &material);
     for a in 0..4 {
@@ -58,7 +58,7 @@ fn closed_form_blocks_equal_the_papers_v_bt_e_b() {
 #[test]
 fn elastic_forces_match_finite_differences_of_the_energy() {
     let mesh = boxed([1.0, 0.5, 0.5], [2, 1, 1]);
-    let mut body = Body::new(mesh, Material::new(1e6, 0.35, 1000.0), BodySettings::default()).unwrap();
+    let mut body = Body::new(mesh, ElasticMaterial::new(1e6, 0.35, 1000.0), BodySettings::default()).unwrap();
     let mut rng = Rng(7);
     let offsets: Vec<Vec3> = (0..body.node_count())
         .map(|_| Vec3::new(rng.signed(), rng.signed(), rng.signed()) * 0.01)
@@ -96,7 +96,7 @@ fn patch_test_linear_field_gives_constant_strain_and_stress() {
     // u(x) = G x + c with a general (non-symmetric) gradient G.
     let g = nalgebra::Matrix3::new(1e-3, 2e-4, -3e-4, 5e-4, -7e-4, 1e-4, -2e-4, 4e-4, 6e-4);
     let c = Vec3::new(0.01, -0.02, 0.03);
-    let material = Material::new(2e9, 0.3, 1000.0);
+    let material = ElasticMaterial::new(2e9, 0.3, 1000.0);
     let mesh = boxed([1.0, 0.7, 0.4], [4, 3, 2]);
     let mut body = Body::new(mesh, material, BodySettings::default()).unwrap();
     body.set_positions(|_, x| x + g * x + c);
@@ -129,7 +129,7 @@ fn patch_test_linear_field_gives_constant_strain_and_stress() {
 fn patch_test_interior_nodes_are_in_equilibrium_under_a_linear_field() {
     let g = nalgebra::Matrix3::new(1e-3, 2e-4, -3e-4, 5e-4, -7e-4, 1e-4, -2e-4, 4e-4, 6e-4);
     let mesh = boxed([1.0, 1.0, 1.0], [4, 4, 4]);
-    let mut body = Body::new(mesh, Material::new(2e9, 0.3, 1000.0), BodySettings::default()).unwrap();
+    let mut body = Body::new(mesh, ElasticMaterial::new(2e9, 0.3, 1000.0), BodySettings::default()).unwrap();
     body.set_positions(|_, x| x + g * x);
     let f = body.elastic_forces();
     let fmax = f.iter().map(|v| v.norm()).fold(0.0, f64::max);
@@ -152,7 +152,7 @@ fn lumped_and_consistent_mass_both_total_rho_v() {
             mass,
             ..Default::default()
         };
-        let body = Body::new(mesh, Material::new(1e6, 0.3, 1200.0), settings).unwrap();
+        let body = Body::new(mesh, ElasticMaterial::new(1e6, 0.3, 1200.0), settings).unwrap();
         let ones: Vec<f64> = (0..body.dof_count())
             .map(|i| if i % 3 == 0 { 1.0 } else { 0.0 })
             .collect();
@@ -168,7 +168,7 @@ fn uniaxial_tension_has_its_principal_stress_along_the_load_axis() {
     // Stretch along a tilted axis n with ν = 0: σ = E ε n nᵀ, so τ_max = E ε along ±n.
     let n = Vec3::new(1.0, 2.0, -0.5).normalize();
     let strain = 1e-4;
-    let material = Material::new(3e9, 0.0, 1000.0);
+    let material = ElasticMaterial::new(3e9, 0.0, 1000.0);
     let mut body = Body::new(boxed([1.0, 1.0, 1.0], [2, 2, 2]), material, BodySettings::default()).unwrap();
     body.set_positions(|_, x| x + n * (strain * n.dot(x)));
     for e in 0..body.mesh().tet_count() {

@@ -6,7 +6,7 @@
 //! (50 m/s into E = 1e4 Pa, c = 3 m/s) that inverts elements can transiently raise
 //! the energy (measured up to 3.3× at ν = 0.49, Δt = 1/60 s) before it decays.
 
-use bevy_fracture::sim::{Body, BodySettings, ElementModel, Material, Vec3};
+use bevy_fracture::sim::{Body, BodySettings, ElasticMaterial, ElementModel, Vec3};
 
 use crate::boxed;
 
@@ -23,7 +23,7 @@ fn extreme_stiffness_incompressibility_and_time_steps_stay_finite_and_bounded() 
                     };
                     let mut body = Body::new(
                         boxed([1.0, 0.2, 0.2], [5, 1, 1]),
-                        Material::new(e, nu, 1000.0),
+                        ElasticMaterial::new(e, nu, 1000.0),
                         settings,
                     )
                     .unwrap();

@@ -1,7 +1,7 @@
 //! Implicit Euler: dissipative (never gains energy) and damps a mode of frequency ω by
 //! exactly 1/√(1 + (ωΔt)²) per step.
 
-use bevy_fracture::sim::{Body, BodySettings, Material, TetMesh, Vec3};
+use bevy_fracture::sim::{Body, BodySettings, ElasticMaterial, TetMesh, Vec3};
 use nalgebra::{Matrix3, SymmetricEigen};
 
 use crate::{Rng, boxed};
@@ -14,7 +14,7 @@ fn implicit_euler_never_gains_energy_without_external_work() {
     };
     let mut body = Body::new(
         boxed([1.0, 0.3, 0.3], [6, 2, 2]),
-        Material::new(1e6, 0.3, 1000.0),
+        ElasticMaterial::new(1e6, 0.3, 1000.0),
         settings,
     )
     .unwrap();
@@ -42,7 +42,7 @@ fn single_mode_decays_by_one_over_sqrt_one_plus_omega_dt_squared() {
     // eigenvectors of its 3×3 stiffness block (lumped mass is isotropic per node).
     let nodes = vec![Vec3::zeros(), Vec3::x(), Vec3::y(), Vec3::new(0.2, 0.3, 1.0)];
     let mesh = TetMesh::new(nodes, vec![[0, 1, 2, 3]]).unwrap();
-    let material = Material::new(1e5, 0.25, 1000.0);
+    let material = ElasticMaterial::new(1e5, 0.25, 1000.0);
     let settings = BodySettings {
         gravity: Vec3::zeros(),
         ..Default::default()
@@ -87,7 +87,7 @@ fn rayleigh_alpha_damps_rigid_motion_by_one_over_one_plus_alpha_dt() {
         gravity: Vec3::zeros(),
         ..Default::default()
     };
-    let material = Material::new(1e6, 0.3, 1000.0).with_damping(Damping::Rayleigh { alpha, beta: 0.0 });
+    let material = ElasticMaterial::new(1e6, 0.3, 1000.0).with_damping(Damping::Rayleigh { alpha, beta: 0.0 });
     let mut body = Body::new(boxed([1.0, 0.5, 0.5], [2, 1, 1]), material, settings).unwrap();
     body.set_velocities(|_, _| Vec3::new(1.0, -2.0, 0.5));
     for _ in 0..10 {
@@ -116,7 +116,7 @@ fn uniform_damping_c_equals_mu_i_drags_each_node_by_mu() {
         gravity: Vec3::zeros(),
         ..Default::default()
     };
-    let material = Material::new(1e3, 0.25, 1000.0).with_damping(Damping::Uniform(mu));
+    let material = ElasticMaterial::new(1e3, 0.25, 1000.0).with_damping(Damping::Uniform(mu));
     let mut body = Body::new(mesh, material, settings).unwrap();
     body.pin_nodes([0, 1, 2]);
     let m = body.node_mass(3);
@@ -150,7 +150,7 @@ fn conjugate_gradient_matches_the_direct_solve_to_its_tolerance() {
         };
         let mut body = Body::new(
             boxed([1.0, 0.2, 0.2], [10, 2, 2]),
-            Material::new(1e7, 0.3, 1000.0),
+            ElasticMaterial::new(1e7, 0.3, 1000.0),
             settings,
         )
         .unwrap();

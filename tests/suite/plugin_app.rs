@@ -27,7 +27,7 @@ fn app() -> App {
 
 fn beam() -> FracturableBody {
     let mesh = box_lattice(SimVec3::zeros(), SimVec3::new(1.0, 0.1, 0.1), [10, 1, 1]).unwrap();
-    FracturableBody::new(mesh, Material::new(1e6, 0.3, 1000.0)).with_pin(PinRegion::HalfSpace {
+    FracturableBody::new(mesh, ElasticMaterial::new(1e6, 0.3, 1000.0)).with_pin(PinRegion::HalfSpace {
         point: Vec3::new(0.001, 0.0, 0.0),
         normal: Vec3::X,
     })
@@ -100,7 +100,7 @@ fn impulse_messages_push_a_free_body() {
     let mesh = box_lattice(SimVec3::zeros(), SimVec3::new(0.2, 0.2, 0.2), [2, 2, 2]).unwrap();
     let e = app
         .world_mut()
-        .spawn(FracturableBody::new(mesh, Material::new(1e6, 0.3, 1000.0)))
+        .spawn(FracturableBody::new(mesh, ElasticMaterial::new(1e6, 0.3, 1000.0)))
         .id();
     let mass = app.world().get::<SimBody>(e).unwrap().0.total_mass();
     app.world_mut().write_message(ApplyImpulse {
@@ -126,7 +126,7 @@ fn a_failing_body_is_frozen_and_reported_and_the_world_goes_on() {
     let mut app = app();
     let bad = FracturableBody::new(
         box_lattice(SimVec3::zeros(), SimVec3::repeat(1.0), [1, 1, 1]).unwrap(),
-        Material::new(-1.0, 0.3, 1000.0),
+        ElasticMaterial::new(-1.0, 0.3, 1000.0),
     );
     let e_bad = app.world_mut().spawn(bad).id();
     assert!(

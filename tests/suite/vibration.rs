@@ -1,13 +1,13 @@
 //! Axial vibration of a fixed–free bar: f₁ = c / (4L), c = √(E/ρ).
 
-use bevy_fracture::sim::{Body, BodySettings, MassModel, Material, Vec3};
+use bevy_fracture::sim::{Body, BodySettings, ElasticMaterial, MassModel, Vec3};
 
 use crate::boxed;
 
 #[test]
 fn fixed_free_bar_vibrates_axially_at_c_over_4l() {
     let l = 1.0;
-    let material = Material::new(1e7, 0.0, 1000.0); // c = 100 m/s, f₁ = 25 Hz
+    let material = ElasticMaterial::new(1e7, 0.0, 1000.0); // c = 100 m/s, f₁ = 25 Hz
     let f1 = material.bar_wave_speed() / (4.0 * l);
     let settings = BodySettings {
         mass: MassModel::Consistent,

@@ -8,7 +8,7 @@
 
 use nalgebra::{SMatrix, SVector, SymmetricEigen};
 
-use crate::sim::{Mat3, Material, Real, Vec3};
+use crate::sim::{ElasticMaterial, Mat3, Real, Vec3};
 
 /// What an element keeps of its rest shape.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -73,7 +73,7 @@ pub fn strain_displacement(shape: &ElementShape) -> SMatrix<Real, 6, 12> {
 
 /// The isotropic elasticity matrix `E` of eq. 15 in Voigt form with engineering shear:
 /// `λ + 2μ` on the normal diagonal, `λ` off it, `μ` (= G) on the shear diagonal.
-pub fn elasticity_matrix(material: &Material) -> SMatrix<Real, 6, 6> {
+pub fn elasticity_matrix(material: &ElasticMaterial) -> SMatrix<Real, 6, 6> {
     let (l, m) = (material.lambda(), material.mu());
     let mut e = SMatrix::<Real, 6, 6>::zeros();
     for i in 0..3 {
@@ -86,13 +86,13 @@ pub fn elasticity_matrix(material: &Material) -> SMatrix<Real, 6, 6> {
 }
 
 /// Cauchy stress tensor σ = E e for a Voigt strain `e`, Pa.
-pub fn stress_from_strain(material: &Material, e: &SVector<Real, 6>) -> Mat3 {
+pub fn stress_from_strain(material: &ElasticMaterial, e: &SVector<Real, 6>) -> Mat3 {
     let s = elasticity_matrix(material) * e;
     Mat3::new(s[0], s[3], s[5], s[3], s[1], s[4], s[5], s[4], s[2])
 }
 
 /// `K_j = V (P H)ᵀ E (P H)` (eq. 17), the 12×12 element stiffness, N/m.
-pub fn element_stiffness(shape: &ElementShape, material: &Material) -> SMatrix<Real, 12, 12> {
+pub fn element_stiffness(shape: &ElementShape, material: &ElasticMaterial) -> SMatrix<Real, 12, 12> {
     let b = strain_displacement(shape);
     b.transpose() * elasticity_matrix(material) * b * shape.volume
 }

@@ -243,10 +243,6 @@ fn mesh_scenario(a: &Args) -> Value {
     })
 }
 
-fn args_of(s: &str) -> Args {
-    parse_args(&s.split_whitespace().map(str::to_string).collect::<Vec<_>>())
-}
-
 fn main() {
     let argv: Vec<String> = std::env::args().skip(1).collect();
     let Some(scenario) = argv.first() else {
@@ -259,30 +255,39 @@ fn main() {
         "step" => emit(step(&a)),
         "mesh" => emit(mesh_scenario(&a)),
         "table" => {
-            for res in [1, 2, 4, 8] {
-                emit(cantilever(&args_of(&format!("--res {res}"))));
+            // Each row in its own process, so `peak_rss_mb` is that row's alone.
+            let rows: &[&str] = &[
+                "cantilever --res 1",
+                "cantilever --res 2",
+                "cantilever --res 4",
+                "cantilever --res 8",
+                "cantilever --res 4 --mass consistent",
+                "cantilever --res 4 --model corotational",
+                "cantilever --res 4 --solver cg --tol 1e-12",
+                "step --shape torus --tets 10000",
+                "step --shape torus --tets 10000 --ordering amd",
+                "step --shape torus --tets 10000 --mass consistent",
+                "step --shape torus --tets 10000 --model corotational",
+                "step --shape torus --tets 10000 --solver cg",
+                "step --shape torus --tets 10000 --model corotational --solver cg",
+                "step --shape box --tets 10000",
+                "step --shape sphere --tets 10000",
+                "step --shape torus --tets 100000 --steps 10",
+                "step --shape torus --tets 100000 --steps 10 --ordering amd",
+                "step --shape torus --tets 100000 --model corotational --steps 10",
+                "step --shape torus --tets 500000 --steps 3",
+                "mesh --shape torus --tets 500000",
+                "mesh --surface assets/trefoil.obj --tets 100000",
+            ];
+            let exe = std::env::current_exe().expect("own path");
+            for row in rows {
+                eprintln!("bench {row}");
+                match std::process::Command::new(&exe).args(row.split_whitespace()).output() {
+                    Ok(out) if out.status.success() => print!("{}", String::from_utf8_lossy(&out.stdout)),
+                    Ok(out) => eprintln!("  failed: {}", String::from_utf8_lossy(&out.stderr)),
+                    Err(e) => eprintln!("  could not run: {e}"),
+                }
             }
-            emit(cantilever(&args_of("--res 4 --mass consistent")));
-            emit(cantilever(&args_of("--res 4 --model corotational")));
-            emit(cantilever(&args_of("--res 4 --solver cg --tol 1e-12")));
-            for spec in [
-                "--shape torus --tets 10000",
-                "--shape torus --tets 10000 --ordering amd",
-                "--shape torus --tets 10000 --model corotational",
-                "--shape torus --tets 10000 --solver cg",
-                "--shape torus --tets 10000 --model corotational --solver cg",
-                "--shape torus --tets 10000 --mass consistent",
-                "--shape box --tets 10000",
-                "--shape sphere --tets 10000",
-                "--shape torus --tets 100000 --steps 10",
-                "--shape torus --tets 100000 --steps 10 --ordering amd",
-                "--shape torus --tets 100000 --model corotational --solver cg --steps 5",
-                "--shape torus --tets 500000 --steps 3",
-            ] {
-                eprintln!("step {spec}");
-                emit(step(&args_of(spec)));
-            }
-            emit(mesh_scenario(&args_of("--shape torus --tets 500000")));
         }
         other => {
             eprintln!("unknown scenario {other:?}");

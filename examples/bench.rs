@@ -62,9 +62,10 @@ fn solver(a: &Args) -> LinearSolver {
 }
 
 fn ordering(a: &Args) -> FillOrdering {
-    match get(a, "ordering", "nd") {
+    match get(a, "ordering", "auto") {
         "amd" => FillOrdering::MinimumDegree,
-        _ => FillOrdering::NestedDissection,
+        "nd" => FillOrdering::NestedDissection,
+        _ => FillOrdering::Auto,
     }
 }
 
@@ -239,7 +240,8 @@ fn mesh_scenario(a: &Args) -> Value {
     json!({
         "scenario": "mesh", "surface": name, "target_tets": tets, "tets": m.tet_count(), "nodes": m.node_count(),
         "surface_triangles": surface.triangles.len(), "embedded_vertices": m.surface().vertex_count(), "ms": ms,
-        "volume_m3": m.volume(), "surface_volume_m3": surface.enclosed_volume(), "peak_rss_mb": peak_rss_mb(),
+        "lattice_volume_m3": m.volume(), "material_volume_m3": m.material_volume(),
+        "surface_volume_m3": surface.enclosed_volume(), "peak_rss_mb": peak_rss_mb(),
     })
 }
 
@@ -266,6 +268,7 @@ fn main() {
                 "cantilever --res 4 --solver cg --tol 1e-12",
                 "step --shape torus --tets 10000",
                 "step --shape torus --tets 10000 --ordering amd",
+                "step --shape torus --tets 10000 --ordering nd",
                 "step --shape torus --tets 10000 --mass consistent",
                 "step --shape torus --tets 10000 --model corotational",
                 "step --shape torus --tets 10000 --solver cg",
@@ -274,6 +277,7 @@ fn main() {
                 "step --shape sphere --tets 10000",
                 "step --shape torus --tets 100000 --steps 10",
                 "step --shape torus --tets 100000 --steps 10 --ordering amd",
+                "step --shape torus --tets 100000 --steps 10 --ordering nd",
                 "step --shape torus --tets 100000 --model corotational --steps 10",
                 "step --shape torus --tets 500000 --steps 3",
                 "mesh --shape torus --tets 500000",

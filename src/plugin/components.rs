@@ -28,8 +28,9 @@ pub struct FractureSettings {
     pub solver: LinearSolver,
     /// Gravity, m/s². Default `(0, −9.81, 0)`.
     pub gravity: Vec3,
-    /// Fill-reducing ordering of the direct solver for new bodies. Default nested
-    /// dissection.
+    /// Fill-reducing ordering of the direct solver for new bodies. Default
+    /// [`FillOrdering::Auto`] (the smaller factor of nested dissection and minimum
+    /// degree).
     pub ordering: FillOrdering,
 }
 

@@ -34,7 +34,7 @@ pub struct BodySettings {
     pub solver: LinearSolver,
     /// Gravitational acceleration, m/s². Default `(0, −9.81, 0)` (Bevy's y-up).
     pub gravity: Vec3,
-    /// Fill-reducing ordering of the direct solver. Default nested dissection.
+    /// Fill-reducing ordering of the direct solver. Default [`FillOrdering::Auto`].
     pub ordering: FillOrdering,
 }
 
@@ -45,7 +45,7 @@ impl Default for BodySettings {
             mass: MassModel::Lumped,
             solver: LinearSolver::Direct,
             gravity: Vec3::new(0.0, -9.81, 0.0),
-            ordering: FillOrdering::NestedDissection,
+            ordering: FillOrdering::Auto,
         }
     }
 }
@@ -135,10 +135,17 @@ impl Body {
         material.validate()?;
         let nodes = mesh.node_count();
         let pattern = Arc::new(BlockPattern::from_elements(nodes, mesh.tets()));
+        // Each element's volume is weighted by its material fraction, so mass,
+        // stiffness, forces and energies all see only the material it holds.
         let shapes: Vec<ElementShape> = mesh
             .tets()
             .iter()
-            .map(|t| ElementShape::new(&t.map(|i| mesh.nodes()[i as usize])))
+            .enumerate()
+            .map(|(e, t)| {
+                let mut shape = ElementShape::new(&t.map(|i| mesh.nodes()[i as usize]));
+                shape.volume *= mesh.material_fraction(e);
+                shape
+            })
             .collect();
         let slots = mesh.tets().iter().map(|t| pattern.element_slots(t)).collect();
         let rest = to_flat(mesh.nodes());
@@ -497,13 +504,21 @@ impl Body {
     /// Builds the system matrix for `dt` and factors it (or prepares CG).
     fn build_system(&mut self, dt: Real, a: SymMatrix) -> Result<(), SolveError> {
         if self.settings.solver == LinearSolver::Direct && self.symbolic.is_none() {
-            let order = match self.settings.ordering {
-                FillOrdering::NestedDissection => {
-                    Some(dof_permutation(&nested_dissection(self.mesh.nodes(), &self.pattern)))
-                }
-                FillOrdering::MinimumDegree => None,
+            let nd = || {
+                analyse(
+                    &self.pattern,
+                    Some(&dof_permutation(&nested_dissection(self.mesh.nodes(), &self.pattern))),
+                )
             };
-            self.symbolic = Some(analyse(&self.pattern, order.as_ref())?);
+            let amd = || analyse(&self.pattern, None);
+            self.symbolic = Some(match self.settings.ordering {
+                FillOrdering::NestedDissection => nd()?,
+                FillOrdering::MinimumDegree => amd()?,
+                FillOrdering::Auto => {
+                    let (nd, amd) = (nd()?, amd()?);
+                    if nd.len_val() <= amd.len_val() { nd } else { amd }
+                }
+            });
         }
         let solver = SystemSolver::new(&a, self.settings.solver, self.symbolic.as_ref())?;
         self.system = Some(System { dt, a, solver });

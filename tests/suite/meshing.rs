@@ -144,3 +144,41 @@ fn a_knotted_obj_surface_meshes_into_a_valid_solid_that_covers_it() {
         mesh.tet_count()
     );
 }
+
+#[test]
+fn material_fractions_make_the_mass_that_of_the_enclosed_solid() {
+    use bevy_fracture::sim::{Body, BodySettings, ElasticMaterial};
+    // Down to a few cells across the thinnest part (the trefoil's 0.18 m tube is 4
+    // cells across at 20K elements, where the lattice alone holds 1.9 times its volume).
+    let cases = [
+        ("sphere", sphere_surface(0.5, 5), [5_000, 40_000]),
+        ("torus", torus_surface(0.5, 0.2, 128, 48), [5_000, 40_000]),
+        (
+            "trefoil",
+            read_obj_surface(&std::fs::read("assets/trefoil.obj").unwrap()).unwrap(),
+            [20_000, 80_000],
+        ),
+    ];
+    for (name, surface, targets) in cases {
+        let exact = surface.enclosed_volume();
+        for target in targets {
+            let mesh = tetrahedralize_surface(&surface, Resolution::TargetTets(target)).unwrap();
+            let (lattice, material) = (mesh.volume(), mesh.material_volume());
+            let err = (material - exact).abs() / exact;
+            eprintln!(
+                "{name} {target}: lattice covers {:+.1} %, material volume {:+.2} %",
+                (lattice / exact - 1.0) * 100.0,
+                (material / exact - 1.0) * 100.0
+            );
+            assert!(
+                err < 0.01,
+                "{name} at {target} tets: material volume {material} vs enclosed {exact}"
+            );
+            let body = Body::new(mesh, ElasticMaterial::new(1e6, 0.3, 1000.0), BodySettings::default()).unwrap();
+            assert!(
+                (body.total_mass() - 1000.0 * material).abs() < 1e-9 * body.total_mass(),
+                "mass is ρ × material volume"
+            );
+        }
+    }
+}

@@ -58,11 +58,14 @@ pub enum SolveError {
 /// The fill-reducing ordering of the direct solver.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum FillOrdering {
+    /// Both orderings below are analysed and the one with the smaller factor kept
+    /// (the symbolic analysis is cheap next to the numeric factorisation). Default.
+    /// Measured: minimum degree wins on 10K-element tori, nested dissection on 100K.
+    #[default]
+    Auto,
     /// Geometric nested dissection of the mesh's nodes (see [`nested_dissection`]).
-    /// Default: less fill than minimum degree on 3D meshes.
     ///
     /// [`nested_dissection`]: super::nested_dissection
-    #[default]
     NestedDissection,
     /// faer's approximate minimum degree on the scalar matrix.
     MinimumDegree,

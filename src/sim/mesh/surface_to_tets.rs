@@ -9,8 +9,11 @@
 //! vertex is then stored as barycentric coordinates of the tetrahedron that holds it,
 //! so the drawn surface is the real one, not the lattice.
 //!
-//! Accuracy: the tetrahedra cover the surface by at most one cell; volume and mass are
-//! those of the lattice cells (up to one cell layer more than the enclosed volume).
+//! Accuracy: the tetrahedra cover the surface by at most one cell. Elements in cells
+//! the surface cuts are partly void: each gets the fraction of 35 interior sample
+//! points that lie inside the surface as its material fraction, which weights its
+//! mass and stiffness, so the body's mass is ρ × the enclosed volume to well under
+//! 1 % (the per-element error averages out; see the mesher tests).
 //! Cost: linear in cells plus (triangles × cells each overlaps).
 
 use super::{EmbeddedSurface, MeshError, TetMesh};
@@ -282,7 +285,9 @@ fn tetrahedralize_at(surface: &TriSurface, resolution: Resolution) -> Result<Tet
     }
     drop(bins);
 
-    // 2. Cells a triangle overlaps (slightly enlarged so touching counts).
+    // 2. Cells a triangle overlaps (slightly enlarged so touching counts): kept, and
+    //    partly void.
+    let mut cut = vec![false; keep.len()];
     let half = Vec3::repeat(0.5 * h * (1.0 + 1e-9));
     let to_cell = |x: Real, a: usize| (((x - origin[a]) / h).floor().max(0.0) as usize).min(dims[a] - 1);
     for t in &surface.triangles {
@@ -296,12 +301,13 @@ fn tetrahedralize_at(surface: &TriSurface, resolution: Resolution) -> Result<Tet
             for j in j0..=j1 {
                 for i in i0..=i1 {
                     let ci = cell(i, j, k);
-                    if keep[ci] {
+                    if cut[ci] {
                         continue;
                     }
                     let centre = origin + Vec3::new(i as Real + 0.5, j as Real + 0.5, k as Real + 0.5) * h;
                     if tri_box_overlap(&centre, &half, &a, &b, &c) {
                         keep[ci] = true;
+                        cut[ci] = true;
                     }
                 }
             }
@@ -309,11 +315,32 @@ fn tetrahedralize_at(surface: &TriSurface, resolution: Resolution) -> Result<Tet
     }
 
     // 3. No two cells may meet along an edge alone (the boundary would not be a manifold).
+    let inside_only = keep.clone();
     fill_edge_contacts(&mut keep, dims);
 
     let (nodes, tets, first_tet) = lattice_tets(origin, Vec3::repeat(h), dims, &keep);
 
-    // 4. Embed each surface vertex in the element of its cell that holds it best.
+    // 4. Material fractions of the elements in cut (or filled-in) cells, by testing
+    //    35 fixed interior points of each against the surface.
+    let columns = Columns::new(surface, origin, h, ny, nz);
+    let mut fraction = vec![1.0; tets.len()];
+    for (c, &f) in first_tet.iter().enumerate() {
+        if f == u32::MAX || !(cut[c] || !inside_only[c]) {
+            continue;
+        }
+        for e in f as usize..f as usize + 6 {
+            let x = tets[e].map(|n| nodes[n as usize]);
+            let inside = SAMPLES
+                .iter()
+                .filter(|w| columns.contains(&(x[0] * w[0] + x[1] * w[1] + x[2] * w[2] + x[3] * w[3])))
+                .count();
+            // An element with no sample inside still keeps a sliver of material, so
+            // its nodes have mass and the system stays definite.
+            fraction[e] = (inside as Real / SAMPLES.len() as Real).max(0.5 / SAMPLES.len() as Real);
+        }
+    }
+
+    // 5. Embed each surface vertex in the element of its cell that holds it best.
     let mut embedded = EmbeddedSurface {
         triangles: surface.triangles.clone(),
         vertex_tet: Vec::with_capacity(surface.vertices.len()),
@@ -348,7 +375,105 @@ fn tetrahedralize_at(surface: &TriSurface, resolution: Resolution) -> Result<Tet
         embedded.vertex_tet.push(best.1);
         embedded.vertex_bary.push(best.2);
     }
-    TetMesh::with_surface(nodes, tets, embedded)
+    TetMesh::with_surface(nodes, tets, embedded)?.with_material_fractions(fraction)
+}
+
+/// Barycentric coordinates `((i, j, k, l) + ¼) / 5` with `i + j + k + l = 4`: 35
+/// points spread through a tetrahedron, none on its boundary.
+const SAMPLES: [[Real; 4]; 35] = sample_points();
+
+const fn sample_points() -> [[Real; 4]; 35] {
+    let mut out = [[0.0; 4]; 35];
+    let mut n = 0;
+    let mut i = 0;
+    while i <= 4 {
+        let mut j = 0;
+        while i + j <= 4 {
+            let mut k = 0;
+            while i + j + k <= 4 {
+                let l = 4 - i - j - k;
+                out[n] = [
+                    (i as Real + 0.25) / 5.0,
+                    (j as Real + 0.25) / 5.0,
+                    (k as Real + 0.25) / 5.0,
+                    (l as Real + 0.25) / 5.0,
+                ];
+                n += 1;
+                k += 1;
+            }
+            j += 1;
+        }
+        i += 1;
+    }
+    out
+}
+
+/// Triangles binned by the lattice column (y, z cell) their projection overlaps, for
+/// point-in-solid tests by the winding number of a ray along +x.
+struct Columns<'a> {
+    surface: &'a TriSurface,
+    origin: Vec3,
+    h: Real,
+    ny: usize,
+    nz: usize,
+    bins: Vec<Vec<u32>>,
+}
+
+impl<'a> Columns<'a> {
+    fn new(surface: &'a TriSurface, origin: Vec3, h: Real, ny: usize, nz: usize) -> Self {
+        let mut bins = vec![Vec::new(); ny * nz];
+        let col = |x: Real, o: Real, n: usize| (((x - o) / h).floor().max(0.0) as usize).min(n - 1);
+        for (ti, t) in surface.triangles.iter().enumerate() {
+            let [a, b, c] = t.map(|i| surface.vertices[i as usize]);
+            let (j0, j1) = (
+                col(a.y.min(b.y).min(c.y), origin.y, ny),
+                col(a.y.max(b.y).max(c.y), origin.y, ny),
+            );
+            let (k0, k1) = (
+                col(a.z.min(b.z).min(c.z), origin.z, nz),
+                col(a.z.max(b.z).max(c.z), origin.z, nz),
+            );
+            for k in k0..=k1 {
+                for j in j0..=j1 {
+                    bins[j + ny * k].push(ti as u32);
+                }
+            }
+        }
+        Self {
+            surface,
+            origin,
+            h,
+            ny,
+            nz,
+            bins,
+        }
+    }
+
+    /// Whether `p` is inside the surface (non-zero winding number).
+    fn contains(&self, p: &Vec3) -> bool {
+        let j = ((p.y - self.origin.y) / self.h).floor();
+        let k = ((p.z - self.origin.z) / self.h).floor();
+        if j < 0.0 || k < 0.0 || j as usize >= self.ny || k as usize >= self.nz {
+            return false;
+        }
+        let mut winding = 0;
+        for &ti in &self.bins[j as usize + self.ny * k as usize] {
+            let [a, b, c] = self.surface.triangles[ti as usize].map(|i| self.surface.vertices[i as usize]);
+            let d = (b.y - a.y) * (c.z - a.z) - (c.y - a.y) * (b.z - a.z);
+            if d == 0.0 {
+                continue;
+            }
+            let u = ((p.y - a.y) * (c.z - a.z) - (c.y - a.y) * (p.z - a.z)) / d;
+            let v = ((b.y - a.y) * (p.z - a.z) - (p.y - a.y) * (b.z - a.z)) / d;
+            if u < 0.0 || v < 0.0 || u + v > 1.0 {
+                continue;
+            }
+            if a.x + u * (b.x - a.x) + v * (c.x - a.x) > p.x {
+                winding += if d > 0.0 { 1 } else { -1 };
+            }
+        }
+        winding != 0
+    }
 }
 
 /// Barycentric coordinates of `p` in the tetrahedron `x`.

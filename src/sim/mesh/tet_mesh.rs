@@ -43,6 +43,9 @@ pub enum MeshError {
     /// A boundary edge is used by other than two boundary triangles.
     #[error("boundary edge {edge:?} is used by {count} boundary triangles (exactly two required)")]
     NonManifoldEdge { edge: [u32; 2], count: usize },
+    /// A material fraction is missing or outside (0, 1].
+    #[error("material fraction of tetrahedron {tet} is missing or outside (0, 1]")]
+    BadFraction { tet: usize },
     /// The embedded surface refers to a missing tetrahedron or has bad coordinates.
     #[error("embedded surface vertex {vertex} is invalid: {reason}")]
     BadEmbedding { vertex: usize, reason: &'static str },
@@ -68,6 +71,9 @@ pub struct TetMesh {
     nodes: Vec<Vec3>,
     tets: Vec<[u32; 4]>,
     surface: EmbeddedSurface,
+    /// Fraction of each element's volume that holds material, in (0, 1]; `None` for
+    /// all ones.
+    fraction: Option<Vec<Real>>,
 }
 
 impl TetMesh {
@@ -75,14 +81,52 @@ impl TetMesh {
     pub fn new(nodes: Vec<Vec3>, tets: Vec<[u32; 4]>) -> Result<Self, MeshError> {
         let boundary = validate(&nodes, &tets)?;
         let surface = EmbeddedSurface::from_boundary(&tets, &boundary);
-        Ok(Self { nodes, tets, surface })
+        Ok(Self {
+            nodes,
+            tets,
+            surface,
+            fraction: None,
+        })
     }
 
     /// Validates and builds a mesh that carries a finer surface embedded in its elements.
     pub fn with_surface(nodes: Vec<Vec3>, tets: Vec<[u32; 4]>, surface: EmbeddedSurface) -> Result<Self, MeshError> {
         validate(&nodes, &tets)?;
         surface.validate(tets.len())?;
-        Ok(Self { nodes, tets, surface })
+        Ok(Self {
+            nodes,
+            tets,
+            surface,
+            fraction: None,
+        })
+    }
+
+    /// Sets the fraction of each element's volume that holds material (elements that
+    /// stick out of an embedded surface are partly void): mass and stiffness are
+    /// weighted by it. Each value must lie in (0, 1].
+    pub fn with_material_fractions(mut self, fraction: Vec<Real>) -> Result<Self, MeshError> {
+        if fraction.len() != self.tets.len() {
+            return Err(MeshError::BadFraction {
+                tet: fraction.len().min(self.tets.len()),
+            });
+        }
+        if let Some(tet) = fraction.iter().position(|&w| !(w > 0.0 && w <= 1.0)) {
+            return Err(MeshError::BadFraction { tet });
+        }
+        self.fraction = Some(fraction);
+        Ok(self)
+    }
+
+    /// Fraction of element `e`'s volume that holds material, in (0, 1].
+    pub fn material_fraction(&self, e: usize) -> Real {
+        self.fraction.as_ref().map_or(1.0, |f| f[e])
+    }
+
+    /// Volume of material, m³: `Σ fraction_e V_e` (the mass is ρ times this).
+    pub fn material_volume(&self) -> Real {
+        (0..self.tets.len())
+            .map(|e| self.material_fraction(e) * self.tet_volume(e))
+            .sum()
     }
 
     /// Rest positions of the nodes, m.

@@ -325,7 +325,9 @@ fn tetrahedralize_at(surface: &TriSurface, resolution: Resolution) -> Result<Tet
     let columns = Columns::new(surface, origin, h, ny, nz);
     let mut fraction = vec![1.0; tets.len()];
     for (c, &f) in first_tet.iter().enumerate() {
-        if f == u32::MAX || !(cut[c] || !inside_only[c]) {
+        // Whole cells (centre inside, no triangle through them) keep fraction 1.
+        let whole = inside_only[c] && !cut[c];
+        if f == u32::MAX || whole {
             continue;
         }
         for e in f as usize..f as usize + 6 {

@@ -12,6 +12,7 @@
 #![allow(clippy::needless_range_loop)]
 
 pub mod plugin;
+pub mod render;
 pub mod sim;
 
 pub use plugin::{FracturableBody, FracturePlugins, FractureSettings, FractureSystems};

@@ -5,6 +5,7 @@
 #![allow(clippy::needless_range_loop)]
 
 mod bad_input;
+mod bssrdf;
 mod cantilever;
 mod corotational;
 mod element;

@@ -20,8 +20,8 @@ pub use plugin::{FracturableBody, FracturePlugins, FractureSettings, FractureSys
 /// The usual imports.
 pub mod prelude {
     pub use crate::plugin::{
-        ApplyForce, ApplyImpulse, BodyFrozen, FracturableBody, FractureMesh, FracturePlugins, FractureSettings,
-        FractureSystems, Frozen, NodeRegion, PinRegion, SimBody,
+        ApplyForce, ApplyImpulse, BodyFrozen, FracturableBody, FracturableBodyFromAsset, FractureMesh, FracturePlugins,
+        FractureSettings, FractureSystems, Frozen, NodeRegion, PinRegion, SimBody, TetMeshAsset,
     };
     pub use crate::sim::{Body, BodySettings, ElasticMaterial, ElementModel, LinearSolver, MassModel, TetMesh};
 }

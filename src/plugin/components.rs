@@ -164,6 +164,39 @@ impl FracturableBody {
     }
 }
 
+/// A [`FracturableBody`] whose mesh is still loading: once the asset is there the
+/// plugin replaces this component by a `FracturableBody`; if loading fails the entity
+/// is [`Frozen`] with the reason.
+#[derive(Component, Debug, Clone)]
+pub struct FracturableBodyFromAsset {
+    /// The mesh asset (`asset_server.load("beam.msh")`).
+    pub mesh: Handle<super::loader::TetMeshAsset>,
+    /// The material.
+    pub material: ElasticMaterial,
+    /// Regions pinned in place (in mesh coordinates).
+    pub pins: Vec<PinRegion>,
+    /// Initial velocity of every node, m/s. Default zero.
+    pub initial_velocity: Vec3,
+}
+
+impl FracturableBodyFromAsset {
+    /// A free body of the mesh asset `mesh` and `material`.
+    pub fn new(mesh: Handle<super::loader::TetMeshAsset>, material: ElasticMaterial) -> Self {
+        Self {
+            mesh,
+            material,
+            pins: Vec::new(),
+            initial_velocity: Vec3::ZERO,
+        }
+    }
+
+    /// Pins the nodes of `region`.
+    pub fn with_pin(mut self, region: PinRegion) -> Self {
+        self.pins.push(region);
+        self
+    }
+}
+
 /// The simulated state of a [`FracturableBody`], inserted by the plugin. Read it for
 /// positions, energies and stresses; change it only between fixed steps.
 #[derive(Component)]

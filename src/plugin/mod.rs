@@ -2,6 +2,7 @@
 //! requests from the game, stepping and writeback. All physics lives in [`crate::sim`].
 
 mod components;
+mod loader;
 mod systems;
 mod writeback;
 
@@ -11,9 +12,10 @@ use bevy::ecs::schedule::ScheduleLabel;
 use bevy::prelude::*;
 
 pub use components::{
-    ApplyForce, ApplyImpulse, BodyFrozen, FracturableBody, FractureMesh, FractureSettings, Frozen, NodeRegion,
-    PinRegion, SimBody,
+    ApplyForce, ApplyImpulse, BodyFrozen, FracturableBody, FracturableBodyFromAsset, FractureMesh, FractureSettings,
+    Frozen, NodeRegion, PinRegion, SimBody,
 };
+pub use loader::{TetMeshAsset, TetMeshLoadError, TetMeshLoader, TetMeshLoaderSettings};
 
 /// The stages of one fracture step, chained in this order in the plugin's schedule
 /// (`FixedUpdate` by default). Order your systems against them.
@@ -98,8 +100,21 @@ impl Plugin for FractureCorePlugin {
             )
             .add_observer(systems::create_body)
             .add_observer(systems::remove_body)
-            .add_systems(self.schedule, systems::apply_requests.in_set(FractureSystems::Sync))
+            .add_systems(
+                self.schedule,
+                (systems::spawn_loaded_bodies, systems::apply_requests)
+                    .chain()
+                    .in_set(FractureSystems::Sync),
+            )
             .add_systems(self.schedule, systems::step_bodies.in_set(FractureSystems::Solve));
+    }
+
+    fn finish(&self, app: &mut App) {
+        // Mesh files load through the asset server when the game has one (checked here,
+        // after every plugin is built, so the order of `add_plugins` does not matter).
+        if app.world().contains_resource::<AssetServer>() && !app.world().contains_resource::<Assets<TetMeshAsset>>() {
+            app.init_asset::<TetMeshAsset>().init_asset_loader::<TetMeshLoader>();
+        }
     }
 }
 

@@ -75,6 +75,42 @@ pub(crate) fn remove_body(remove: On<Remove, FracturableBody>, mut commands: Com
     }
 }
 
+/// Turns loaded [`FracturableBodyFromAsset`]s into [`FracturableBody`]s; freezes those
+/// whose mesh failed to load.
+pub(crate) fn spawn_loaded_bodies(
+    pending: Query<(Entity, &FracturableBodyFromAsset)>,
+    assets: Option<Res<Assets<super::loader::TetMeshAsset>>>,
+    server: Option<Res<AssetServer>>,
+    mut frozen: MessageWriter<BodyFrozen>,
+    mut commands: Commands,
+) {
+    let (Some(assets), Some(server)) = (assets, server) else {
+        return;
+    };
+    for (entity, p) in &pending {
+        if let Some(mesh) = assets.get(&p.mesh) {
+            let body = FracturableBody {
+                mesh: mesh.0.clone(),
+                material: p.material,
+                pins: p.pins.clone(),
+                initial_velocity: p.initial_velocity,
+            };
+            commands
+                .entity(entity)
+                .remove::<FracturableBodyFromAsset>()
+                .insert(body);
+        } else if let bevy::asset::LoadState::Failed(err) = server.load_state(&p.mesh) {
+            commands.entity(entity).remove::<FracturableBodyFromAsset>();
+            freeze(
+                entity,
+                format!("its mesh failed to load: {err}"),
+                &mut frozen,
+                &mut commands,
+            );
+        }
+    }
+}
+
 /// Applies the forces and impulses the game asked for.
 pub(crate) fn apply_requests(
     mut forces: MessageReader<ApplyForce>,

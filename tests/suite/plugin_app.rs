@@ -181,3 +181,73 @@ fn removing_the_component_removes_the_simulation() {
     assert!(app.world().get::<SimBody>(e).is_none());
     assert!(app.world().get::<FractureMesh>(e).is_none());
 }
+
+/// An app whose asset server reads this crate's `assets/` folder.
+fn app_with_assets() -> App {
+    let mut app = App::new();
+    let assets = AssetPlugin {
+        file_path: concat!(env!("CARGO_MANIFEST_DIR"), "/assets").into(),
+        ..default()
+    };
+    app.add_plugins((
+        MinimalPlugins,
+        assets,
+        bevy::mesh::MeshPlugin,
+        FracturePlugins::default(),
+    ))
+    .insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f64(1.0 / 60.0)))
+    .insert_resource(Time::<Fixed>::from_hz(60.0));
+    app.finish();
+    app.cleanup();
+    app
+}
+
+/// Updates until `done` or about five seconds of wall time.
+fn update_until(app: &mut App, done: impl Fn(&World) -> bool) {
+    for _ in 0..500 {
+        app.update();
+        if done(app.world()) {
+            return;
+        }
+        std::thread::sleep(Duration::from_millis(10));
+    }
+}
+
+#[test]
+fn mesh_files_load_as_assets_and_become_bodies() {
+    let mut app = app_with_assets();
+    let server = app.world().resource::<AssetServer>().clone();
+    let material = ElasticMaterial::new(1e6, 0.3, 1000.0);
+    let msh = app
+        .world_mut()
+        .spawn(FracturableBodyFromAsset::new(server.load("cube.msh"), material))
+        .id();
+    let node = app
+        .world_mut()
+        .spawn(FracturableBodyFromAsset::new(server.load("cube.node"), material))
+        .id();
+    let obj = app
+        .world_mut()
+        .spawn(FracturableBodyFromAsset::new(server.load("trefoil.obj"), material))
+        .id();
+    let missing = app
+        .world_mut()
+        .spawn(FracturableBodyFromAsset::new(server.load("no_such_mesh.msh"), material))
+        .id();
+    update_until(&mut app, |w| {
+        [msh, node, obj].iter().all(|&e| w.get::<SimBody>(e).is_some()) && w.get::<Frozen>(missing).is_some()
+    });
+    let tets = |e: Entity| app.world().get::<SimBody>(e).map(|b| b.0.mesh().tet_count());
+    assert_eq!(tets(msh), Some(24), "Gmsh 4.1 cube");
+    assert_eq!(tets(node), Some(6), "TetGen cube (.node with its .ele)");
+    let n = tets(obj).expect("the OBJ surface was tetrahedralised");
+    assert!(
+        (n as f64 / 20_000.0 - 1.0).abs() < 0.1,
+        "OBJ at the default 20K target: {n}"
+    );
+    let frozen = app
+        .world()
+        .get::<Frozen>(missing)
+        .expect("a missing file freezes the body");
+    assert!(frozen.reason.contains("failed to load"), "{}", frozen.reason);
+}

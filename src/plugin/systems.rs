@@ -9,16 +9,17 @@ fn to_sim(v: Vec3) -> SimVec3 {
     SimVec3::new(v.x as f64, v.y as f64, v.z as f64)
 }
 
-/// Creates the simulation of a new [`FracturableBody`], placed by its `Transform`.
+/// Creates the simulation of a [`FracturableBody`] when it is inserted (again on
+/// re-insertion: a replaced body starts over), placed by its `Transform`.
 pub(crate) fn create_body(
-    add: On<Add, FracturableBody>,
+    insert: On<Insert, FracturableBody>,
     bodies: Query<(&FracturableBody, Option<&Transform>)>,
     settings: Res<FractureSettings>,
     meshes: Option<ResMut<Assets<Mesh>>>,
     mut frozen: MessageWriter<BodyFrozen>,
     mut commands: Commands,
 ) {
-    let entity = add.entity;
+    let entity = insert.entity;
     let Ok((spec, transform)) = bodies.get(entity) else {
         return;
     };
@@ -57,7 +58,7 @@ pub(crate) fn create_body(
                 let handle = meshes.add(super::writeback::surface_mesh(&body));
                 e.insert((FractureMesh(handle.clone()), Mesh3d(handle)));
             }
-            e.insert(SimBody(body));
+            e.insert(SimBody(body)).remove::<Frozen>();
         }
         Err(err) => freeze(
             entity,

@@ -251,3 +251,23 @@ fn mesh_files_load_as_assets_and_become_bodies() {
         .expect("a missing file freezes the body");
     assert!(frozen.reason.contains("failed to load"), "{}", frozen.reason);
 }
+
+#[test]
+fn reinserting_the_component_starts_a_new_simulation() {
+    let mut app = app();
+    let e = app.world_mut().spawn(beam()).id();
+    for _ in 0..5 {
+        app.update();
+    }
+    assert!(app.world().get::<SimBody>(e).unwrap().0.time() > 0.0);
+    let cube = box_lattice(SimVec3::zeros(), SimVec3::repeat(0.3), [1, 1, 1]).unwrap();
+    app.world_mut()
+        .entity_mut(e)
+        .insert(FracturableBody::new(cube, ElasticMaterial::new(1e6, 0.3, 1000.0)));
+    let body = &app.world().get::<SimBody>(e).unwrap().0;
+    assert_eq!(
+        (body.mesh().tet_count(), body.time()),
+        (6, 0.0),
+        "the new mesh, from rest"
+    );
+}

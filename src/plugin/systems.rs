@@ -60,12 +60,16 @@ pub(crate) fn create_body(
             }
             e.insert(SimBody(body)).remove::<Frozen>();
         }
-        Err(err) => freeze(
-            entity,
-            format!("could not create the body: {err}"),
-            &mut frozen,
-            &mut commands,
-        ),
+        Err(err) => {
+            // A replaced body that fails leaves nothing of the old one behind.
+            commands.entity(entity).try_remove::<(SimBody, FractureMesh)>();
+            freeze(
+                entity,
+                format!("could not create the body: {err}"),
+                &mut frozen,
+                &mut commands,
+            );
+        }
     }
 }
 

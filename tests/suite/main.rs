@@ -14,6 +14,7 @@ mod extremes;
 mod implicit_euler;
 mod meshing;
 mod plugin_app;
+mod specular;
 mod vibration;
 
 use bevy_fracture::sim::mesh::box_lattice;

@@ -34,7 +34,12 @@ pub struct SpecularSettings {
 
 impl Default for SpecularSettings {
     fn default() -> Self {
-        Self { split_depth: 2, roulette_depth: 8, termination: 0.5, max_depth: 64 }
+        Self {
+            split_depth: 2,
+            roulette_depth: 8,
+            termination: 0.5,
+            max_depth: 64,
+        }
     }
 }
 
@@ -128,7 +133,11 @@ fn trace_at(
     }
     let p = origin + dir * hit.t;
     let entering = dir.dot(&hit.normal) < 0.0;
-    let (n, eta_from, eta_to) = if entering { (hit.normal, 1.0, hit.eta) } else { (-hit.normal, hit.eta, 1.0) };
+    let (n, eta_from, eta_to) = if entering {
+        (hit.normal, 1.0, hit.eta)
+    } else {
+        (-hit.normal, hit.eta, 1.0)
+    };
     let cos_i = -dir.dot(&n);
     let r = fresnel_reflectance(cos_i, eta_from, eta_to);
     let refracted = refract(dir, &n, eta_from / eta_to);
@@ -137,10 +146,10 @@ fn trace_at(
     // Offset the new origins off the surface, to the side each ray travels.
     let eps = 1e-9 * (1.0 + p.norm());
     let reflected_dir = reflect(dir, &n);
-    let follow_reflection = |rng: &mut _, counts: &mut _| {
-        trace_at(scene, &(p + n * eps), &reflected_dir, s, rng, counts, depth + 1)
-    };
-    let follow_refraction = |d: &V3, rng: &mut _, counts: &mut _| trace_at(scene, &(p - n * eps), d, s, rng, counts, depth + 1);
+    let follow_reflection =
+        |rng: &mut _, counts: &mut _| trace_at(scene, &(p + n * eps), &reflected_dir, s, rng, counts, depth + 1);
+    let follow_refraction =
+        |d: &V3, rng: &mut _, counts: &mut _| trace_at(scene, &(p - n * eps), d, s, rng, counts, depth + 1);
     let radiance = match refracted {
         None => follow_reflection(rng, counts),
         Some(d) if depth < s.split_depth => r * follow_reflection(rng, counts) + t * follow_refraction(&d, rng, counts),
@@ -180,8 +189,14 @@ impl GlassSphere {
             return None;
         }
         let sq = disc.sqrt();
-        let t = [-b - sq, -b + sq].into_iter().find(|&t| t > 1e-9 * (1.0 + self.radius))?;
+        let t = [-b - sq, -b + sq]
+            .into_iter()
+            .find(|&t| t > 1e-9 * (1.0 + self.radius))?;
         let normal = (origin + dir * t - self.center) / self.radius;
-        Some(SpecularHit { t, normal, eta: self.eta })
+        Some(SpecularHit {
+            t,
+            normal,
+            eta: self.eta,
+        })
     }
 }

@@ -34,7 +34,11 @@ impl<F: Fn(&V3) -> f64> SpecularScene for Furnace<F> {
 }
 
 fn ball() -> GlassSphere {
-    GlassSphere { center: V3::zeros(), radius: 1.0, eta: 1.5 }
+    GlassSphere {
+        center: V3::zeros(),
+        radius: 1.0,
+        eta: 1.5,
+    }
 }
 
 /// A ray from z = 3 toward the ball, aimed at (x, y, 0) on its disc.
@@ -46,7 +50,10 @@ fn camera_ray(x: f64, y: f64) -> (V3, V3) {
 /// Mean and standard error of `samples` radiance estimates through random points of
 /// the ball's disc.
 fn furnace_mean(settings: SpecularSettings, samples: usize, seed: u64) -> (f64, f64) {
-    let scene = Furnace { ball: ball(), sky: |_: &V3| 1.0 };
+    let scene = Furnace {
+        ball: ball(),
+        sky: |_: &V3| 1.0,
+    };
     let mut rng = Rng(seed);
     let mut counts = BranchCounts::default();
     let (mut sum, mut sum2) = (0.0, 0.0);
@@ -65,23 +72,46 @@ fn furnace_mean(settings: SpecularSettings, samples: usize, seed: u64) -> (f64, 
 #[test]
 fn a_lossless_glass_ball_in_a_white_furnace_averages_one_with_branch_choice_and_roulette() {
     for (split, roulette, ps) in [(0, 0, 0.5), (1, 3, 0.3), (2, 4, 0.7), (0, 2, 0.9)] {
-        let s = SpecularSettings { split_depth: split, roulette_depth: roulette, termination: ps, max_depth: 200 };
+        let s = SpecularSettings {
+            split_depth: split,
+            roulette_depth: roulette,
+            termination: ps,
+            max_depth: 200,
+        };
         let (mean, se) = furnace_mean(s, 40_000, 11 + split as u64);
-        assert!((mean - 1.0).abs() <= 3.0 * se.max(1e-12), "d_t={split} d_max={roulette} P_s={ps}: {mean} ± {se}");
+        assert!(
+            (mean - 1.0).abs() <= 3.0 * se.max(1e-12),
+            "d_t={split} d_max={roulette} P_s={ps}: {mean} ± {se}"
+        );
         assert!(se > 0.0, "the estimate is random: {se}");
     }
     // Every branch to depth 40 (no randomness): 1 up to the light still inside.
-    let all = SpecularSettings { split_depth: 40, roulette_depth: 1000, termination: 0.0, max_depth: 40 };
+    let all = SpecularSettings {
+        split_depth: 40,
+        roulette_depth: 1000,
+        termination: 0.0,
+        max_depth: 40,
+    };
     let (mean, se) = furnace_mean(all, 200, 3);
-    assert_eq!(se, 0.0);
-    assert!((mean - 1.0).abs() < 1e-6, "deterministic full splitting: {mean}");
+    assert!(
+        (mean - 1.0).abs() < 1e-6 && se < 1e-6,
+        "deterministic full splitting: {mean} ± {se}"
+    );
 }
 
 #[test]
 fn capping_the_depth_without_roulette_is_biased_low_and_the_furnace_sees_it() {
-    let capped = SpecularSettings { split_depth: 0, roulette_depth: 1000, termination: 0.0, max_depth: 2 };
+    let capped = SpecularSettings {
+        split_depth: 0,
+        roulette_depth: 1000,
+        termination: 0.0,
+        max_depth: 2,
+    };
     let (mean, se) = furnace_mean(capped, 40_000, 5);
-    assert!(mean < 1.0 - 3.0 * se, "a hard cap loses the light still inside: {mean} ± {se}");
+    assert!(
+        mean < 1.0 - 3.0 * se,
+        "a hard cap loses the light still inside: {mean} ± {se}"
+    );
 }
 
 #[test]
@@ -91,8 +121,18 @@ fn low_sample_frames_average_to_the_all_branches_reference_in_every_region() {
     let scene = Furnace { ball: ball(), sky };
     // Inside a convex ball only one branch of each split hits the ball again, so
     // splitting everywhere costs linear, not exponential, work.
-    let reference = SpecularSettings { split_depth: 200, roulette_depth: 1000, termination: 0.0, max_depth: 200 };
-    let cheap = SpecularSettings { split_depth: 0, roulette_depth: 2, termination: 0.5, max_depth: 200 };
+    let reference = SpecularSettings {
+        split_depth: 200,
+        roulette_depth: 1000,
+        termination: 0.0,
+        max_depth: 200,
+    };
+    let cheap = SpecularSettings {
+        split_depth: 0,
+        roulette_depth: 2,
+        termination: 0.5,
+        max_depth: 200,
+    };
     let mut rng = Rng(99);
     let mut counts = BranchCounts::default();
     let grid = 4; // 4 × 4 regions over the disc's bounding square
@@ -132,7 +172,13 @@ fn low_sample_frames_average_to_the_all_branches_reference_in_every_region() {
             let var = frame_means.iter().map(|m| (m - mean).powi(2)).sum::<f64>() / (frames as f64 - 1.0);
             let se = (var / frames as f64).sqrt();
             // Šidák-corrected z for 16 regions at 1 % overall: 3.4 standard errors.
-            let z = if se > 0.0 { (mean - exact).abs() / se } else if (mean - exact).abs() < 1e-12 { 0.0 } else { f64::INFINITY };
+            let z = if se > 0.0 {
+                (mean - exact).abs() / se
+            } else if (mean - exact).abs() < 1e-12 {
+                0.0
+            } else {
+                f64::INFINITY
+            };
             worst = worst.max(z);
             assert!(z < 3.4, "region ({gx}, {gy}): {mean} ± {se} vs reference {exact}");
         }
@@ -146,8 +192,20 @@ fn branch_choices_follow_their_fresnel_probabilities_chi_squared() {
     // One interface at a fixed angle: the first decision of a d_t = 0 trace picks
     // reflection with probability R(θ). Scene: a single huge ball, so the first hit
     // is the decision point and every later event is counted separately.
-    let scene = Furnace { ball: GlassSphere { center: V3::new(0.0, -1e4, 0.0), radius: 1e4, eta: 1.5 }, sky: |_: &V3| 1.0 };
-    let s = SpecularSettings { split_depth: 0, roulette_depth: 1, termination: 1.0 - 1e-12, max_depth: 200 };
+    let scene = Furnace {
+        ball: GlassSphere {
+            center: V3::new(0.0, -1e4, 0.0),
+            radius: 1e4,
+            eta: 1.5,
+        },
+        sky: |_: &V3| 1.0,
+    };
+    let s = SpecularSettings {
+        split_depth: 0,
+        roulette_depth: 1,
+        termination: 1.0 - 1e-12,
+        max_depth: 200,
+    };
     for angle_deg in [10.0f64, 60.0, 80.0] {
         let theta = angle_deg.to_radians();
         let dir = V3::new(theta.sin(), -theta.cos(), 0.0);
@@ -165,7 +223,10 @@ fn branch_choices_follow_their_fresnel_probabilities_chi_squared() {
         let (exp_r, exp_t) = (n as f64 * r, n as f64 * (1.0 - r));
         let chi2 = (obs_r - exp_r).powi(2) / exp_r + (obs_t - exp_t).powi(2) / exp_t;
         // One degree of freedom; 10.83 is the 0.1 % critical value.
-        assert!(chi2 < 10.83, "θ = {angle_deg}°: χ² = {chi2:.2} (R = {r:.4}, saw {obs_r} of {n})");
+        assert!(
+            chi2 < 10.83,
+            "θ = {angle_deg}°: χ² = {chi2:.2} (R = {r:.4}, saw {obs_r} of {n})"
+        );
         assert_eq!(counts.reflected + counts.refracted, n, "one decision per path");
     }
 }

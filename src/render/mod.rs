@@ -5,6 +5,7 @@
 
 pub mod bssrdf;
 pub mod scattering;
+pub mod scene;
 pub mod specular;
 
 pub use bssrdf::{Dipole, diffuse_fresnel_reflectance, fresnel_reflectance};

@@ -230,3 +230,59 @@ fn branch_choices_follow_their_fresnel_probabilities_chi_squared() {
         assert_eq!(counts.reflected + counts.refracted, n, "one decision per path");
     }
 }
+
+#[test]
+fn bvh_traversal_finds_the_same_nearest_hit_as_testing_every_triangle() {
+    use bevy_fracture::render::scene::TriangleScene;
+    let surface = bevy_fracture::sim::mesh::read_obj_surface(&std::fs::read("assets/trefoil.obj").unwrap()).unwrap();
+    let scene = TriangleScene::new(&surface.vertices, &surface.triangles, 1.5, 1.0);
+    let mut rng = Rng(2024);
+    let mut hits = 0;
+    for _ in 0..2_000 {
+        // From random points toward random points of the knot, jittered, so most rays
+        // hit it and some graze or miss.
+        let origin = V3::new(rng.signed(), rng.signed(), rng.signed()) * 1.2;
+        let target = surface.vertices[(rng.next_u64() % surface.vertices.len() as u64) as usize];
+        let jitter = V3::new(rng.signed(), rng.signed(), rng.signed()) * 0.1;
+        let dir = (target + jitter - origin).normalize();
+        let (a, b) = (
+            scene.intersect(&origin, &dir),
+            scene.intersect_brute_force(&origin, &dir),
+        );
+        assert_eq!(a.map(|h| h.t), b.map(|h| h.t), "ray from {origin} along {dir}");
+        hits += a.is_some() as usize;
+    }
+    assert!(
+        hits > 1000 && hits < 2000,
+        "most rays hit the knot, some miss ({hits} of 2000)"
+    );
+}
+
+#[test]
+fn a_faceted_glass_ball_of_triangles_in_a_white_furnace_averages_one() {
+    use bevy_fracture::render::scene::TriangleScene;
+    // Any closed lossless dielectric returns all the light: facets included.
+    let s = bevy_fracture::sim::mesh::sphere_surface(1.0, 2);
+    let scene = TriangleScene::new(&s.vertices, &s.triangles, 1.5, 1.0);
+    let settings = SpecularSettings {
+        split_depth: 1,
+        roulette_depth: 3,
+        termination: 0.5,
+        max_depth: 200,
+    };
+    let mut rng = Rng(7);
+    let mut counts = BranchCounts::default();
+    let n = 20_000;
+    let (mut sum, mut sum2) = (0.0, 0.0);
+    for _ in 0..n {
+        let (r, phi) = (0.95 * rng.next_f64().sqrt(), std::f64::consts::TAU * rng.next_f64());
+        let (o, d) = camera_ray(r * phi.cos(), r * phi.sin());
+        let l = trace(&scene, &o, &d, &settings, &mut rng, &mut counts);
+        sum += l;
+        sum2 += l * l;
+    }
+    let mean = sum / n as f64;
+    let se = ((sum2 / n as f64 - mean * mean) / (n as f64 - 1.0)).sqrt();
+    assert!((mean - 1.0).abs() <= 3.0 * se, "{mean} ± {se}");
+    assert!(counts.terminated > 0 && counts.reflected > 0 && counts.refracted > 0);
+}

@@ -11,10 +11,15 @@ use bevy_fracture::sim::Vec3 as SimVec3;
 use bevy_fracture::sim::mesh::box_lattice;
 
 fn app() -> App {
+    app_with(AssetPlugin::default())
+}
+
+/// A headless app stepping at 60 Hz with manual time, on the given asset plugin.
+fn app_with(assets: AssetPlugin) -> App {
     let mut app = App::new();
     app.add_plugins((
         MinimalPlugins,
-        AssetPlugin::default(),
+        assets,
         bevy::mesh::MeshPlugin,
         FracturePlugins::default(),
     ))
@@ -184,22 +189,10 @@ fn removing_the_component_removes_the_simulation() {
 
 /// An app whose asset server reads this crate's `assets/` folder.
 fn app_with_assets() -> App {
-    let mut app = App::new();
-    let assets = AssetPlugin {
+    app_with(AssetPlugin {
         file_path: concat!(env!("CARGO_MANIFEST_DIR"), "/assets").into(),
         ..default()
-    };
-    app.add_plugins((
-        MinimalPlugins,
-        assets,
-        bevy::mesh::MeshPlugin,
-        FracturePlugins::default(),
-    ))
-    .insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f64(1.0 / 60.0)))
-    .insert_resource(Time::<Fixed>::from_hz(60.0));
-    app.finish();
-    app.cleanup();
-    app
+    })
 }
 
 /// Updates until `done` or about five seconds of wall time.

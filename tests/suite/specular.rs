@@ -48,25 +48,36 @@ fn camera_ray(x: f64, y: f64) -> (V3, V3) {
 }
 
 /// Mean and standard error of `samples` radiance estimates through random points of
-/// the ball's disc.
-fn furnace_mean(settings: SpecularSettings, samples: usize, seed: u64) -> (f64, f64) {
-    let scene = Furnace {
-        ball: ball(),
-        sky: |_: &V3| 1.0,
-    };
+/// the unit ball's disc, in `scene`; returns the branch counts too.
+fn disc_mean(
+    scene: &impl SpecularScene,
+    settings: SpecularSettings,
+    samples: usize,
+    seed: u64,
+) -> (f64, f64, BranchCounts) {
     let mut rng = Rng(seed);
     let mut counts = BranchCounts::default();
     let (mut sum, mut sum2) = (0.0, 0.0);
     for _ in 0..samples {
         let (r, phi) = (0.95 * rng.next_f64().sqrt(), std::f64::consts::TAU * rng.next_f64());
         let (o, d) = camera_ray(r * phi.cos(), r * phi.sin());
-        let l = trace(&scene, &o, &d, &settings, &mut rng, &mut counts);
+        let l = trace(scene, &o, &d, &settings, &mut rng, &mut counts);
         sum += l;
         sum2 += l * l;
     }
     let n = samples as f64;
     let mean = sum / n;
-    (mean, ((sum2 / n - mean * mean) / (n - 1.0)).max(0.0).sqrt())
+    (mean, ((sum2 / n - mean * mean) / (n - 1.0)).max(0.0).sqrt(), counts)
+}
+
+/// [`disc_mean`] for the analytic glass ball in a white furnace.
+fn furnace_mean(settings: SpecularSettings, samples: usize, seed: u64) -> (f64, f64) {
+    let scene = Furnace {
+        ball: ball(),
+        sky: |_: &V3| 1.0,
+    };
+    let (mean, se, _) = disc_mean(&scene, settings, samples, seed);
+    (mean, se)
 }
 
 #[test]
@@ -270,19 +281,7 @@ fn a_faceted_glass_ball_of_triangles_in_a_white_furnace_averages_one() {
         termination: 0.5,
         max_depth: 200,
     };
-    let mut rng = Rng(7);
-    let mut counts = BranchCounts::default();
-    let n = 20_000;
-    let (mut sum, mut sum2) = (0.0, 0.0);
-    for _ in 0..n {
-        let (r, phi) = (0.95 * rng.next_f64().sqrt(), std::f64::consts::TAU * rng.next_f64());
-        let (o, d) = camera_ray(r * phi.cos(), r * phi.sin());
-        let l = trace(&scene, &o, &d, &settings, &mut rng, &mut counts);
-        sum += l;
-        sum2 += l * l;
-    }
-    let mean = sum / n as f64;
-    let se = ((sum2 / n as f64 - mean * mean) / (n as f64 - 1.0)).sqrt();
+    let (mean, se, counts) = disc_mean(&scene, settings, 20_000, 7);
     assert!((mean - 1.0).abs() <= 3.0 * se, "{mean} ± {se}");
     assert!(counts.terminated > 0 && counts.reflected > 0 && counts.refracted > 0);
 }

@@ -5,6 +5,7 @@
 
 pub mod body;
 pub mod fem;
+pub mod fracture;
 pub mod material;
 pub mod mesh;
 

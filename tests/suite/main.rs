@@ -11,6 +11,7 @@ mod corotational;
 mod determinism;
 mod element;
 mod extremes;
+mod fracture_criterion;
 mod implicit_euler;
 mod meshing;
 mod plugin_app;

@@ -9,10 +9,22 @@ use crate::sim::{Real, Vec3};
 /// tetrahedra each (Kuhn's subdivision: conforming, every element the same shape up to
 /// a reflection). The drawn surface is the box's boundary.
 ///
-/// # Panics
-/// Never; a zero cell count or an empty box returns [`MeshError::Empty`] or
+/// A zero cell count returns [`MeshError::Empty`], an empty box
 /// [`MeshError::Degenerate`].
 pub fn box_lattice(min: Vec3, max: Vec3, cells: [usize; 3]) -> Result<TetMesh, MeshError> {
+    box_lattice_where(min, max, cells, |_, _, _| true)
+}
+
+/// A box lattice like [`box_lattice`] keeping only the cells `(i, j, k)` for which
+/// `keep` holds — notches, slots, L-shapes. Cells that would meet the rest only along
+/// an edge make the boundary non-manifold and are reported as [`MeshError`]s; unused
+/// lattice nodes are left out.
+pub fn box_lattice_where(
+    min: Vec3,
+    max: Vec3,
+    cells: [usize; 3],
+    keep: impl Fn(usize, usize, usize) -> bool,
+) -> Result<TetMesh, MeshError> {
     if cells.contains(&0) {
         return Err(MeshError::Empty);
     }
@@ -22,8 +34,11 @@ pub fn box_lattice(min: Vec3, max: Vec3, cells: [usize; 3]) -> Result<TetMesh, M
         size.y / cells[1] as Real,
         size.z / cells[2] as Real,
     );
-    let keep = vec![true; cells[0] * cells[1] * cells[2]];
-    let (nodes, tets, _) = lattice_tets(min, h, cells, &keep);
+    let [nx, ny, nz] = cells;
+    let mask: Vec<bool> = (0..nx * ny * nz)
+        .map(|c| keep(c % nx, (c / nx) % ny, c / (nx * ny)))
+        .collect();
+    let (nodes, tets, _) = lattice_tets(min, h, cells, &mask);
     TetMesh::new(nodes, tets)
 }
 

@@ -1,0 +1,240 @@
+//! The maximum principal stress criterion (§1.4), with the smoothing and strength
+//! spread that keep cracks from following the mesh.
+//!
+//! Per element, σ is the element's (corotated) stress. Raw per-element stress makes
+//! mesh-dependent, arbitrary cracks (Bao et al. 2007 average it over time for this
+//! reason), so the stress compared is smoothed: in space, a blend of the element's own
+//! and its face neighbours' volume-weighted mean; in time, an exponential moving
+//! average over steps. Each element's strength is `d_max`, or drawn from a Weibull
+//! distribution with mean `d_max` (brittle materials fail at their weakest flaw), from
+//! a seed and the element index so runs are reproducible. An element cracks when its
+//! smoothed τ_max exceeds its strength; at most `max_cracks_per_step` do per step, the
+//! most overstressed first, normal to the smoothed stress's principal direction n_max.
+
+use crate::sim::fem::principal_stress;
+use crate::sim::{Body, Mat3, Real, TetMesh, Vec3};
+
+/// Random spread of element strengths.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum StrengthSpread {
+    /// Every element has strength `d_max`.
+    None,
+    /// Weibull with modulus `modulus` (glass ≈ 5–10, ceramics ≈ 10–20; larger is more
+    /// uniform: the coefficient of variation is about 1.2/modulus), scaled so the mean
+    /// strength is `d_max`; drawn from `seed` and the element index.
+    Weibull {
+        /// Weibull modulus m, dimensionless, > 0.
+        modulus: Real,
+        /// Seed of the per-element draws.
+        seed: u64,
+    },
+}
+
+/// How elements are chosen to crack.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CrackCriterion {
+    /// Weight of the face neighbours' mean stress in the compared stress, in [0, 1].
+    /// 0 = the element's own stress; default 0.5.
+    pub spatial_smoothing: Real,
+    /// Weight of the previous step's smoothed stress, in [0, 1): 0 = none (default);
+    /// 0.5 averages over about two steps.
+    pub temporal_smoothing: Real,
+    /// Strength spread. Default none.
+    pub spread: StrengthSpread,
+    /// At most this many elements crack per step (the most overstressed). Default 64.
+    pub max_cracks_per_step: usize,
+}
+
+impl Default for CrackCriterion {
+    fn default() -> Self {
+        Self {
+            spatial_smoothing: 0.5,
+            temporal_smoothing: 0.0,
+            spread: StrengthSpread::None,
+            max_cracks_per_step: 64,
+        }
+    }
+}
+
+/// An element the criterion selected.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CrackCandidate {
+    /// The element.
+    pub element: usize,
+    /// Its smoothed largest principal stress τ_max, Pa.
+    pub tau_max: Real,
+    /// Its strength, Pa.
+    pub strength: Real,
+    /// The crack plane's unit normal n_max (the direction of τ_max).
+    pub normal: Vec3,
+}
+
+/// The face neighbours of every element (elements sharing a triangle with it).
+pub fn element_neighbours(mesh: &TetMesh) -> Vec<Vec<u32>> {
+    let mut faces: Vec<([u32; 3], u32)> = Vec::with_capacity(mesh.tet_count() * 4);
+    for (e, t) in mesh.tets().iter().enumerate() {
+        for skip in 0..4 {
+            let mut f = [0u32; 3];
+            let mut k = 0;
+            for (i, &n) in t.iter().enumerate() {
+                if i != skip {
+                    f[k] = n;
+                    k += 1;
+                }
+            }
+            f.sort_unstable();
+            faces.push((f, e as u32));
+        }
+    }
+    faces.sort_unstable();
+    let mut out = vec![Vec::new(); mesh.tet_count()];
+    for w in faces.windows(2) {
+        if w[0].0 == w[1].0 {
+            out[w[0].1 as usize].push(w[1].1);
+            out[w[1].1 as usize].push(w[0].1);
+        }
+    }
+    out
+}
+
+/// The criterion's state for one body: neighbours, strengths, the time-smoothed stress.
+#[derive(Debug, Clone)]
+pub struct StressField {
+    criterion: CrackCriterion,
+    neighbours: Vec<Vec<u32>>,
+    volumes: Vec<Real>,
+    strength: Vec<Real>,
+    smoothed: Option<Vec<Mat3>>,
+}
+
+impl StressField {
+    /// The criterion for `body` with fracture stress `body.material().fracture_stress`.
+    pub fn new(body: &Body, criterion: CrackCriterion) -> Self {
+        let mesh = body.mesh();
+        let d_max = body.material().fracture_stress;
+        let strength = (0..mesh.tet_count())
+            .map(|e| match criterion.spread {
+                StrengthSpread::None => d_max,
+                StrengthSpread::Weibull { modulus, seed } => d_max * weibull_unit_mean(modulus, seed, e as u64),
+            })
+            .collect();
+        Self {
+            criterion,
+            neighbours: element_neighbours(mesh),
+            volumes: (0..mesh.tet_count())
+                .map(|e| mesh.tet_volume(e) * mesh.material_fraction(e))
+                .collect(),
+            strength,
+            smoothed: None,
+        }
+    }
+
+    /// Strength of element `e`, Pa.
+    pub fn strength(&self, e: usize) -> Real {
+        self.strength[e]
+    }
+
+    /// Updates the smoothed stress from the body's current state and returns the
+    /// elements that crack this step, most overstressed (τ_max / strength) first.
+    pub fn update(&mut self, body: &Body) -> Vec<CrackCandidate> {
+        let raw: Vec<Mat3> = (0..body.mesh().tet_count()).map(|e| body.element_stress(e)).collect();
+        let w = self.criterion.spatial_smoothing.clamp(0.0, 1.0);
+        let spatial: Vec<Mat3> = raw
+            .iter()
+            .enumerate()
+            .map(|(e, own)| {
+                let nb = &self.neighbours[e];
+                let vol: Real = nb.iter().map(|&n| self.volumes[n as usize]).sum();
+                if nb.is_empty() || vol <= 0.0 || w == 0.0 {
+                    return *own;
+                }
+                let mean = nb
+                    .iter()
+                    .map(|&n| raw[n as usize] * self.volumes[n as usize])
+                    .sum::<Mat3>()
+                    / vol;
+                own * (1.0 - w) + mean * w
+            })
+            .collect();
+        let a = self.criterion.temporal_smoothing.clamp(0.0, 0.999);
+        let smoothed = match self.smoothed.take() {
+            Some(prev) if a > 0.0 => spatial.iter().zip(&prev).map(|(s, p)| s * (1.0 - a) + p * a).collect(),
+            _ => spatial,
+        };
+        let mut out: Vec<CrackCandidate> = smoothed
+            .iter()
+            .enumerate()
+            .filter_map(|(e, s)| {
+                let (tau, normal) = principal_stress(s);
+                (tau > self.strength[e]).then_some(CrackCandidate {
+                    element: e,
+                    tau_max: tau,
+                    strength: self.strength[e],
+                    normal,
+                })
+            })
+            .collect();
+        out.sort_by(|x, y| {
+            (y.tau_max / y.strength)
+                .total_cmp(&(x.tau_max / x.strength))
+                .then(x.element.cmp(&y.element))
+        });
+        out.truncate(self.criterion.max_cracks_per_step);
+        self.smoothed = Some(smoothed);
+        out
+    }
+}
+
+/// A Weibull draw with unit mean: `(−ln U)^{1/m} / Γ(1 + 1/m)`, U from SplitMix64 of
+/// (seed, index).
+fn weibull_unit_mean(modulus: Real, seed: u64, index: u64) -> Real {
+    let mut z = seed
+        ^ index
+            .wrapping_mul(0x9E37_79B9_7F4A_7C15)
+            .wrapping_add(0x632B_E59B_D9B4_E019);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^= z >> 31;
+    // U in (0, 1]: never 0, so −ln U is finite.
+    let u = ((z >> 11) as Real + 1.0) / (1u64 << 53) as Real;
+    let m = modulus.max(1e-3);
+    (-u.ln()).powf(1.0 / m) / gamma(1.0 + 1.0 / m)
+}
+
+/// Γ(x) for x > 0 (Lanczos, g = 7, nine terms: about 15 digits).
+fn gamma(x: Real) -> Real {
+    const G: [Real; 9] = [
+        0.999_999_999_999_809_9,
+        676.520_368_121_885_1,
+        -1_259.139_216_722_402_8,
+        771.323_428_777_653_1,
+        -176.615_029_162_140_6,
+        12.507_343_278_686_905,
+        -0.138_571_095_265_720_12,
+        9.984_369_578_019_572e-6,
+        1.505_632_735_149_311_6e-7,
+    ];
+    if x < 0.5 {
+        return std::f64::consts::PI / ((std::f64::consts::PI * x).sin() * gamma(1.0 - x));
+    }
+    let x = x - 1.0;
+    let t = x + 7.5;
+    let mut a = G[0];
+    for (i, g) in G.iter().enumerate().skip(1) {
+        a += g / (x + i as Real);
+    }
+    (2.0 * std::f64::consts::PI).sqrt() * t.powf(x + 0.5) * (-t).exp() * a
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn gamma_matches_factorials_and_root_pi() {
+        for (n, f) in [(1.0, 1.0), (2.0, 1.0), (5.0, 24.0), (7.0, 720.0)] {
+            assert!((gamma(n) - f).abs() < 1e-12 * f);
+        }
+        assert!((gamma(0.5) - std::f64::consts::PI.sqrt()).abs() < 1e-13);
+    }
+}

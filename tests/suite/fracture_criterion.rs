@@ -1,0 +1,201 @@
+//! The maximum principal stress criterion (§1.4): nothing cracks below the fracture
+//! stress or without stress; a notched bar in tension cracks at the notch, normal to
+//! the load; Weibull strengths have the stated mean and spread; the per-step bound
+//! holds.
+
+use bevy_fracture::sim::fracture::{CrackCriterion, StrengthSpread, StressField};
+use bevy_fracture::sim::mesh::box_lattice_where;
+use bevy_fracture::sim::{Body, BodySettings, ElasticMaterial, Vec3};
+
+use crate::boxed;
+
+/// A 1 m bar of 0.1 m square section along x, clamped at x = 0 and pulled at x = 1 by
+/// `force` N along x, settled to equilibrium; `notch` cuts the top quarter of its
+/// section over 0.05 m at mid-length.
+fn bar_in_tension(force: f64, notch: bool, fracture_stress: f64) -> Body {
+    let keep = |i: usize, j: usize, _k: usize| !(notch && (i == 19 || i == 20) && j == 3);
+    let mesh = box_lattice_where(Vec3::zeros(), Vec3::new(1.0, 0.1, 0.1), [40, 4, 4], keep).unwrap();
+    let material = ElasticMaterial::new(1e9, 0.0, 1000.0).with_fracture_stress(fracture_stress);
+    let settings = BodySettings {
+        gravity: Vec3::zeros(),
+        ..Default::default()
+    };
+    let mut body = Body::new(mesh, material, settings).unwrap();
+    body.pin_where(|p| p.x < 1e-9);
+    // A uniform traction: each boundary triangle on x = 1 gives a third of its share
+    // of the force to each of its nodes.
+    let nodes = body.mesh().nodes().to_vec();
+    let faces: Vec<[u32; 3]> = body
+        .mesh()
+        .boundary_faces()
+        .into_iter()
+        .filter(|f| f.iter().all(|&i| (nodes[i as usize].x - 1.0).abs() < 1e-9))
+        .collect();
+    let area = |f: &[u32; 3]| {
+        (nodes[f[1] as usize] - nodes[f[0] as usize])
+            .cross(&(nodes[f[2] as usize] - nodes[f[0] as usize]))
+            .norm()
+            / 2.0
+    };
+    let total: f64 = faces.iter().map(area).sum();
+    for f in &faces {
+        for &i in f {
+            body.apply_force(i as usize, Vec3::new(force * area(f) / total / 3.0, 0.0, 0.0));
+        }
+    }
+    body.settle(1.0, 1e-15, 50).unwrap();
+    body
+}
+
+#[test]
+fn a_stress_free_body_never_cracks_even_when_weak() {
+    let mesh = boxed([1.0, 0.5, 0.5], [4, 2, 2]);
+    let material = ElasticMaterial::new(1e6, 0.3, 1000.0).with_fracture_stress(1e-3);
+    let body = Body::new(mesh, material, BodySettings::default()).unwrap();
+    for spread in [StrengthSpread::None, StrengthSpread::Weibull { modulus: 3.0, seed: 9 }] {
+        let mut field = StressField::new(
+            &body,
+            CrackCriterion {
+                spread,
+                ..Default::default()
+            },
+        );
+        assert!(field.update(&body).is_empty());
+    }
+}
+
+#[test]
+fn below_the_fracture_stress_nothing_cracks_above_it_the_bar_does() {
+    // Nominal stress F/A = 1 MPa in the unnotched bar.
+    let strong = bar_in_tension(1e4, false, 1.2e6);
+    assert!(
+        StressField::new(&strong, CrackCriterion::default())
+            .update(&strong)
+            .is_empty()
+    );
+    let weak = bar_in_tension(1e4, false, 0.8e6);
+    let cracks = StressField::new(
+        &weak,
+        CrackCriterion {
+            max_cracks_per_step: usize::MAX,
+            ..Default::default()
+        },
+    )
+    .update(&weak);
+    assert!(
+        cracks.len() > weak.mesh().tet_count() / 2,
+        "a uniformly overstressed bar cracks throughout ({})",
+        cracks.len()
+    );
+    for c in &cracks {
+        assert!(
+            (c.tau_max - 1e6).abs() < 0.1e6,
+            "τ_max ≈ F/A away from the clamp: {}",
+            c.tau_max
+        );
+    }
+}
+
+#[test]
+fn a_notched_bar_in_tension_cracks_at_the_notch_normal_to_the_load() {
+    // The notch concentrates stress at its root; 1.3 × the nominal 1 MPa is exceeded
+    // only there.
+    let body = bar_in_tension(1e4, true, 1.3e6);
+    let unbounded = CrackCriterion {
+        max_cracks_per_step: usize::MAX,
+        ..Default::default()
+    };
+    let mut field = StressField::new(&body, unbounded);
+    let cracks = field.update(&body);
+    let worst = cracks
+        .iter()
+        .map(|c| c.normal.x.abs().acos().to_degrees())
+        .fold(0.0, f64::max);
+    eprintln!(
+        "{} elements crack, each normal within {worst:.1}° of the load axis",
+        cracks.len()
+    );
+    assert!(
+        cracks.len() >= 4,
+        "the notch root is overstressed ({} elements)",
+        cracks.len()
+    );
+    let mut mean_normal = Vec3::zeros();
+    for c in &cracks {
+        let t = body.mesh().tets()[c.element];
+        let centroid: Vec3 = t.iter().map(|&n| body.mesh().nodes()[n as usize]).sum::<Vec3>() / 4.0;
+        assert!(
+            (centroid.x - 0.5).abs() < 0.06,
+            "crack at x = {} (notch at 0.475–0.525)",
+            centroid.x
+        );
+        mean_normal += c.normal * c.normal.x.signum();
+    }
+    // Right at the notch root the principal direction turns (the field is singular
+    // there, up to 18° here); the crack plane as a whole is normal to the load.
+    let angle = (mean_normal.x / mean_normal.norm()).acos().to_degrees();
+    assert!(
+        angle < 15.0,
+        "the crack plane's normal is {angle:.1}° off the load axis"
+    );
+}
+
+#[test]
+fn weibull_strengths_have_mean_d_max_and_the_stated_spread() {
+    let mesh = boxed([1.0, 1.0, 1.0], [12, 12, 12]);
+    let material = ElasticMaterial::new(1e6, 0.3, 1000.0).with_fracture_stress(5e6);
+    let body = Body::new(mesh, material, BodySettings::default()).unwrap();
+    let m = 8.0;
+    let field = StressField::new(
+        &body,
+        CrackCriterion {
+            spread: StrengthSpread::Weibull { modulus: m, seed: 1 },
+            ..Default::default()
+        },
+    );
+    let n = body.mesh().tet_count();
+    let s: Vec<f64> = (0..n).map(|e| field.strength(e)).collect();
+    let mean = s.iter().sum::<f64>() / n as f64;
+    let cov = (s.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n as f64 - 1.0)).sqrt() / mean;
+    // Weibull: CoV = √(Γ(1 + 2/m) / Γ(1 + 1/m)² − 1) ≈ 0.149 at m = 8.
+    assert!((mean / 5e6 - 1.0).abs() < 0.01, "mean strength {mean}");
+    assert!((cov - 0.149).abs() < 0.01, "coefficient of variation {cov}");
+    let again = StressField::new(
+        &body,
+        CrackCriterion {
+            spread: StrengthSpread::Weibull { modulus: m, seed: 1 },
+            ..Default::default()
+        },
+    );
+    assert!(
+        (0..n).all(|e| again.strength(e) == field.strength(e)),
+        "strengths are reproducible from the seed"
+    );
+}
+
+#[test]
+fn at_most_max_cracks_per_step_crack_and_the_most_overstressed_go_first() {
+    let body = bar_in_tension(1e4, true, 0.5e6);
+    let mut all = StressField::new(
+        &body,
+        CrackCriterion {
+            max_cracks_per_step: usize::MAX,
+            ..Default::default()
+        },
+    );
+    let everything = all.update(&body);
+    let mut few = StressField::new(
+        &body,
+        CrackCriterion {
+            max_cracks_per_step: 5,
+            ..Default::default()
+        },
+    );
+    let first = few.update(&body);
+    assert!(everything.len() > 5);
+    assert_eq!(first.len(), 5);
+    assert_eq!(first, everything[..5].to_vec(), "the bound keeps the most overstressed");
+    for w in everything.windows(2) {
+        assert!(w[0].tau_max / w[0].strength >= w[1].tau_max / w[1].strength);
+    }
+}

@@ -21,7 +21,7 @@ pub use plugin::{FracturableBody, FracturePlugins, FractureSettings, FractureSys
 pub mod prelude {
     pub use crate::plugin::{
         ApplyForce, ApplyImpulse, BodyFrozen, FracturableBody, FracturableBodyFromAsset, FractureMesh, FracturePlugins,
-        FractureSettings, FractureSystems, Frozen, NodeRegion, PinRegion, SimBody, TetMeshAsset,
+        FractureSettings, FractureSystems, Frozen, NodeRegion, PinRegion, SimBody, Sleeping, TetMeshAsset,
     };
     pub use crate::sim::{Body, BodySettings, ElasticMaterial, ElementModel, LinearSolver, MassModel, TetMesh};
 }

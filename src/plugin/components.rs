@@ -32,6 +32,14 @@ pub struct FractureSettings {
     /// [`FillOrdering::Auto`] (the smaller factor of nested dissection and minimum
     /// degree).
     pub ordering: FillOrdering,
+    /// A body whose every node moves slower than this, m/s, for [`Self::sleep_time`]
+    /// falls asleep: it is no longer stepped (it is at rest, so stepping would not move
+    /// it) until a force or an impulse arrives, gravity changes, or [`Sleeping`] is
+    /// removed. Default 1e-3 m/s.
+    pub sleep_speed: f32,
+    /// How long a body must stay below [`Self::sleep_speed`] to sleep, s. Default 0.5;
+    /// `f32::INFINITY` keeps every body awake.
+    pub sleep_time: f32,
 }
 
 impl Default for FractureSettings {
@@ -44,6 +52,8 @@ impl Default for FractureSettings {
             solver: b.solver,
             gravity: Vec3::new(0.0, -9.81, 0.0),
             ordering: b.ordering,
+            sleep_speed: 1e-3,
+            sleep_time: 0.5,
         }
     }
 }
@@ -201,6 +211,15 @@ impl FracturableBodyFromAsset {
 /// positions, energies and stresses; change it only between fixed steps.
 #[derive(Component)]
 pub struct SimBody(pub Body);
+
+/// A body at rest that is not being stepped (see [`FractureSettings::sleep_speed`]).
+/// Remove it to wake the body.
+#[derive(Component, Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct Sleeping;
+
+/// How long a body has been below the sleep speed, s (kept by the plugin).
+#[derive(Component, Debug, Clone, Copy, PartialEq, Default)]
+pub struct RestTime(pub f64);
 
 /// The `Mesh` asset the plugin writes a body's deformed surface into.
 #[derive(Component, Debug, Clone)]

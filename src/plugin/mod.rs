@@ -13,7 +13,7 @@ use bevy::prelude::*;
 
 pub use components::{
     ApplyForce, ApplyImpulse, BodyFrozen, FracturableBody, FracturableBodyFromAsset, FractureMesh, FractureSettings,
-    Frozen, NodeRegion, PinRegion, SimBody,
+    Frozen, NodeRegion, PinRegion, RestTime, SimBody, Sleeping,
 };
 pub use loader::{TetMeshAsset, TetMeshLoadError, TetMeshLoader, TetMeshLoaderSettings};
 
@@ -102,7 +102,11 @@ impl Plugin for FractureCorePlugin {
             .add_observer(systems::remove_body)
             .add_systems(
                 self.schedule,
-                (systems::spawn_loaded_bodies, systems::apply_requests)
+                (
+                    systems::spawn_loaded_bodies,
+                    systems::wake_on_settings_change,
+                    systems::apply_requests,
+                )
                     .chain()
                     .in_set(FractureSystems::Sync),
             )

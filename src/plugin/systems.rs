@@ -58,7 +58,7 @@ pub(crate) fn create_body(
                 let handle = meshes.add(super::writeback::surface_mesh(&body));
                 e.insert((FractureMesh(handle.clone()), Mesh3d(handle)));
             }
-            e.insert(SimBody(body)).remove::<Frozen>();
+            e.insert((SimBody(body), RestTime(0.0))).remove::<(Frozen, Sleeping)>();
         }
         Err(err) => {
             // A replaced body that fails leaves nothing of the old one behind.
@@ -76,7 +76,7 @@ pub(crate) fn create_body(
 /// Removes the simulation when its [`FracturableBody`] goes (despawn included).
 pub(crate) fn remove_body(remove: On<Remove, FracturableBody>, mut commands: Commands) {
     if let Ok(mut e) = commands.get_entity(remove.entity) {
-        e.try_remove::<(SimBody, FractureMesh, Frozen)>();
+        e.try_remove::<(SimBody, FractureMesh, Frozen, Sleeping, RestTime)>();
     }
 }
 
@@ -116,20 +116,44 @@ pub(crate) fn spawn_loaded_bodies(
     }
 }
 
-/// Applies the forces and impulses the game asked for.
+/// Applies the forces and impulses the game asked for (waking the bodies they push).
 pub(crate) fn apply_requests(
     mut forces: MessageReader<ApplyForce>,
     mut impulses: MessageReader<ApplyImpulse>,
-    mut bodies: Query<(&FracturableBody, &mut SimBody)>,
+    mut bodies: Query<(&FracturableBody, &mut SimBody, &mut RestTime)>,
+    mut commands: Commands,
 ) {
-    for f in forces.read() {
-        if let Ok((spec, mut sim)) = bodies.get_mut(f.body) {
-            sim.0.apply_force_to(&f.region.nodes(&spec.mesh), to_sim(f.force));
+    let mut push = |body: Entity, region: &NodeRegion, amount: Vec3, impulse: bool| {
+        if let Ok((spec, mut sim, mut rest)) = bodies.get_mut(body) {
+            let nodes = region.nodes(&spec.mesh);
+            let n = if impulse {
+                sim.0.apply_impulse_to(&nodes, to_sim(amount))
+            } else {
+                sim.0.apply_force_to(&nodes, to_sim(amount))
+            };
+            if n > 0 {
+                rest.0 = 0.0;
+                commands.entity(body).remove::<Sleeping>();
+            }
         }
+    };
+    for f in forces.read() {
+        push(f.body, &f.region, f.force, false);
     }
     for j in impulses.read() {
-        if let Ok((spec, mut sim)) = bodies.get_mut(j.body) {
-            sim.0.apply_impulse_to(&j.region.nodes(&spec.mesh), to_sim(j.impulse));
+        push(j.body, &j.region, j.impulse, true);
+    }
+}
+
+/// Wakes every body when the settings (gravity, say) change.
+pub(crate) fn wake_on_settings_change(
+    settings: Res<FractureSettings>,
+    sleeping: Query<Entity, With<Sleeping>>,
+    mut commands: Commands,
+) {
+    if settings.is_changed() && !settings.is_added() {
+        for e in &sleeping {
+            commands.entity(e).remove::<Sleeping>();
         }
     }
 }
@@ -139,7 +163,7 @@ pub(crate) fn apply_requests(
 pub(crate) fn step_bodies(
     time: Res<Time>,
     settings: Res<FractureSettings>,
-    mut bodies: Query<(Entity, &mut SimBody), Without<Frozen>>,
+    mut bodies: Query<(Entity, &mut SimBody, &mut RestTime), (Without<Frozen>, Without<Sleeping>)>,
     mut frozen: MessageWriter<BodyFrozen>,
     mut commands: Commands,
 ) {
@@ -150,13 +174,32 @@ pub(crate) fn step_bodies(
     let substeps = settings.substeps.max(1);
     let h = dt / substeps as f64;
     let gravity = to_sim(settings.gravity);
-    for (entity, mut sim) in &mut bodies {
+    for (entity, mut sim, mut rest) in &mut bodies {
         sim.0.set_gravity(gravity);
+        let mut failed = false;
         for _ in 0..substeps {
             if let Err(err) = sim.0.step(h) {
                 freeze(entity, format!("step failed: {err}"), &mut frozen, &mut commands);
+                failed = true;
                 break;
             }
+        }
+        if failed {
+            continue;
+        }
+        let v2 = sim
+            .0
+            .velocities_flat()
+            .chunks_exact(3)
+            .map(|v| v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+            .fold(0.0, f64::max);
+        rest.0 = if v2.sqrt() < settings.sleep_speed as f64 {
+            rest.0 + dt
+        } else {
+            0.0
+        };
+        if rest.0 >= settings.sleep_time as f64 {
+            commands.entity(entity).insert(Sleeping);
         }
     }
 }

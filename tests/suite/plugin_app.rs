@@ -264,3 +264,44 @@ fn reinserting_the_component_starts_a_new_simulation() {
         "the new mesh, from rest"
     );
 }
+
+#[test]
+fn a_settled_body_falls_asleep_stops_stepping_and_an_impulse_wakes_it() {
+    use bevy_fracture::sim::Damping;
+    let mut app = app();
+    app.insert_resource(FractureSettings {
+        sleep_speed: 1e-3,
+        sleep_time: 0.2,
+        ..default()
+    });
+    let mesh = box_lattice(SimVec3::zeros(), SimVec3::new(0.5, 0.1, 0.1), [5, 1, 1]).unwrap();
+    // Heavily damped and stiff: it settles under gravity within a fraction of a second.
+    let material = ElasticMaterial::new(1e8, 0.3, 1000.0).with_damping(Damping::Rayleigh { alpha: 20.0, beta: 0.0 });
+    let body = FracturableBody::new(mesh, material).with_pin(PinRegion::HalfSpace {
+        point: Vec3::new(1e-3, 0.0, 0.0),
+        normal: Vec3::X,
+    });
+    let e = app.world_mut().spawn(body).id();
+    update_until(&mut app, |w| w.get::<Sleeping>(e).is_some());
+    assert!(app.world().get::<Sleeping>(e).is_some(), "the settled beam sleeps");
+    let asleep_at = app.world().get::<SimBody>(e).unwrap().0.time();
+    for _ in 0..10 {
+        app.update();
+    }
+    assert_eq!(
+        app.world().get::<SimBody>(e).unwrap().0.time(),
+        asleep_at,
+        "a sleeping body is not stepped"
+    );
+    app.world_mut().write_message(ApplyImpulse {
+        body: e,
+        impulse: Vec3::new(0.0, 5.0, 0.0),
+        region: NodeRegion::All,
+    });
+    for _ in 0..3 {
+        app.update();
+    }
+    let body = &app.world().get::<SimBody>(e).unwrap().0;
+    assert!(app.world().get::<Sleeping>(e).is_none(), "the impulse woke it");
+    assert!(body.time() > asleep_at, "and it steps again");
+}

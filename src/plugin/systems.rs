@@ -163,7 +163,7 @@ pub(crate) fn wake_on_settings_change(
 pub(crate) fn step_bodies(
     time: Res<Time>,
     settings: Res<FractureSettings>,
-    mut bodies: Query<(Entity, &mut SimBody, &mut RestTime), (Without<Frozen>, Without<Sleeping>)>,
+    mut bodies: Query<(Entity, &mut SimBody, &mut RestTime), AwakeBodies>,
     mut frozen: MessageWriter<BodyFrozen>,
     mut commands: Commands,
 ) {
@@ -203,6 +203,9 @@ pub(crate) fn step_bodies(
         }
     }
 }
+
+/// Bodies the solve steps: neither frozen nor asleep.
+type AwakeBodies = (Without<Frozen>, Without<Sleeping>);
 
 /// Marks a body [`Frozen`], logs why, and reports it as a message and an event.
 fn freeze(entity: Entity, reason: String, frozen: &mut MessageWriter<BodyFrozen>, commands: &mut Commands) {

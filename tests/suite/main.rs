@@ -8,6 +8,7 @@ mod bad_input;
 mod bssrdf;
 mod cantilever;
 mod corotational;
+mod crack_cuts;
 mod determinism;
 mod element;
 mod extremes;

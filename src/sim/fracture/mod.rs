@@ -1,6 +1,10 @@
 //! Fracture (paper §1.4–1.5). So far: the criterion — which elements crack this step
-//! and along which plane. The virtual node algorithm that opens the cracks comes next.
+//! and along which plane — and the crack representation as cut points on edges, with
+//! each split element's pieces, crack polygons and piece volumes. The virtual node
+//! algorithm that turns pieces into replica elements and opens the cracks comes next.
 
 mod criterion;
+mod cuts;
 
 pub use criterion::{CrackCandidate, CrackCriterion, StrengthSpread, StressField, element_neighbours};
+pub use cuts::{EdgeCuts, MIN_CUT_PARAMETER, TET_EDGES};

@@ -1,0 +1,225 @@
+//! Cracks stored as cut points on mesh edges (DESIGN.md's recommended representation).
+//!
+//! A cut is a parameter `t ∈ (0, 1)` along an edge, measured from its lower-numbered
+//! node. An edge is shared by every element around it, so neighbours see the same cut
+//! points and their crack polygons meet exactly: no slits, no overlaps. Within one
+//! element the cut edges form a marching-tetrahedra pattern: three around a node
+//! isolate it (a triangle), four in a cycle split the nodes two and two (a quad); any
+//! other pattern is a crack front still inside the element, whose material stays
+//! connected. An element's material pieces are the connected components of its four
+//! nodes through uncut edges.
+
+use std::collections::HashMap;
+
+use crate::sim::mesh::tet_signed_volume;
+use crate::sim::{Real, Vec3};
+
+/// The six edges of a tetrahedron, as local node pairs.
+pub const TET_EDGES: [(usize, usize); 6] = [(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)];
+
+/// The faces of a positively oriented tetrahedron, outward (as in `TetMesh`).
+const FACES: [[usize; 3]; 4] = [[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]];
+
+/// Cut points are kept at least this far (in `t`) from an edge's ends, so a crack
+/// polygon never degenerates onto an element face or a node.
+pub const MIN_CUT_PARAMETER: Real = 0.02;
+
+/// The cut points of a body's cracks.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct EdgeCuts {
+    cuts: HashMap<(u32, u32), Real>,
+}
+
+impl EdgeCuts {
+    /// The cut on edge `(a, b)` as a parameter from `a` toward `b`.
+    pub fn get(&self, a: u32, b: u32) -> Option<Real> {
+        let (lo, hi) = (a.min(b), a.max(b));
+        self.cuts.get(&(lo, hi)).map(|&t| if a == lo { t } else { 1.0 - t })
+    }
+
+    /// Cuts edge `(a, b)` at parameter `t` from `a` (clamped to
+    /// [`MIN_CUT_PARAMETER`], 1 − that), unless it is cut already; returns whether it
+    /// was added.
+    pub fn cut_edge(&mut self, a: u32, b: u32, t: Real) -> bool {
+        if a == b || self.get(a, b).is_some() || !t.is_finite() {
+            return false;
+        }
+        let t = t.clamp(MIN_CUT_PARAMETER, 1.0 - MIN_CUT_PARAMETER);
+        let (lo, hi) = (a.min(b), a.max(b));
+        self.cuts.insert((lo, hi), if a == lo { t } else { 1.0 - t });
+        true
+    }
+
+    /// Number of cut edges.
+    pub fn len(&self) -> usize {
+        self.cuts.len()
+    }
+
+    /// Whether nothing is cut.
+    pub fn is_empty(&self) -> bool {
+        self.cuts.is_empty()
+    }
+
+    /// The cut point on edge `(a, b)` for node positions `x`.
+    pub fn point(&self, x: &[Vec3], a: u32, b: u32) -> Option<Vec3> {
+        self.get(a, b)
+            .map(|t| x[a as usize] + (x[b as usize] - x[a as usize]) * t)
+    }
+
+    /// Which of the element's six edges ([`TET_EDGES`]) are cut.
+    pub fn pattern(&self, tet: &[u32; 4]) -> [bool; 6] {
+        TET_EDGES.map(|(i, j)| self.get(tet[i], tet[j]).is_some())
+    }
+
+    /// Cuts element `tet` (rest positions `x`) with the plane of unit normal `normal`
+    /// through the centroid of its existing cut points (or, if none, its own centroid),
+    /// so a crack entering from a neighbour continues from where it arrived. Edges the
+    /// plane crosses that are not cut yet get cut points. Returns how many were added.
+    pub fn cut_element(&mut self, x: &[Vec3], tet: &[u32; 4], normal: &Vec3) -> usize {
+        let existing: Vec<Vec3> = TET_EDGES
+            .iter()
+            .filter_map(|&(i, j)| self.point(x, tet[i], tet[j]))
+            .collect();
+        let origin = if existing.is_empty() {
+            tet.iter().map(|&n| x[n as usize]).sum::<Vec3>() / 4.0
+        } else {
+            existing.iter().sum::<Vec3>() / existing.len() as Real
+        };
+        let mut added = 0;
+        for &(i, j) in &TET_EDGES {
+            let (a, b) = (tet[i], tet[j]);
+            if self.get(a, b).is_some() {
+                continue;
+            }
+            let (da, db) = (
+                (x[a as usize] - origin).dot(normal),
+                (x[b as usize] - origin).dot(normal),
+            );
+            if da * db < 0.0 && self.cut_edge(a, b, da / (da - db)) {
+                added += 1;
+            }
+        }
+        added
+    }
+
+    /// The element's material pieces: the connected components of its local nodes
+    /// through uncut edges, each sorted, in order of their smallest node.
+    pub fn pieces(&self, tet: &[u32; 4]) -> Vec<Vec<usize>> {
+        let cut = self.pattern(tet);
+        let mut parent = [0usize, 1, 2, 3];
+        fn find(p: &mut [usize; 4], i: usize) -> usize {
+            let mut r = i;
+            while p[r] != r {
+                r = p[r];
+            }
+            p[i] = r;
+            r
+        }
+        for (k, &(i, j)) in TET_EDGES.iter().enumerate() {
+            if !cut[k] {
+                let (ri, rj) = (find(&mut parent, i), find(&mut parent, j));
+                parent[ri.max(rj)] = ri.min(rj);
+            }
+        }
+        let roots: [usize; 4] = std::array::from_fn(|i| find(&mut parent, i));
+        let mut pieces: Vec<Vec<usize>> = Vec::new();
+        for i in 0..4 {
+            match pieces.iter_mut().find(|p| roots[p[0]] == roots[i]) {
+                Some(p) => p.push(i),
+                None => pieces.push(vec![i]),
+            }
+        }
+        pieces
+    }
+
+    /// The crack surface inside a split element as triangles, oriented out of the
+    /// piece that holds local node `side` (toward the other piece), for node positions
+    /// `x`. `None` unless the element is split in two by a triangle or quad pattern.
+    pub fn crack_triangles(&self, x: &[Vec3], tet: &[u32; 4], side: usize) -> Option<Vec<[Vec3; 3]>> {
+        let pieces = self.pieces(tet);
+        if pieces.len() != 2 {
+            return None;
+        }
+        let own = pieces.iter().find(|p| p.contains(&side))?;
+        // Cut edges between the pieces, ordered so that consecutive ones share a node.
+        let mut ring: Vec<(usize, usize)> = TET_EDGES
+            .iter()
+            .copied()
+            .filter(|&(i, j)| own.contains(&i) != own.contains(&j))
+            .collect();
+        if ring.len() == 4 {
+            // ac, ad, bc, bd → ac, ad, bd, bc.
+            let shares = |e: (usize, usize), f: (usize, usize)| e.0 == f.0 || e.0 == f.1 || e.1 == f.0 || e.1 == f.1;
+            for k in 1..3 {
+                if !shares(ring[k - 1], ring[k]) {
+                    let m = (k + 1..4).find(|&m| shares(ring[k - 1], ring[m]))?;
+                    ring.swap(k, m);
+                }
+            }
+        }
+        let pts: Vec<Vec3> = ring
+            .iter()
+            .map(|&(i, j)| self.point(x, tet[i], tet[j]))
+            .collect::<Option<_>>()?;
+        // Orient away from the piece: toward the other piece's nodes.
+        let own_c: Vec3 = own.iter().map(|&i| x[tet[i] as usize]).sum::<Vec3>() / own.len() as Real;
+        let crack_c: Vec3 = pts.iter().sum::<Vec3>() / pts.len() as Real;
+        let away = crack_c - own_c;
+        let fan: Vec<[Vec3; 3]> = (1..pts.len() - 1).map(|k| [pts[0], pts[k], pts[k + 1]]).collect();
+        let area_normal: Vec3 = fan.iter().map(|t| (t[1] - t[0]).cross(&(t[2] - t[0]))).sum();
+        Some(if area_normal.dot(&away) >= 0.0 {
+            fan
+        } else {
+            fan.into_iter().map(|t| [t[0], t[2], t[1]]).collect()
+        })
+    }
+
+    /// Material volume of each piece of a split element (same order as
+    /// [`EdgeCuts::pieces`]), by the divergence theorem over the piece's boundary: its
+    /// parts of the element's faces plus the crack surface. Both pieces use one
+    /// triangulation of the crack, so their volumes add up to the element's exactly
+    /// (to round-off). `None` unless split in two.
+    pub fn piece_volumes(&self, x: &[Vec3], tet: &[u32; 4]) -> Option<Vec<Real>> {
+        let pieces = self.pieces(tet);
+        if pieces.len() != 2 {
+            return None;
+        }
+        let reference = self.crack_triangles(x, tet, pieces[0][0])?;
+        let mut volumes = Vec::with_capacity(2);
+        for (k, piece) in pieces.iter().enumerate() {
+            let mut v = 0.0;
+            for face in FACES {
+                let poly = self.face_part(x, tet, &face, piece);
+                for m in 1..poly.len().saturating_sub(1) {
+                    v += tet_signed_volume(&Vec3::zeros(), &poly[0], &poly[m], &poly[m + 1]);
+                }
+            }
+            for t in &reference {
+                // The first piece's crack points away from it; the second sees it reversed.
+                let s = tet_signed_volume(&Vec3::zeros(), &t[0], &t[1], &t[2]);
+                v += if k == 0 { s } else { -s };
+            }
+            volumes.push(v);
+        }
+        Some(volumes)
+    }
+
+    /// The part of face `face` (local, outward) held by the piece `piece`: its nodes in
+    /// the piece and the cut points where the face's boundary leaves or enters it.
+    fn face_part(&self, x: &[Vec3], tet: &[u32; 4], face: &[usize; 3], piece: &[usize]) -> Vec<Vec3> {
+        let mut poly = Vec::with_capacity(5);
+        for k in 0..3 {
+            let (u, v) = (face[k], face[(k + 1) % 3]);
+            let (iu, iv) = (piece.contains(&u), piece.contains(&v));
+            if iu {
+                poly.push(x[tet[u] as usize]);
+            }
+            if iu != iv
+                && let Some(p) = self.point(x, tet[u], tet[v])
+            {
+                poly.push(p);
+            }
+        }
+        poly
+    }
+}

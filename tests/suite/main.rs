@@ -18,6 +18,7 @@ mod meshing;
 mod plugin_app;
 mod specular;
 mod vibration;
+mod virtual_nodes;
 
 use bevy_fracture::sim::mesh::box_lattice;
 use bevy_fracture::sim::{TetMesh, Vec3};

@@ -5,6 +5,8 @@
 
 mod criterion;
 mod cuts;
+mod virtual_nodes;
 
 pub use criterion::{CrackCandidate, CrackCriterion, StrengthSpread, StressField, element_neighbours};
 pub use cuts::{EdgeCuts, MIN_CUT_PARAMETER, TET_EDGES};
+pub use virtual_nodes::{SplitError, SplitMesh, split};

@@ -101,6 +101,24 @@ impl TetMesh {
         })
     }
 
+    /// A mesh made by fracture (the virtual node algorithm's replicas): every
+    /// element-level invariant is checked, but not manifoldness — replicas of a cut
+    /// element overlap in space and their boundary is not a manifold of the lattice.
+    /// The drawn surface is the boundary of the elements (crack surfaces are the
+    /// fracture module's to add).
+    pub fn fractured(nodes: Vec<Vec3>, tets: Vec<[u32; 4]>, fraction: Vec<Real>) -> Result<Self, MeshError> {
+        validate_elements_inner(&nodes, &tets)?;
+        let boundary = boundary_faces(&tets);
+        let surface = EmbeddedSurface::from_boundary(&tets, &boundary);
+        Self {
+            nodes,
+            tets,
+            surface,
+            fraction: None,
+        }
+        .with_material_fractions(fraction)
+    }
+
     /// Sets the fraction of each element's volume that holds material (elements that
     /// stick out of an embedded surface are partly void): mass and stiffness are
     /// weighted by it. Each value must lie in (0, 1].
@@ -222,6 +240,13 @@ pub(crate) fn boundary_faces(tets: &[[u32; 4]]) -> Vec<[u32; 3]> {
 
 /// Checks every invariant of [`TetMesh`]; returns the boundary faces on success.
 fn validate(nodes: &[Vec3], tets: &[[u32; 4]]) -> Result<Vec<[u32; 3]>, MeshError> {
+    validate_elements_inner(nodes, tets)?;
+    validate_manifold(tets)
+}
+
+/// The element-level checks of [`validate`]: nodes, indices, volumes, unreferenced
+/// nodes and duplicates.
+fn validate_elements_inner(nodes: &[Vec3], tets: &[[u32; 4]]) -> Result<(), MeshError> {
     if nodes.is_empty() || tets.is_empty() {
         return Err(MeshError::Empty);
     }
@@ -276,6 +301,11 @@ fn validate(nodes: &[Vec3], tets: &[[u32; 4]]) -> Result<Vec<[u32; 3]>, MeshErro
         }
         seen.insert(key, e);
     }
+    Ok(())
+}
+
+/// Faces shared by at most two elements, boundary edges by exactly two triangles.
+fn validate_manifold(tets: &[[u32; 4]]) -> Result<Vec<[u32; 3]>, MeshError> {
     // Faces: at most two elements each.
     let mut faces: Vec<[u32; 3]> = Vec::with_capacity(tets.len() * 4);
     for t in tets {

@@ -1,0 +1,149 @@
+//! The virtual node algorithm: without cuts the mesh is unchanged; a crack right
+//! through a block splits it into two fragments whose volumes are those on either side
+//! of the crack plane, with mass conserved to 1e-12; a crack front that stops inside
+//! the material leaves one body; the fragments are bodies that separate.
+
+use bevy_fracture::sim::fracture::{EdgeCuts, TET_EDGES, split};
+use bevy_fracture::sim::{Body, BodySettings, ElasticMaterial, TetMesh, Vec3};
+
+use crate::boxed;
+
+/// The plane x = 0.335 + 0.2 y + 0.1 z: clear of every lattice node of a 4³ unit box,
+/// with 0.485 m³ of the box on its −x side.
+fn plane(p: &Vec3) -> f64 {
+    p.x - 0.335 - 0.2 * p.y - 0.1 * p.z
+}
+
+/// Cuts `mesh` along the plane from one seeded edge, propagating element by element.
+fn cut_through(mesh: &TetMesh, propagate: bool) -> EdgeCuts {
+    let x = mesh.nodes();
+    let n = Vec3::new(1.0, -0.2, -0.1).normalize();
+    let mut cuts = EdgeCuts::default();
+    'seed: for t in mesh.tets() {
+        for &(i, j) in &TET_EDGES {
+            let (da, db) = (plane(&x[t[i] as usize]), plane(&x[t[j] as usize]));
+            if da * db < 0.0 {
+                cuts.cut_edge(t[i], t[j], da / (da - db));
+                cuts.cut_element(x, t, &n);
+                break 'seed;
+            }
+        }
+    }
+    if !propagate {
+        return cuts;
+    }
+    loop {
+        let mut added = 0;
+        for t in mesh.tets() {
+            if cuts.pattern(t).iter().any(|&c| c) {
+                added += cuts.cut_element(x, t, &n);
+            }
+        }
+        if added == 0 {
+            break;
+        }
+    }
+    cuts
+}
+
+fn material_volume(mesh: &TetMesh, elements: impl Iterator<Item = u32>) -> f64 {
+    elements
+        .map(|e| mesh.tet_volume(e as usize) * mesh.material_fraction(e as usize))
+        .sum()
+}
+
+#[test]
+fn without_cuts_the_mesh_is_unchanged() {
+    let mesh = boxed([1.0, 1.0, 1.0], [3, 3, 3]);
+    let s = split(&mesh, &EdgeCuts::default()).unwrap();
+    assert_eq!(
+        (s.mesh.node_count(), s.mesh.tet_count(), s.fragments.len()),
+        (mesh.node_count(), mesh.tet_count(), 1)
+    );
+    assert!((0..s.mesh.tet_count()).all(|e| s.mesh.material_fraction(e) == 1.0));
+}
+
+#[test]
+fn a_crack_through_the_block_makes_two_fragments_with_the_volumes_either_side() {
+    let mesh = boxed([1.0, 1.0, 1.0], [4, 4, 4]);
+    let cuts = cut_through(&mesh, true);
+    let s = split(&mesh, &cuts).unwrap();
+    assert_eq!(s.fragments.len(), 2, "the crack separates the block");
+    let volumes: Vec<f64> = s
+        .fragments
+        .iter()
+        .map(|f| material_volume(&s.mesh, f.iter().copied()))
+        .collect();
+    let total: f64 = volumes.iter().sum();
+    assert!((total - 1.0).abs() < 1e-12, "mass (volume) conserved: {total}");
+    let mut sorted = volumes.clone();
+    sorted.sort_by(f64::total_cmp);
+    assert!(
+        (sorted[0] - 0.485).abs() < 1e-12 && (sorted[1] - 0.515).abs() < 1e-12,
+        "either side of the plane: {volumes:?}"
+    );
+    // Every cut element became two replicas; every node on a cut edge got two copies.
+    let split_elements = mesh.tets().iter().filter(|t| cuts.pieces(t).len() == 2).count();
+    assert_eq!(s.mesh.tet_count(), mesh.tet_count() + split_elements);
+    assert!(s.mesh.node_count() > mesh.node_count());
+    for (i, &o) in s.node_origin.iter().enumerate() {
+        assert_eq!(
+            s.mesh.nodes()[i],
+            mesh.nodes()[o as usize],
+            "a copy starts where its node is"
+        );
+    }
+}
+
+#[test]
+fn a_crack_front_inside_the_material_leaves_one_body() {
+    let mesh = boxed([1.0, 1.0, 1.0], [4, 4, 4]);
+    let cuts = cut_through(&mesh, false);
+    assert!(!cuts.is_empty());
+    let s = split(&mesh, &cuts).unwrap();
+    assert_eq!(s.fragments.len(), 1);
+    assert_eq!(
+        (s.mesh.node_count(), s.mesh.tet_count()),
+        (mesh.node_count(), mesh.tet_count()),
+        "nothing opens"
+    );
+    let total = material_volume(&s.mesh, 0..s.mesh.tet_count() as u32);
+    assert!((total - 1.0).abs() < 1e-12);
+}
+
+#[test]
+fn the_fragments_are_bodies_that_separate_under_gravity() {
+    let mesh = boxed([1.0, 1.0, 1.0], [4, 4, 4]);
+    let s = split(&mesh, &cut_through(&mesh, true)).unwrap();
+    let material = ElasticMaterial::new(1e7, 0.3, 1000.0);
+    let mut bodies: Vec<Body> = (0..2)
+        .map(|f| Body::new(s.fragment_mesh(f).unwrap().0, material, BodySettings::default()).unwrap())
+        .collect();
+    let total_mass: f64 = bodies.iter().map(|b| b.total_mass()).sum();
+    assert!((total_mass - 1000.0).abs() < 1e-9, "mass conserved: {total_mass} kg");
+    // Hold the fragment that has nodes on x = 0; let the other fall.
+    let held = bodies
+        .iter()
+        .position(|b| b.mesh().nodes().iter().any(|p| p.x == 0.0))
+        .unwrap();
+    bodies[held].pin_where(|p| p.x == 0.0);
+    let start: Vec<Vec3> = bodies.iter().map(|b| b.center_of_mass()).collect();
+    for _ in 0..30 {
+        for b in bodies.iter_mut() {
+            b.step(1.0 / 60.0).unwrap();
+        }
+    }
+    let drop: Vec<f64> = bodies
+        .iter()
+        .zip(&start)
+        .map(|(b, s)| s.y - b.center_of_mass().y)
+        .collect();
+    let free = 1 - held;
+    let g_fall = 0.5 * 9.81 * 0.5f64.powi(2);
+    assert!(
+        (drop[free] - g_fall).abs() < 0.1 * g_fall,
+        "the free fragment falls freely: {} m vs {g_fall} m",
+        drop[free]
+    );
+    assert!(drop[held] < 0.05, "the held fragment stays ({} m)", drop[held]);
+}

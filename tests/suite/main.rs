@@ -13,6 +13,7 @@ mod determinism;
 mod element;
 mod extremes;
 mod fracture_criterion;
+mod fracturing;
 mod implicit_euler;
 mod meshing;
 mod plugin_app;

@@ -137,6 +137,12 @@ impl StressField {
     /// Updates the smoothed stress from the body's current state and returns the
     /// elements that crack this step, most overstressed (τ_max / strength) first.
     pub fn update(&mut self, body: &Body) -> Vec<CrackCandidate> {
+        self.update_where(body, |_| true)
+    }
+
+    /// [`StressField::update`] for the elements `eligible` accepts (elements already
+    /// split, say, are not candidates: they must not take the per-step slots).
+    pub fn update_where(&mut self, body: &Body, eligible: impl Fn(usize) -> bool) -> Vec<CrackCandidate> {
         let raw: Vec<Mat3> = (0..body.mesh().tet_count()).map(|e| body.element_stress(e)).collect();
         let w = self.criterion.spatial_smoothing.clamp(0.0, 1.0);
         let spatial: Vec<Mat3> = raw
@@ -164,6 +170,7 @@ impl StressField {
         let mut out: Vec<CrackCandidate> = smoothed
             .iter()
             .enumerate()
+            .filter(|(e, _)| eligible(*e))
             .filter_map(|(e, s)| {
                 let (tau, normal) = principal_stress(s);
                 (tau > self.strength[e]).then_some(CrackCandidate {

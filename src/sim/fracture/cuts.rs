@@ -71,19 +71,36 @@ impl EdgeCuts {
         TET_EDGES.map(|(i, j)| self.get(tet[i], tet[j]).is_some())
     }
 
-    /// Cuts element `tet` (rest positions `x`) with the plane of unit normal `normal`
-    /// through the centroid of its existing cut points (or, if none, its own centroid),
-    /// so a crack entering from a neighbour continues from where it arrived. Edges the
-    /// plane crosses that are not cut yet get cut points. Returns how many were added.
+    /// Cuts element `tet` (rest positions `x`) by a plane of normal close to `normal`
+    /// that contains its existing cut points, so a crack entering from a neighbour
+    /// continues from where it arrived: through the element's centroid when it has
+    /// none, through the one point, or containing the segment of two (the normal tilted
+    /// as little as possible); through the centroid of three or more. Edges the plane
+    /// crosses that are not cut yet get cut points. If the element is still not split
+    /// after that (a crack front the plane cannot carry on), the smallest
+    /// marching-tetrahedra pattern that contains its cuts is completed, at edge
+    /// midpoints. Returns how many cuts were added.
     pub fn cut_element(&mut self, x: &[Vec3], tet: &[u32; 4], normal: &Vec3) -> usize {
         let existing: Vec<Vec3> = TET_EDGES
             .iter()
             .filter_map(|&(i, j)| self.point(x, tet[i], tet[j]))
             .collect();
-        let origin = if existing.is_empty() {
-            tet.iter().map(|&n| x[n as usize]).sum::<Vec3>() / 4.0
-        } else {
-            existing.iter().sum::<Vec3>() / existing.len() as Real
+        let (origin, n) = match existing.len() {
+            0 => (tet.iter().map(|&k| x[k as usize]).sum::<Vec3>() / 4.0, *normal),
+            1 => (existing[0], *normal),
+            2 => {
+                let d = (existing[1] - existing[0]).normalize();
+                let tilted = normal - d * normal.dot(&d);
+                (
+                    existing[0],
+                    if tilted.norm() > 1e-6 {
+                        tilted.normalize()
+                    } else {
+                        *normal
+                    },
+                )
+            }
+            k => (existing.iter().sum::<Vec3>() / k as Real, *normal),
         };
         let mut added = 0;
         for &(i, j) in &TET_EDGES {
@@ -91,11 +108,44 @@ impl EdgeCuts {
             if self.get(a, b).is_some() {
                 continue;
             }
-            let (da, db) = (
-                (x[a as usize] - origin).dot(normal),
-                (x[b as usize] - origin).dot(normal),
-            );
+            let (da, db) = ((x[a as usize] - origin).dot(&n), (x[b as usize] - origin).dot(&n));
             if da * db < 0.0 && self.cut_edge(a, b, da / (da - db)) {
+                added += 1;
+            }
+        }
+        if self.pieces(tet).len() == 1 {
+            added += self.complete_pattern(tet);
+        }
+        added
+    }
+
+    /// Adds the fewest cuts (at edge midpoints) that turn the element's cut edges into
+    /// a triangle around a node or a quad splitting the nodes two and two; returns how
+    /// many (0 if it has no cuts or no pattern contains them).
+    fn complete_pattern(&mut self, tet: &[u32; 4]) -> usize {
+        let cut = self.pattern(tet);
+        if !cut.iter().any(|&c| c) {
+            return 0;
+        }
+        // The seven splits of four nodes: one node off (4), two and two (3).
+        let splits: [&[usize]; 7] = [&[0], &[1], &[2], &[3], &[0, 1], &[0, 2], &[0, 3]];
+        let best = splits
+            .iter()
+            .map(|side| {
+                let crossing: Vec<bool> = TET_EDGES
+                    .iter()
+                    .map(|&(i, j)| side.contains(&i) != side.contains(&j))
+                    .collect();
+                let contains = (0..6).all(|k| !cut[k] || crossing[k]);
+                let missing = (0..6).filter(|&k| crossing[k] && !cut[k]).count();
+                (contains, missing, crossing)
+            })
+            .filter(|(contains, _, _)| *contains)
+            .min_by_key(|(_, missing, _)| *missing);
+        let Some((_, _, crossing)) = best else { return 0 };
+        let mut added = 0;
+        for (k, &(i, j)) in TET_EDGES.iter().enumerate() {
+            if crossing[k] && !cut[k] && self.cut_edge(tet[i], tet[j], 0.5) {
                 added += 1;
             }
         }

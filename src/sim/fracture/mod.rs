@@ -5,8 +5,10 @@
 
 mod criterion;
 mod cuts;
+mod fracturing;
 mod virtual_nodes;
 
 pub use criterion::{CrackCandidate, CrackCriterion, StrengthSpread, StressField, element_neighbours};
 pub use cuts::{EdgeCuts, MIN_CUT_PARAMETER, TET_EDGES};
+pub use fracturing::{FractureError, FractureEvents, Fracturing};
 pub use virtual_nodes::{SplitError, SplitMesh, split};

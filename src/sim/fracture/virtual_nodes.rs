@@ -40,6 +40,8 @@ pub struct SplitMesh {
     pub node_origin: Vec<u32>,
     /// For each element of `mesh`, the original element it replicates.
     pub element_origin: Vec<u32>,
+    /// For each element of `mesh`, the local nodes (bits 0–3) of its piece of material.
+    pub element_piece: Vec<u8>,
     /// Elements of `mesh` grouped into fragments (connected through shared nodes).
     pub fragments: Vec<Vec<u32>>,
 }
@@ -171,18 +173,24 @@ pub fn split(mesh: &TetMesh, cuts: &EdgeCuts) -> Result<SplitMesh, SplitError> {
     let mut merged_tets = Vec::with_capacity(tets.len());
     let mut fraction = Vec::with_capacity(tets.len());
     let mut element_origin = Vec::with_capacity(tets.len());
+    let mut element_piece = Vec::with_capacity(tets.len());
     for e in 0..mesh.tet_count() {
-        let mut here: Vec<([u32; 4], Real)> = Vec::new();
+        let mut here: Vec<([u32; 4], Real, u8)> = Vec::new();
         for r in first_replica[e]..first_replica[e + 1] {
-            match here.iter_mut().find(|(t, _)| *t == tets[r]) {
-                Some((_, f)) => *f += replicas[r].2,
-                None => here.push((tets[r], replicas[r].2)),
+            let mask = replicas[r].1.iter().fold(0u8, |m, &k| m | (1 << k));
+            match here.iter_mut().find(|(t, _, _)| *t == tets[r]) {
+                Some((_, f, m)) => {
+                    *f += replicas[r].2;
+                    *m |= mask;
+                }
+                None => here.push((tets[r], replicas[r].2, mask)),
             }
         }
-        for (t, f) in here {
+        for (t, f, m) in here {
             merged_tets.push(t);
             fraction.push(f.min(1.0));
             element_origin.push(e as u32);
+            element_piece.push(m);
         }
     }
     // Node copies no merged replica uses any more are dropped.
@@ -221,6 +229,7 @@ pub fn split(mesh: &TetMesh, cuts: &EdgeCuts) -> Result<SplitMesh, SplitError> {
         mesh,
         node_origin: kept_origin,
         element_origin,
+        element_piece,
         fragments,
     })
 }

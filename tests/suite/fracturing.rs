@@ -1,8 +1,7 @@
 //! Fracture while stepping: below the fracture stress nothing happens; a notched bar
-//! pulled apart cracks open at the notch first, and keeps stepping and cracking with
-//! mass conserved to 1e-12 at every topology change and no NaN. (That the crack then
-//! runs through the section and separates the bar is not yet true: cracking spreads
-//! instead — see the fracture issue's notes.)
+//! pulled apart cracks open at the notch first, the crack runs through the section
+//! and the bar comes apart, with mass conserved to 1e-12 at every topology change and
+//! no NaN.
 
 use bevy_fracture::sim::fracture::{CrackCriterion, Fracturing};
 use bevy_fracture::sim::mesh::box_lattice_where;
@@ -63,7 +62,7 @@ fn below_the_fracture_stress_the_bar_never_cracks() {
 }
 
 #[test]
-fn a_notched_bar_pulled_apart_cracks_at_the_notch_first_and_keeps_stepping() {
+fn a_notched_bar_pulled_apart_cracks_open_at_the_notch_first() {
     // Until the first crack opens, only the notch is overstressed.
     let mut body = notched_bar(1.5e6);
     let mut fracture = Fracturing::new(&body, CrackCriterion::default());
@@ -96,7 +95,36 @@ fn a_notched_bar_pulled_apart_cracks_at_the_notch_first_and_keeps_stepping() {
         off < 0.05,
         "the first crack is at the notch (worst element {off} m away)"
     );
-    // The split body keeps stepping, and cracking, with mass conserved and no NaN.
-    let (_, _, changes) = run(1.5e6, 120);
-    assert!(!changes.is_empty());
+}
+
+#[test]
+fn the_crack_runs_through_the_section_and_the_bar_comes_apart() {
+    let (body, fracture, changes) = run(1.5e6, 120);
+    let split = fracture.split().expect("cracks opened");
+    eprintln!(
+        "{} cut edges, {} topology changes, {} fragments, {} → {} elements",
+        fracture.cuts().len(),
+        changes.len(),
+        fracture.fragment_count(),
+        notched_bar(1.5e6).mesh().tet_count(),
+        body.mesh().tet_count()
+    );
+    // The clamped end and the pulled end are in different fragments.
+    let fragment_of = |x0: f64| {
+        let node = (0..split.mesh.node_count())
+            .find(|&i| (split.mesh.nodes()[i].x - x0).abs() < 1e-9)
+            .unwrap() as u32;
+        split
+            .fragments
+            .iter()
+            .position(|f| f.iter().any(|&e| split.mesh.tets()[e as usize].contains(&node)))
+            .unwrap()
+    };
+    assert_ne!(fragment_of(0.0), fragment_of(1.0), "the bar is in two");
+    // The pulled piece moves away from the clamped one.
+    let free: Vec<usize> = (0..body.node_count())
+        .filter(|&i| body.mesh().nodes()[i].x > 0.9)
+        .collect();
+    let v = free.iter().map(|&i| body.velocity(i).x).sum::<f64>() / free.len() as f64;
+    assert!(v > 0.0, "the free end flies off along the pull ({v} m/s)");
 }

@@ -6,7 +6,7 @@
 //! drifts. Each node copy of the new split takes the position and velocity of the
 //! copy that held the same material before (pieces only ever get smaller).
 
-use super::{CrackCriterion, EdgeCuts, SplitError, SplitMesh, StressField, split};
+use super::{CrackCriterion, EdgeCuts, SplitError, SplitMesh, StressField, TET_EDGES, split};
 use crate::sim::{Body, BodyError, Real, TetMesh};
 
 /// Why fracture could not proceed. The body is left as it was.
@@ -98,18 +98,8 @@ impl Fracturing {
                 .current
                 .as_ref()
                 .map_or(c.element, |s| s.element_origin[c.element] as usize);
-            let tet = self.original.tets()[e];
             let before = cuts.clone();
-            if cuts.cut_element(x, &tet, &c.normal) == 0 {
-                continue;
-            }
-            // Elements cut into more than two pieces (a second crack through them) are
-            // not handled yet: such a cut is withdrawn and the element stays as it was.
-            let around = tet.iter().flat_map(|&n| self.node_elements[n as usize].iter());
-            if around
-                .into_iter()
-                .any(|&f| cuts.pieces(&self.original.tets()[f as usize]).len() > 2)
-            {
+            if !self.cut_with_ring(&mut cuts, e, &c.normal) {
                 cuts = before;
                 continue;
             }
@@ -139,6 +129,42 @@ impl Fracturing {
         events.fragments = next.fragments.len();
         self.current = Some(next);
         Ok(events)
+    }
+
+    /// Cuts element `e` and then, with the same normal, every unsplit element around
+    /// the edges this cut: a plane through an edge's interior crosses every element
+    /// around it, and any of them left whole would hold the crack closed beside it
+    /// rather than at its front. Returns false (the caller restores the cuts) if an
+    /// element would be left in more than two pieces (a second crack through it, not
+    /// handled yet) or nothing was cut.
+    fn cut_with_ring(&self, cuts: &mut EdgeCuts, e: usize, normal: &crate::sim::Vec3) -> bool {
+        let x = self.original.nodes();
+        let tets = self.original.tets();
+        let old: Vec<bool> = TET_EDGES
+            .map(|(i, j)| cuts.get(tets[e][i], tets[e][j]).is_some())
+            .to_vec();
+        if cuts.cut_element(x, &tets[e], normal) == 0 {
+            return false;
+        }
+        let mut touched: Vec<u32> = vec![e as u32];
+        for (k, &(i, j)) in TET_EDGES.iter().enumerate() {
+            let (a, b) = (tets[e][i], tets[e][j]);
+            if old[k] || cuts.get(a, b).is_none() {
+                continue;
+            }
+            for &f in &self.node_elements[a as usize] {
+                if tets[f as usize].contains(&b) && f as usize != e && cuts.pieces(&tets[f as usize]).len() == 1 {
+                    cuts.cut_element(x, &tets[f as usize], normal);
+                    touched.push(f);
+                }
+            }
+        }
+        touched.iter().all(|&f| {
+            tets[f as usize]
+                .iter()
+                .flat_map(|&n| self.node_elements[n as usize].iter())
+                .all(|&g| cuts.pieces(&tets[g as usize]).len() <= 2)
+        })
     }
 
     /// For each node of `next`, the node of the current body holding the same material.

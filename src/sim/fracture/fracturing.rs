@@ -91,7 +91,6 @@ impl Fracturing {
         if candidates.is_empty() {
             return Ok(events);
         }
-        let x = self.original.nodes();
         let mut cuts = self.cuts.clone();
         for c in &candidates {
             let e = self

@@ -116,7 +116,7 @@ fn cantilever(a: &Args) -> Value {
     body.pin_where(|p| p.x < 1e-9);
     let p = 1.0; // N, downwards: tip deflection 4 µm ≪ h, well inside the linear range.
     let tip_nodes = body.mesh().nodes_where(|x| (x.x - l).abs() < 1e-9);
-    distribute_tip_load(&mut body, &tip_nodes, l, p);
+    body.apply_surface_force(Vec3::new(0.0, -p, 0.0), |x| (x.x - l).abs() < 1e-9);
     let steps = body.settle(1.0, 1e-15, 200).expect("cantilever settles");
     let tip: Vec<f64> = tip_nodes
         .iter()
@@ -132,38 +132,6 @@ fn cantilever(a: &Args) -> Value {
         "tip_deflection_m": deflection, "analytic_m": analytic, "timoshenko_m": analytic + shear,
         "rel_error": (deflection - analytic).abs() / analytic, "ms_total": t0.elapsed().as_secs_f64() * 1e3,
     })
-}
-
-/// The consistent nodal load of a uniform traction on the tip face: each boundary
-/// triangle on x = L gives a third of its share to each of its nodes.
-fn distribute_tip_load(body: &mut Body, tip: &[u32], l: f64, p: f64) {
-    let nodes = body.mesh().nodes().to_vec();
-    let on_tip = |i: u32| (nodes[i as usize].x - l).abs() < 1e-9;
-    let faces: Vec<[u32; 3]> = body
-        .mesh()
-        .boundary_faces()
-        .into_iter()
-        .filter(|f| f.iter().all(|&i| on_tip(i)))
-        .collect();
-    let area: f64 = faces
-        .iter()
-        .map(|f| {
-            (nodes[f[1] as usize] - nodes[f[0] as usize])
-                .cross(&(nodes[f[2] as usize] - nodes[f[0] as usize]))
-                .norm()
-                / 2.0
-        })
-        .sum();
-    for f in &faces {
-        let a = (nodes[f[1] as usize] - nodes[f[0] as usize])
-            .cross(&(nodes[f[2] as usize] - nodes[f[0] as usize]))
-            .norm()
-            / 2.0;
-        for &i in f {
-            body.apply_force(i as usize, Vec3::new(0.0, -p * a / area / 3.0, 0.0));
-        }
-    }
-    debug_assert!(!tip.is_empty());
 }
 
 fn shape_mesh(shape: &str, tets: usize) -> TetMesh {

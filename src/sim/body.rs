@@ -387,6 +387,35 @@ impl Body {
         self.spread(&nodes, impulse, true)
     }
 
+    /// Spreads a total force (N) over the boundary triangles whose three rest vertices
+    /// satisfy `on` in proportion to their area — a uniform traction, the consistent
+    /// load of a pressure or a pull on a face — for the next step. Returns the number
+    /// of triangles loaded (0 leaves the body untouched).
+    pub fn apply_surface_force(&mut self, force: Vec3, on: impl Fn(&Vec3) -> bool) -> usize {
+        let x = self.mesh.nodes();
+        let faces: Vec<[u32; 3]> = self
+            .mesh
+            .boundary_faces()
+            .into_iter()
+            .filter(|f| f.iter().all(|&i| on(&x[i as usize])))
+            .collect();
+        let area = |f: &[u32; 3]| {
+            let [a, b, c] = f.map(|i| x[i as usize]);
+            (b - a).cross(&(c - a)).norm() / 2.0
+        };
+        let areas: Vec<Real> = faces.iter().map(area).collect();
+        let total: Real = areas.iter().sum();
+        if total <= 0.0 || !force.iter().all(|c| c.is_finite()) {
+            return 0;
+        }
+        for (f, a) in faces.iter().zip(&areas) {
+            for &i in f {
+                self.apply_force(i as usize, force * (a / total / 3.0));
+            }
+        }
+        faces.len()
+    }
+
     /// Spreads a total force (N) over `nodes` in proportion to their mass, for the next
     /// step; a non-finite force is ignored. Returns how many nodes received a share.
     pub fn apply_force_to(&mut self, nodes: &[u32], force: Vec3) -> usize {

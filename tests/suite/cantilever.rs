@@ -18,26 +18,9 @@ fn tip_deflection(res: usize) -> f64 {
     let mut body = Body::new(boxed([l, h, h], [10 * res, res, res]), material, settings).unwrap();
     body.pin_where(|p| p.x < 1e-9);
     let tip = body.mesh().nodes_where(|p| (p.x - l).abs() < 1e-9);
-    // Uniform traction: nodal shares from the tip face's boundary triangles.
+    // A uniform traction of 1 N on the tip face.
+    body.apply_surface_force(Vec3::new(0.0, -1.0, 0.0), |p| (p.x - l).abs() < 1e-9);
     let nodes = body.mesh().nodes().to_vec();
-    let faces: Vec<[u32; 3]> = body
-        .mesh()
-        .boundary_faces()
-        .into_iter()
-        .filter(|f| f.iter().all(|&i| (nodes[i as usize].x - l).abs() < 1e-9))
-        .collect();
-    let area = |f: &[u32; 3]| {
-        (nodes[f[1] as usize] - nodes[f[0] as usize])
-            .cross(&(nodes[f[2] as usize] - nodes[f[0] as usize]))
-            .norm()
-            / 2.0
-    };
-    let total: f64 = faces.iter().map(area).sum();
-    for f in &faces {
-        for &i in f {
-            body.apply_force(i as usize, Vec3::new(0.0, -area(f) / total / 3.0, 0.0));
-        }
-    }
     body.settle(1.0, 1e-16, 100).unwrap();
     tip.iter()
         .map(|&i| nodes[i as usize].y - body.position(i as usize).y)

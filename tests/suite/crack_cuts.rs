@@ -98,17 +98,7 @@ fn crack_polygons_lie_inside_elements_and_neighbours_share_their_cut_points() {
         .min_by(|a, b| dist(*a).total_cmp(&dist(*b)))
         .unwrap();
     cuts.cut_element(x, &mesh.tets()[seed], &n);
-    loop {
-        let mut added = 0;
-        for t in mesh.tets() {
-            if cuts.pattern(t).iter().any(|&c| c) {
-                added += cuts.cut_element(x, t, &n);
-            }
-        }
-        if added == 0 {
-            break;
-        }
-    }
+    cuts.cut_through(&mesh, &n);
     let mut split = 0;
     let mut total_v = 0.0;
     for (e, t) in mesh.tets().iter().enumerate() {

@@ -22,27 +22,8 @@ fn bar_in_tension(force: f64, notch: bool, fracture_stress: f64) -> Body {
     };
     let mut body = Body::new(mesh, material, settings).unwrap();
     body.pin_where(|p| p.x < 1e-9);
-    // A uniform traction: each boundary triangle on x = 1 gives a third of its share
-    // of the force to each of its nodes.
-    let nodes = body.mesh().nodes().to_vec();
-    let faces: Vec<[u32; 3]> = body
-        .mesh()
-        .boundary_faces()
-        .into_iter()
-        .filter(|f| f.iter().all(|&i| (nodes[i as usize].x - 1.0).abs() < 1e-9))
-        .collect();
-    let area = |f: &[u32; 3]| {
-        (nodes[f[1] as usize] - nodes[f[0] as usize])
-            .cross(&(nodes[f[2] as usize] - nodes[f[0] as usize]))
-            .norm()
-            / 2.0
-    };
-    let total: f64 = faces.iter().map(area).sum();
-    for f in &faces {
-        for &i in f {
-            body.apply_force(i as usize, Vec3::new(force * area(f) / total / 3.0, 0.0, 0.0));
-        }
-    }
+    // A uniform traction on the end face.
+    assert!(body.apply_surface_force(Vec3::new(force, 0.0, 0.0), |p| (p.x - 1.0).abs() < 1e-9) > 0);
     body.settle(1.0, 1e-15, 50).unwrap();
     body
 }

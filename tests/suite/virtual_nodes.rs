@@ -29,19 +29,8 @@ fn cut_through(mesh: &TetMesh, propagate: bool) -> EdgeCuts {
             }
         }
     }
-    if !propagate {
-        return cuts;
-    }
-    loop {
-        let mut added = 0;
-        for t in mesh.tets() {
-            if cuts.pattern(t).iter().any(|&c| c) {
-                added += cuts.cut_element(x, t, &n);
-            }
-        }
-        if added == 0 {
-            break;
-        }
+    if propagate {
+        cuts.cut_through(mesh, &n);
     }
     cuts
 }

@@ -119,6 +119,26 @@ impl EdgeCuts {
         added
     }
 
+    /// Runs the crack already seeded in `cuts` through the whole of `mesh` (rest
+    /// positions) with normal `normal`: every element with a cut edge is cut through
+    /// its cut points, until nothing changes — a pre-fractured body, or a crack staged
+    /// for a scene. Returns the cuts added.
+    pub fn cut_through(&mut self, mesh: &crate::sim::TetMesh, normal: &Vec3) -> usize {
+        let mut total = 0;
+        loop {
+            let mut added = 0;
+            for t in mesh.tets() {
+                if self.pattern(t).iter().any(|&c| c) {
+                    added += self.cut_element(mesh.nodes(), t, normal);
+                }
+            }
+            if added == 0 {
+                return total;
+            }
+            total += added;
+        }
+    }
+
     /// Adds the fewest cuts (at edge midpoints) that turn the element's cut edges into
     /// a triangle around a node or a quad splitting the nodes two and two; returns how
     /// many (0 if it has no cuts or no pattern contains them).

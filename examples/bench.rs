@@ -213,6 +213,67 @@ fn mesh_scenario(a: &Args) -> Value {
     })
 }
 
+/// A notched bar (1 m × 0.1 m × 0.1 m, notch a quarter deep at mid-length) clamped at
+/// one end and pulled at the other by a load ramped over 30 steps, cracking as it goes
+/// (the fracture core: criterion, cuts, virtual nodes; crack surfaces are not built
+/// yet). Times the steps and the fracture work apart.
+fn notched_bar(a: &Args) -> Value {
+    use bevy_fracture::sim::fracture::{CrackCriterion, Fracturing};
+    let res: usize = num(a, "res", 4);
+    let load: f64 = num(a, "load", 1e4);
+    let steps: usize = num(a, "steps", 120);
+    let d_max: f64 = num(a, "dmax", 1.5e6);
+    let notch = |i: usize, j: usize| (i == 5 * res - 1 || i == 5 * res) && j + 1 == res;
+    let mesh = mesh::box_lattice_where(
+        Vec3::zeros(),
+        Vec3::new(1.0, 0.1, 0.1),
+        [10 * res, res, res],
+        |i, j, _| !notch(i, j),
+    )
+    .expect("valid notched bar");
+    let tets = mesh.tet_count();
+    let material = ElasticMaterial::new(1e8, 0.0, 1000.0).with_fracture_stress(d_max);
+    let settings = BodySettings {
+        gravity: Vec3::zeros(),
+        model: model(a),
+        ..Default::default()
+    };
+    let mut body = Body::new(mesh, material, settings).expect("valid body");
+    body.pin_where(|p| p.x < 1e-9);
+    let (mass, volume) = (body.total_mass(), body.mesh().material_volume());
+    let mut fracture = Fracturing::new(&body, CrackCriterion::default());
+    let (mut step_ms, mut fracture_ms) = (Vec::new(), Vec::new());
+    let mut cracked = 0;
+    let mut changes = 0;
+    let (mut mass_err, mut volume_err): (f64, f64) = (0.0, 0.0);
+    for step in 0..steps {
+        let ramp = (step as f64 / 30.0).min(1.0);
+        body.apply_surface_force(Vec3::new(load * ramp, 0.0, 0.0), |p| (p.x - 1.0).abs() < 1e-9);
+        let t = Instant::now();
+        body.step(1e-3).expect("step");
+        step_ms.push(t.elapsed().as_secs_f64() * 1e3);
+        let t = Instant::now();
+        let events = fracture.step(&mut body).expect("fracture");
+        fracture_ms.push(t.elapsed().as_secs_f64() * 1e3);
+        cracked += events.cracked_elements.len();
+        if events.topology_changed {
+            changes += 1;
+            mass_err = mass_err.max((body.total_mass() - mass).abs() / mass);
+            volume_err = volume_err.max((body.mesh().material_volume() - volume).abs() / volume);
+        }
+    }
+    let topology_ms: Vec<f64> = fracture_ms.iter().copied().filter(|&m| m > 0.0).collect();
+    json!({
+        "scenario": "notched_bar", "res": res, "load_n": load, "dmax_pa": d_max, "steps": steps,
+        "model": name_of(settings.model), "tets": tets, "tets_after": body.mesh().tet_count(),
+        "cracked_elements": cracked, "cut_edges": fracture.cuts().len(), "topology_changes": changes,
+        "fragments": fracture.fragment_count(), "ms_per_step": median(step_ms),
+        "fracture_ms": fracture_ms.iter().sum::<f64>() / steps as f64,
+        "fracture_ms_per_topology_change": if changes > 0 { topology_ms.iter().sum::<f64>() / changes as f64 } else { 0.0 },
+        "mass_rel_error": mass_err, "volume_rel_error": volume_err,
+    })
+}
+
 fn main() {
     let argv: Vec<String> = std::env::args().skip(1).collect();
     let Some(scenario) = argv.first() else {
@@ -224,6 +285,7 @@ fn main() {
         "cantilever" => emit(cantilever(&a)),
         "step" => emit(step(&a)),
         "mesh" => emit(mesh_scenario(&a)),
+        "notched_bar" => emit(notched_bar(&a)),
         "table" => {
             // Each row in its own process, so `peak_rss_mb` is that row's alone.
             let rows: &[&str] = &[

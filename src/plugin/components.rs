@@ -8,6 +8,7 @@ use bevy::mesh::Mesh;
 use bevy::prelude::*;
 
 use crate::sim::fem::FillOrdering;
+use crate::sim::fracture::{CrackCriterion, Fracturing};
 use crate::sim::{
     Body, BodySettings, ElasticMaterial, ElementModel, LinearSolver, MassModel, TetMesh, Vec3 as SimVec3,
 };
@@ -40,6 +41,9 @@ pub struct FractureSettings {
     /// How long a body must stay below [`Self::sleep_speed`] to sleep, s. Default 0.5;
     /// `f32::INFINITY` keeps every body awake.
     pub sleep_time: f32,
+    /// How bodies whose material has a finite fracture stress choose where to crack
+    /// (smoothing, strength spread, cracks per step). Default [`CrackCriterion`]'s.
+    pub crack: CrackCriterion,
 }
 
 impl Default for FractureSettings {
@@ -54,6 +58,7 @@ impl Default for FractureSettings {
             ordering: b.ordering,
             sleep_speed: 1e-3,
             sleep_time: 0.5,
+            crack: CrackCriterion::default(),
         }
     }
 }
@@ -211,6 +216,26 @@ impl FracturableBodyFromAsset {
 /// positions, energies and stresses; change it only between fixed steps.
 #[derive(Component)]
 pub struct SimBody(pub Body);
+
+/// The fracture state of a body whose material has a finite fracture stress
+/// (`ElasticMaterial::fracture_stress`), inserted by the plugin.
+#[derive(Component)]
+pub struct BodyFracture(pub Fracturing);
+
+/// Sent (and triggered as an entity event) when a body cracks: elements were cut this
+/// step, and perhaps the crack opened and the body came apart.
+#[derive(Message, EntityEvent, Debug, Clone, PartialEq)]
+pub struct CrackOpened {
+    /// The body's entity.
+    pub entity: Entity,
+    /// Elements of the original mesh newly cut.
+    pub cracked_elements: usize,
+    /// Whether the crack opened (the mesh was split and the body rebuilt on it).
+    pub topology_changed: bool,
+    /// Pieces the body is in now (all still one entity: separate fragment entities
+    /// come with the fracture issue's remaining work).
+    pub fragments: usize,
+}
 
 /// A body at rest that is not being stepped (see [`FractureSettings::sleep_speed`]).
 /// Remove it to wake the body.

@@ -12,8 +12,8 @@ use bevy::ecs::schedule::ScheduleLabel;
 use bevy::prelude::*;
 
 pub use components::{
-    ApplyForce, ApplyImpulse, BodyFrozen, FracturableBody, FracturableBodyFromAsset, FractureMesh, FractureSettings,
-    Frozen, NodeRegion, PinRegion, RestTime, SimBody, Sleeping,
+    ApplyForce, ApplyImpulse, BodyFracture, BodyFrozen, CrackOpened, FracturableBody, FracturableBodyFromAsset,
+    FractureMesh, FractureSettings, Frozen, NodeRegion, PinRegion, RestTime, SimBody, Sleeping,
 };
 pub use loader::{TetMeshAsset, TetMeshLoadError, TetMeshLoader, TetMeshLoaderSettings};
 
@@ -28,7 +28,7 @@ pub enum FractureSystems {
     Contact,
     /// The implicit Euler step of every body.
     Solve,
-    /// Fracture: cracks and fragments (filled in by the fracture plugin).
+    /// Fracture: bodies with a finite fracture stress crack where overstressed.
     Fracture,
     /// Deformed surfaces written to their `Mesh` assets and `Transform`s.
     Writeback,
@@ -87,6 +87,7 @@ impl Plugin for FractureCorePlugin {
             .add_message::<ApplyForce>()
             .add_message::<ApplyImpulse>()
             .add_message::<BodyFrozen>()
+            .add_message::<CrackOpened>()
             .configure_sets(
                 self.schedule,
                 (
@@ -110,7 +111,11 @@ impl Plugin for FractureCorePlugin {
                     .chain()
                     .in_set(FractureSystems::Sync),
             )
-            .add_systems(self.schedule, systems::step_bodies.in_set(FractureSystems::Solve));
+            .add_systems(self.schedule, systems::step_bodies.in_set(FractureSystems::Solve))
+            .add_systems(
+                self.schedule,
+                systems::fracture_bodies.in_set(FractureSystems::Fracture),
+            );
     }
 
     fn finish(&self, app: &mut App) {

@@ -3,6 +3,7 @@
 use bevy::prelude::*;
 
 use super::components::*;
+use crate::sim::fracture::Fracturing;
 use crate::sim::{Body, Vec3 as SimVec3};
 
 fn to_sim(v: Vec3) -> SimVec3 {
@@ -53,7 +54,16 @@ pub(crate) fn create_body(
             }
             let v = to_sim(spec.initial_velocity);
             body.set_velocities(|_, _| v);
+            let fracture = spec
+                .material
+                .fracture_stress
+                .is_finite()
+                .then(|| BodyFracture(Fracturing::new(&body, settings.crack)));
             let mut e = commands.entity(entity);
+            match fracture {
+                Some(f) => e.insert(f),
+                None => e.try_remove::<BodyFracture>(),
+            };
             if let Some(mut meshes) = meshes {
                 let handle = meshes.add(super::writeback::surface_mesh(&body));
                 e.insert((FractureMesh(handle.clone()), Mesh3d(handle)));
@@ -120,12 +130,20 @@ pub(crate) fn spawn_loaded_bodies(
 pub(crate) fn apply_requests(
     mut forces: MessageReader<ApplyForce>,
     mut impulses: MessageReader<ApplyImpulse>,
-    mut bodies: Query<(&FracturableBody, &mut SimBody, &mut RestTime)>,
+    mut bodies: Query<(&FracturableBody, &mut SimBody, &mut RestTime, Option<&BodyFracture>)>,
     mut commands: Commands,
 ) {
     let mut push = |body: Entity, region: &NodeRegion, amount: Vec3, impulse: bool| {
-        if let Ok((spec, mut sim, mut rest)) = bodies.get_mut(body) {
-            let nodes = region.nodes(&spec.mesh);
+        if let Ok((spec, mut sim, mut rest, fracture)) = bodies.get_mut(body) {
+            let mut nodes = region.nodes(&spec.mesh);
+            // After a split, a region's nodes are all the copies of its original nodes.
+            if let Some(split) = fracture.and_then(|f| f.0.split()) {
+                let mut wanted = vec![false; spec.mesh.node_count()];
+                nodes.iter().for_each(|&n| wanted[n as usize] = true);
+                nodes = (0..split.node_origin.len() as u32)
+                    .filter(|&i| wanted[split.node_origin[i as usize] as usize])
+                    .collect();
+            }
             let n = if impulse {
                 sim.0.apply_impulse_to(&nodes, to_sim(amount))
             } else {
@@ -200,6 +218,31 @@ pub(crate) fn step_bodies(
         };
         if rest.0 >= settings.sleep_time as f64 {
             commands.entity(entity).insert(Sleeping);
+        }
+    }
+}
+
+/// Cracks bodies whose stress exceeds their strength (see [`Fracturing::step`]).
+pub(crate) fn fracture_bodies(
+    mut bodies: Query<(Entity, &mut SimBody, &mut BodyFracture), AwakeBodies>,
+    mut cracked: MessageWriter<CrackOpened>,
+    mut frozen: MessageWriter<BodyFrozen>,
+    mut commands: Commands,
+) {
+    for (entity, mut sim, mut fracture) in &mut bodies {
+        match fracture.0.step(&mut sim.0) {
+            Ok(events) if !events.cracked_elements.is_empty() => {
+                let event = CrackOpened {
+                    entity,
+                    cracked_elements: events.cracked_elements.len(),
+                    topology_changed: events.topology_changed,
+                    fragments: events.fragments,
+                };
+                cracked.write(event.clone());
+                commands.trigger(event);
+            }
+            Ok(_) => {}
+            Err(err) => freeze(entity, format!("fracture failed: {err}"), &mut frozen, &mut commands),
         }
     }
 }

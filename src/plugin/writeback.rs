@@ -48,8 +48,13 @@ pub(crate) fn write_back(
         if let (Some(handle), Some(meshes)) = (handle, meshes.as_mut())
             && let Some(mut mesh) = meshes.get_mut(&handle.0)
         {
-            mesh.insert_attribute(Mesh::ATTRIBUTE_POSITION, positions);
-            mesh.insert_attribute(Mesh::ATTRIBUTE_NORMAL, normals);
+            if mesh.count_vertices() != positions.len() {
+                // The body was rebuilt by fracture: new surface, new triangles.
+                *mesh = surface_mesh(&sim.0);
+            } else {
+                mesh.insert_attribute(Mesh::ATTRIBUTE_POSITION, positions);
+                mesh.insert_attribute(Mesh::ATTRIBUTE_NORMAL, normals);
+            }
         }
     }
 }

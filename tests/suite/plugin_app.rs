@@ -305,3 +305,76 @@ fn a_settled_body_falls_asleep_stops_stepping_and_an_impulse_wakes_it() {
     assert!(app.world().get::<Sleeping>(e).is_none(), "the impulse woke it");
     assert!(body.time() > asleep_at, "and it steps again");
 }
+
+#[test]
+fn a_breakable_body_cracks_in_the_app_and_its_mesh_is_rebuilt() {
+    // The notched bar of the fracturing tests, pulled through ApplyForce messages at
+    // 1 kHz: it cracks at the notch and comes apart; the game hears of each crack.
+    let mut app = app();
+    app.insert_resource(Time::<Fixed>::from_hz(1000.0))
+        .insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_millis(1)))
+        .insert_resource(FractureSettings {
+            gravity: Vec3::ZERO,
+            ..default()
+        });
+    app.init_resource::<Observed>();
+    app.add_observer(|crack: On<CrackOpened>, mut seen: ResMut<Observed>| seen.0.push(crack.entity));
+    let keep = |i: usize, j: usize, _k: usize| !((i == 19 || i == 20) && j == 3);
+    let mesh =
+        bevy_fracture::sim::mesh::box_lattice_where(SimVec3::zeros(), SimVec3::new(1.0, 0.1, 0.1), [40, 4, 4], keep)
+            .unwrap();
+    let material = ElasticMaterial::new(1e8, 0.0, 1000.0).with_fracture_stress(1.5e6);
+    let bar = FracturableBody::new(mesh, material).with_pin(PinRegion::HalfSpace {
+        point: Vec3::new(1e-3, 0.0, 0.0),
+        normal: Vec3::X,
+    });
+    let e = app.world_mut().spawn(bar).id();
+    assert!(
+        app.world().get::<BodyFracture>(e).is_some(),
+        "a finite fracture stress makes the body breakable"
+    );
+    let handle = app.world().get::<FractureMesh>(e).unwrap().0.clone();
+    let vertices_before = app
+        .world()
+        .resource::<Assets<Mesh>>()
+        .get(&handle)
+        .unwrap()
+        .count_vertices();
+    let end = NodeRegion::Aabb {
+        min: Vec3::new(0.999, -1.0, -1.0),
+        max: Vec3::new(2.0, 1.0, 1.0),
+    };
+    let mut fragments = 1;
+    for step in 0..200 {
+        let ramp = (step as f32 / 30.0).min(1.0);
+        app.world_mut().write_message(ApplyForce {
+            body: e,
+            force: Vec3::new(1e4 * ramp, 0.0, 0.0),
+            region: end.clone(),
+        });
+        app.update();
+        if let Some(f) = app.world().get::<BodyFracture>(e) {
+            fragments = f.0.fragment_count();
+        }
+        if fragments >= 2 {
+            break;
+        }
+    }
+    assert!(app.world().get::<Frozen>(e).is_none());
+    assert!(fragments >= 2, "the bar came apart ({fragments} fragments)");
+    assert!(
+        !app.world().resource::<Observed>().0.is_empty(),
+        "CrackOpened events reached observers"
+    );
+    app.update();
+    let vertices_after = app
+        .world()
+        .resource::<Assets<Mesh>>()
+        .get(&handle)
+        .unwrap()
+        .count_vertices();
+    assert!(
+        vertices_after > vertices_before,
+        "the Mesh was rebuilt for the split body ({vertices_before} → {vertices_after})"
+    );
+}

@@ -128,3 +128,19 @@ fn the_crack_runs_through_the_section_and_the_bar_comes_apart() {
     let v = free.iter().map(|&i| body.velocity(i).x).sum::<f64>() / free.len() as f64;
     assert!(v > 0.0, "the free end flies off along the pull ({v} m/s)");
 }
+
+#[test]
+fn two_runs_of_the_breaking_bar_are_bit_identical() {
+    use std::hash::{Hash, Hasher};
+    let hash = || {
+        let (body, fracture, changes) = run(1.5e6, 60);
+        let mut h = std::collections::hash_map::DefaultHasher::new();
+        for x in body.positions_flat().iter().chain(body.velocities_flat()) {
+            x.to_bits().hash(&mut h);
+        }
+        (body.mesh().tet_count(), fracture.cuts().len(), changes, h.finish())
+    };
+    let (a, b) = (hash(), hash());
+    assert!(!a.2.is_empty(), "the bar cracked");
+    assert_eq!(a, b, "same topology, same cuts, same bits");
+}

@@ -20,9 +20,9 @@ pub use plugin::{FracturableBody, FracturePlugins, FractureSettings, FractureSys
 /// The usual imports.
 pub mod prelude {
     pub use crate::plugin::{
-        ApplyForce, ApplyImpulse, BodyFracture, BodyFrozen, CrackOpened, FracturableBody, FracturableBodyFromAsset,
-        FractureMesh, FracturePlugins, FractureSettings, FractureSystems, Frozen, NodeRegion, PinRegion, SimBody,
-        Sleeping, TetMeshAsset,
+        ApplyForce, ApplyImpulse, BlastStrength, BodyFracture, BodyFrozen, CrackOpened, Explode, FracturableBody,
+        FracturableBodyFromAsset, FractureMesh, FracturePlugins, FractureSettings, FractureSystems, Frozen, NodeRegion,
+        PinRegion, SimBody, Sleeping, TetMeshAsset,
     };
     pub use crate::sim::{Body, BodySettings, ElasticMaterial, ElementModel, LinearSolver, MassModel, TetMesh};
 }

@@ -289,3 +289,27 @@ pub struct ApplyImpulse {
     /// Where it acts.
     pub region: NodeRegion,
 }
+
+/// How strong an [`Explode`] is.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum BlastStrength {
+    /// Total impulse magnitude handed out, N·s.
+    Impulse(f32),
+    /// Kinetic energy given to the body (at rest), J.
+    Energy(f32),
+}
+
+/// An explosion inside or near a body, applied at its next step: nodes within
+/// `radius` are pushed away from `center`, harder the closer they are
+/// (see `Body::apply_explosion`).
+#[derive(Message, Debug, Clone, PartialEq)]
+pub struct Explode {
+    /// The body's entity.
+    pub body: Entity,
+    /// Centre of the blast, world frame, m.
+    pub center: Vec3,
+    /// Reach of the blast, m.
+    pub radius: f32,
+    /// Its strength.
+    pub strength: BlastStrength,
+}

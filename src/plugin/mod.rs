@@ -12,8 +12,9 @@ use bevy::ecs::schedule::ScheduleLabel;
 use bevy::prelude::*;
 
 pub use components::{
-    ApplyForce, ApplyImpulse, BodyFracture, BodyFrozen, CrackOpened, FracturableBody, FracturableBodyFromAsset,
-    FractureMesh, FractureSettings, Frozen, NodeRegion, PinRegion, RestTime, SimBody, Sleeping,
+    ApplyForce, ApplyImpulse, BlastStrength, BodyFracture, BodyFrozen, CrackOpened, Explode, FracturableBody,
+    FracturableBodyFromAsset, FractureMesh, FractureSettings, Frozen, NodeRegion, PinRegion, RestTime, SimBody,
+    Sleeping,
 };
 pub use loader::{TetMeshAsset, TetMeshLoadError, TetMeshLoader, TetMeshLoaderSettings};
 
@@ -88,6 +89,7 @@ impl Plugin for FractureCorePlugin {
             .add_message::<ApplyImpulse>()
             .add_message::<BodyFrozen>()
             .add_message::<CrackOpened>()
+            .add_message::<Explode>()
             .configure_sets(
                 self.schedule,
                 (

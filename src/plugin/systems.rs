@@ -130,6 +130,7 @@ pub(crate) fn spawn_loaded_bodies(
 pub(crate) fn apply_requests(
     mut forces: MessageReader<ApplyForce>,
     mut impulses: MessageReader<ApplyImpulse>,
+    mut blasts: MessageReader<Explode>,
     mut bodies: Query<(&FracturableBody, &mut SimBody, &mut RestTime, Option<&BodyFracture>)>,
     mut commands: Commands,
 ) {
@@ -160,6 +161,19 @@ pub(crate) fn apply_requests(
     }
     for j in impulses.read() {
         push(j.body, &j.region, j.impulse, true);
+    }
+    for b in blasts.read() {
+        if let Ok((_, mut sim, mut rest, _)) = bodies.get_mut(b.body) {
+            let (c, r) = (to_sim(b.center), b.radius as f64);
+            let impulse = match b.strength {
+                BlastStrength::Impulse(i) => i as f64,
+                BlastStrength::Energy(e) => sim.0.explosion_for_energy(c, e as f64, r),
+            };
+            if sim.0.apply_explosion(c, impulse, r) > 0.0 {
+                rest.0 = 0.0;
+                commands.entity(b.body).remove::<Sleeping>();
+            }
+        }
     }
 }
 

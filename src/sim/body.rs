@@ -387,6 +387,58 @@ impl Body {
         self.spread(&nodes, impulse, true)
     }
 
+    /// An explosion at `center` (m): every node within `radius` (m) receives an impulse
+    /// pointing away from the centre, its size falling linearly to zero at the radius
+    /// and proportional to the node's mass (a uniform blast acceleration), scaled so
+    /// the impulses' magnitudes add up to `impulse` (N·s). Applied at the next step;
+    /// returns the kinetic energy it adds to a body at rest, J (½ Σ |J_i|²/m_i), or 0
+    /// when no node is in reach. Use [`Body::explosion_for_energy`] to give an energy.
+    ///
+    /// Accuracy: implicit Euler damps a mode of frequency ω by 1/(1 + (ωΔt)²) in energy
+    /// per step, so at game time steps most of a blast's *deformation* energy is gone
+    /// within a step (a 100 J centred blast in a soft 0.4 m cube keeps 0.13 J after one
+    /// 1/60 s step, 100 J after one 0.1 ms step); its net momentum survives. Use
+    /// substeps where the blast's vibration should be seen (fracture happens within
+    /// the step either way).
+    pub fn apply_explosion(&mut self, center: Vec3, impulse: Real, radius: Real) -> Real {
+        let weights = self.blast_weights(&center, radius);
+        let total: Real = weights.iter().map(|(i, w)| w * self.node_mass[*i]).sum();
+        if total <= 0.0 || !impulse.is_finite() {
+            return 0.0;
+        }
+        let mut energy = 0.0;
+        for (i, w) in weights {
+            let j = impulse * w * self.node_mass[i] / total;
+            let dir = (self.position(i) - center).try_normalize(1e-12).unwrap_or_else(Vec3::y);
+            self.apply_impulse(i, dir * j);
+            energy += 0.5 * j * j / self.node_mass[i];
+        }
+        energy
+    }
+
+    /// The total impulse (N·s) that [`Body::apply_explosion`] needs to add kinetic
+    /// energy `energy` (J) to this body at rest.
+    pub fn explosion_for_energy(&self, center: Vec3, energy: Real, radius: Real) -> Real {
+        let weights = self.blast_weights(&center, radius);
+        let total: Real = weights.iter().map(|(i, w)| w * self.node_mass[*i]).sum();
+        // E = ½ Σ (I w_i m_i / T)² / m_i = I² Σ w_i² m_i / (2 T²).
+        let s: Real = weights.iter().map(|(i, w)| w * w * self.node_mass[*i]).sum();
+        if total <= 0.0 || s <= 0.0 {
+            return 0.0;
+        }
+        (2.0 * energy.max(0.0) / s).sqrt() * total
+    }
+
+    /// Nodes within `radius` of `center` (current positions) and their linear falloff.
+    fn blast_weights(&self, center: &Vec3, radius: Real) -> Vec<(usize, Real)> {
+        (0..self.node_count())
+            .filter_map(|i| {
+                let d = (self.position(i) - center).norm();
+                (d < radius && !self.is_pinned(i)).then(|| (i, 1.0 - d / radius))
+            })
+            .collect()
+    }
+
     /// Spreads a total force (N) over the boundary triangles whose three rest vertices
     /// satisfy `on` in proportion to their area — a uniform traction, the consistent
     /// load of a pressure or a pull on a face — for the next step. Returns the number

@@ -175,3 +175,42 @@ fn conjugate_gradient_matches_the_direct_solve_to_its_tolerance() {
     assert!(u_max > 1e-4, "the beam moved ({u_max} m)");
     assert!(diff < 1e-8 * u_max, "CG and Cholesky agree: {diff:e} m of {u_max:e} m");
 }
+
+#[test]
+fn an_explosion_adds_the_asked_energy_radially_with_no_net_momentum_at_its_centre() {
+    use bevy_fracture::sim::mesh::{Resolution, sphere};
+    let settings = BodySettings {
+        gravity: Vec3::zeros(),
+        ..Default::default()
+    };
+    let mesh = sphere(0.5, Resolution::TargetTets(4_000)).unwrap();
+    let mut body = Body::new(mesh, ElasticMaterial::new(1e6, 0.3, 1000.0), settings).unwrap();
+    let (center, radius, energy) = (Vec3::zeros(), 0.8, 500.0);
+    let impulse = body.explosion_for_energy(center, energy, radius);
+    let added = body.apply_explosion(center, impulse, radius);
+    assert!(
+        (added - energy).abs() < 1e-9 * energy,
+        "the energy asked for: {added} J"
+    );
+    body.step(1e-5).unwrap();
+    // A tiny step: the kinetic energy is the blast's (implicit Euler keeps nearly all
+    // of it over 10 µs), the momentum of a centred blast in a ball nearly zero, and
+    // every node moves away from the centre.
+    let ke = body.kinetic_energy();
+    assert!(
+        (ke - energy).abs() < 0.02 * energy,
+        "kinetic energy {ke} J after the blast"
+    );
+    let p: Vec3 = (0..body.node_count())
+        .map(|i| body.velocity(i) * body.node_mass(i))
+        .sum();
+    assert!(p.norm() < 0.05 * impulse, "net momentum {} of {impulse} N·s", p.norm());
+    let outward = (0..body.node_count())
+        .filter(|&i| body.velocity(i).dot(&body.position(i)) > 0.0)
+        .count();
+    assert!(
+        outward as f64 > 0.95 * body.node_count() as f64,
+        "{outward} of {} nodes move outward",
+        body.node_count()
+    );
+}

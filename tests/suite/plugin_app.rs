@@ -378,3 +378,37 @@ fn a_breakable_body_cracks_in_the_app_and_its_mesh_is_rebuilt() {
         "the Mesh was rebuilt for the split body ({vertices_before} → {vertices_after})"
     );
 }
+
+#[test]
+fn an_explode_message_blasts_a_body_with_the_asked_energy() {
+    // A small step: a centred blast is almost all deformation, which implicit Euler
+    // at 1/60 s would damp out within the step (ωΔt ≈ 4 for this soft cube).
+    let mut app = app();
+    app.insert_resource(FractureSettings {
+        gravity: Vec3::ZERO,
+        ..default()
+    })
+    .insert_resource(Time::<Fixed>::from_hz(10_000.0))
+    .insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_micros(100)));
+    let mesh = box_lattice(SimVec3::zeros(), SimVec3::repeat(0.4), [4, 4, 4]).unwrap();
+    let e = app
+        .world_mut()
+        .spawn(FracturableBody::new(mesh, ElasticMaterial::new(1e6, 0.3, 1000.0)))
+        .id();
+    app.update();
+    let blast = Explode {
+        body: e,
+        center: Vec3::splat(0.2),
+        radius: 0.5,
+        strength: BlastStrength::Energy(100.0),
+    };
+    app.world_mut().write_message(blast);
+    app.update();
+    let body = &app.world().get::<SimBody>(e).unwrap().0;
+    assert!(body.time() > 0.0);
+    let ke = body.kinetic_energy();
+    assert!(
+        (ke - 100.0).abs() < 5.0,
+        "kinetic energy {ke} J one 0.1 ms step after a 100 J blast"
+    );
+}

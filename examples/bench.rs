@@ -274,6 +274,106 @@ fn notched_bar(a: &Args) -> Value {
     })
 }
 
+/// The CPU reference's specular transport (§2.2) on a glass icosphere in a sky with
+/// structure: per setting, frame time, rays per second and the RMSE against an
+/// all-branches reference (same pixel centres, so the RMSE is the estimator's noise).
+/// `--sweep` runs d_t ∈ {0…4} × P_s ∈ {0.3, 0.5, 0.7} in one run.
+fn render(a: &Args) -> Vec<Value> {
+    use std::cell::Cell;
+
+    use bevy_fracture::render::scene::TriangleScene;
+    use bevy_fracture::render::specular::{BranchCounts, SpecularHit, SpecularScene, SpecularSettings, Uniform, trace};
+    struct Sky<'a> {
+        glass: &'a TriangleScene,
+        rays: Cell<u64>,
+    }
+    impl SpecularScene for Sky<'_> {
+        fn intersect(&self, o: &Vec3, d: &Vec3) -> Option<SpecularHit> {
+            self.rays.set(self.rays.get() + 1);
+            self.glass.intersect(o, d)
+        }
+        fn environment(&self, d: &Vec3) -> f64 {
+            0.2 + 0.8 * d.y.max(0.0) + if d.x > 0.3 { 0.5 } else { 0.0 }
+        }
+    }
+    struct SplitMix(u64);
+    impl Uniform for SplitMix {
+        fn next_f64(&mut self) -> f64 {
+            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+            let mut z = self.0;
+            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+            ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+        }
+    }
+    let (w, h): (usize, usize) = (num(a, "width", 96), num(a, "height", 96));
+    let spp: usize = num(a, "spp", 4);
+    let s = mesh::sphere_surface(1.0, num(a, "levels", 3));
+    let glass = TriangleScene::new(&s.vertices, &s.triangles, 1.5, 1.0);
+    let sky = Sky {
+        glass: &glass,
+        rays: Cell::new(0),
+    };
+    let t_bvh = Instant::now();
+    let _ = TriangleScene::new(&s.vertices, &s.triangles, 1.5, 1.0);
+    let bvh_ms = t_bvh.elapsed().as_secs_f64() * 1e3;
+    let eye = Vec3::new(0.0, 0.0, 3.2);
+    let ray = |px: usize, py: usize| {
+        let (u, v) = (
+            (px as f64 + 0.5) / w as f64 * 2.0 - 1.0,
+            1.0 - (py as f64 + 0.5) / h as f64 * 2.0,
+        );
+        (Vec3::new(u * 1.2, v * 1.2, 0.0) - eye).normalize()
+    };
+    let frame = |settings: &SpecularSettings, spp: usize, rng: &mut SplitMix| -> Vec<f64> {
+        let mut counts = BranchCounts::default();
+        (0..w * h)
+            .map(|i| {
+                (0..spp)
+                    .map(|_| trace(&sky, &eye, &ray(i % w, i / w), settings, rng, &mut counts))
+                    .sum::<f64>()
+                    / spp as f64
+            })
+            .collect()
+    };
+    let all = SpecularSettings {
+        split_depth: 64,
+        roulette_depth: 1000,
+        termination: 0.0,
+        max_depth: 64,
+    };
+    let reference = frame(&all, 1, &mut SplitMix(0));
+    let configs: Vec<(u32, u32, f64)> = if a.contains_key("sweep") {
+        (0..=4)
+            .flat_map(|dt| [0.3, 0.5, 0.7].map(|ps| (dt, dt + 2, ps)))
+            .collect()
+    } else {
+        vec![(num(a, "dt", 2), num(a, "dmax", 8), num(a, "ps", 0.5))]
+    };
+    configs
+        .into_iter()
+        .map(|(dt, dmax, ps)| {
+            let settings = SpecularSettings {
+                split_depth: dt,
+                roulette_depth: dmax,
+                termination: ps,
+                max_depth: 200,
+            };
+            sky.rays.set(0);
+            let t = Instant::now();
+            let img = frame(&settings, spp, &mut SplitMix(7));
+            let secs = t.elapsed().as_secs_f64();
+            let rmse =
+                (img.iter().zip(&reference).map(|(x, r)| (x - r).powi(2)).sum::<f64>() / img.len() as f64).sqrt();
+            json!({
+                "scenario": "render", "device": "cpu", "width": w, "height": h, "spp": spp, "dt": dt, "dmax": dmax,
+                "ps": ps, "triangles": glass.len(), "bvh_build_ms": bvh_ms, "ms_per_frame": secs * 1e3,
+                "rays_per_s": sky.rays.get() as f64 / secs, "rmse_vs_reference": rmse,
+            })
+        })
+        .collect()
+}
+
 fn main() {
     let argv: Vec<String> = std::env::args().skip(1).collect();
     let Some(scenario) = argv.first() else {
@@ -286,6 +386,7 @@ fn main() {
         "step" => emit(step(&a)),
         "mesh" => emit(mesh_scenario(&a)),
         "notched_bar" => emit(notched_bar(&a)),
+        "render" => render(&a).into_iter().for_each(emit),
         "table" => {
             // Each row in its own process, so `peak_rss_mb` is that row's alone.
             let rows: &[&str] = &[

@@ -241,7 +241,17 @@ fn notched_bar(a: &Args) -> Value {
     let mut body = Body::new(mesh, material, settings).expect("valid body");
     body.pin_where(|p| p.x < 1e-9);
     let (mass, volume) = (body.total_mass(), body.mesh().material_volume());
-    let mut fracture = Fracturing::new(&body, CrackCriterion::default());
+    let criterion = CrackCriterion {
+        spatial_smoothing: num(a, "smoothing", 0.5),
+        temporal_smoothing: num(a, "temporal", 0.0),
+        spread: match a.get("weibull").and_then(|m| m.parse::<f64>().ok()) {
+            Some(modulus) => bevy_fracture::sim::fracture::StrengthSpread::Weibull { modulus, seed: 1 },
+            None => bevy_fracture::sim::fracture::StrengthSpread::None,
+        },
+        ..Default::default()
+    };
+    let original = body.mesh().clone();
+    let mut fracture = Fracturing::new(&body, criterion);
     let (mut step_ms, mut fracture_ms) = (Vec::new(), Vec::new());
     let mut cracked = 0;
     let mut changes = 0;
@@ -263,6 +273,15 @@ fn notched_bar(a: &Args) -> Value {
         }
     }
     let topology_ms: Vec<f64> = fracture_ms.iter().copied().filter(|&m| m > 0.0).collect();
+    // Where the crack went: the x of every cut element's centroid.
+    let xs: Vec<f64> = original
+        .tets()
+        .iter()
+        .filter(|t| fracture.cuts().pattern(t).iter().any(|&c| c))
+        .map(|t| t.iter().map(|&n| original.nodes()[n as usize].x).sum::<f64>() / 4.0)
+        .collect();
+    let mean_x = xs.iter().sum::<f64>() / xs.len().max(1) as f64;
+    let spread_x = (xs.iter().map(|x| (x - mean_x).powi(2)).sum::<f64>() / xs.len().max(1) as f64).sqrt();
     json!({
         "scenario": "notched_bar", "res": res, "load_n": load, "dmax_pa": d_max, "steps": steps,
         "model": name_of(settings.model), "tets": tets, "tets_after": body.mesh().tet_count(),
@@ -271,6 +290,9 @@ fn notched_bar(a: &Args) -> Value {
         "fracture_ms": fracture_ms.iter().sum::<f64>() / steps as f64,
         "fracture_ms_per_topology_change": if changes > 0 { topology_ms.iter().sum::<f64>() / changes as f64 } else { 0.0 },
         "mass_rel_error": mass_err, "volume_rel_error": volume_err,
+        "spatial_smoothing": criterion.spatial_smoothing, "temporal_smoothing": criterion.temporal_smoothing,
+        "weibull_modulus": a.get("weibull").and_then(|m| m.parse::<f64>().ok()),
+        "crack_mean_x_m": mean_x, "crack_spread_x_m": spread_x,
     })
 }
 

@@ -136,3 +136,63 @@ fn the_fragments_are_bodies_that_separate_under_gravity() {
     );
     assert!(drop[held] < 0.05, "the held fragment stays ({} m)", drop[held]);
 }
+
+/// Each undirected edge of `tris` in exactly two triangles, once in each direction
+/// (closed and consistently oriented); returns the enclosed volume.
+fn closed_volume(points: &[Vec3], tris: &[[u32; 3]]) -> Result<f64, String> {
+    let mut directed: std::collections::HashMap<(u32, u32), i32> = Default::default();
+    for t in tris {
+        for k in 0..3 {
+            *directed.entry((t[k], t[(k + 1) % 3])).or_default() += 1;
+        }
+    }
+    for (&(a, b), &n) in &directed {
+        let back = directed.get(&(b, a)).copied().unwrap_or(0);
+        if n != 1 || back != 1 {
+            return Err(format!("edge {a}–{b} is used {n} times forward, {back} back"));
+        }
+    }
+    Ok(tris
+        .iter()
+        .map(|t| {
+            bevy_fracture::sim::mesh::tet_signed_volume(
+                &Vec3::zeros(),
+                &points[t[0] as usize],
+                &points[t[1] as usize],
+                &points[t[2] as usize],
+            )
+        })
+        .sum())
+}
+
+#[test]
+fn every_fragment_surface_is_closed_outward_and_encloses_its_material_volume() {
+    let mesh = boxed([1.0, 1.0, 1.0], [4, 4, 4]);
+    let s = split(&mesh, &cut_through(&mesh, true)).unwrap();
+    assert_eq!(s.fragments.len(), 2);
+    for f in 0..2 {
+        let (fragment, _) = s.fragment_mesh(f).unwrap();
+        let surface = fragment.surface();
+        let points = surface.positions(fragment.tets(), fragment.nodes());
+        let enclosed = closed_volume(&points, &surface.triangles).unwrap_or_else(|e| panic!("fragment {f}: {e}"));
+        let material = fragment.material_volume();
+        assert!(
+            (enclosed - material).abs() < 1e-9 * material,
+            "fragment {f}: surface encloses {enclosed}, material {material}"
+        );
+        // Crack faces run through elements (their corners are cut points, not nodes).
+        let on_crack = surface
+            .vertex_bary
+            .iter()
+            .filter(|w| w.iter().filter(|&&c| c > 0.0).count() == 2)
+            .count();
+        assert!(
+            on_crack > 10,
+            "fragment {f} has crack vertices inside edges ({on_crack})"
+        );
+    }
+    // The whole split mesh's surface is closed too (the two fragments' surfaces).
+    let points = s.mesh.surface().positions(s.mesh.tets(), s.mesh.nodes());
+    let total = closed_volume(&points, &s.mesh.surface().triangles).unwrap();
+    assert!((total - 1.0).abs() < 1e-9, "both fragments enclose the block: {total}");
+}

@@ -24,6 +24,19 @@ const FACES: [[usize; 3]; 4] = [[1, 2, 3], [0, 3, 2], [0, 1, 3], [0, 2, 1]];
 /// polygon never degenerates onto an element face or a node.
 pub const MIN_CUT_PARAMETER: Real = 0.02;
 
+/// A corner of a crack or face polygon inside one element: one of its nodes (local
+/// index), or the cut point on its edge between two local nodes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum Corner {
+    /// Local node `k`.
+    Node(usize),
+    /// The cut point on the edge from local node `i` to `j`.
+    Cut(usize, usize),
+}
+
+/// The faces of a positively oriented tetrahedron, outward (as in `TetMesh`).
+pub const TET_FACES: [[usize; 3]; 4] = FACES;
+
 /// The cut points of a body's cracks.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct EdgeCuts {
@@ -206,6 +219,19 @@ impl EdgeCuts {
     /// piece that holds local node `side` (toward the other piece), for node positions
     /// `x`. `None` unless the element is split in two by a triangle or quad pattern.
     pub fn crack_triangles(&self, x: &[Vec3], tet: &[u32; 4], side: usize) -> Option<Vec<[Vec3; 3]>> {
+        let ring = self.crack_ring(x, tet, side)?;
+        let pts: Vec<Vec3> = ring
+            .iter()
+            .map(|&(i, j)| self.point(x, tet[i], tet[j]))
+            .collect::<Option<_>>()?;
+        Some((1..pts.len() - 1).map(|k| [pts[0], pts[k], pts[k + 1]]).collect())
+    }
+
+    /// The cut edges (local node pairs) around the crack polygon of a split element,
+    /// in order, oriented so that the fan `(r₀, r_k, r_{k+1})` faces away from the
+    /// piece holding local node `side`. Both pieces get the same cyclic order and fan
+    /// diagonal, reversed, so their crack triangles coincide.
+    pub fn crack_ring(&self, x: &[Vec3], tet: &[u32; 4], side: usize) -> Option<Vec<(usize, usize)>> {
         let pieces = self.pieces(tet);
         if pieces.len() != 2 {
             return None;
@@ -234,14 +260,39 @@ impl EdgeCuts {
         // Orient away from the piece: toward the other piece's nodes.
         let own_c: Vec3 = own.iter().map(|&i| x[tet[i] as usize]).sum::<Vec3>() / own.len() as Real;
         let crack_c: Vec3 = pts.iter().sum::<Vec3>() / pts.len() as Real;
-        let away = crack_c - own_c;
-        let fan: Vec<[Vec3; 3]> = (1..pts.len() - 1).map(|k| [pts[0], pts[k], pts[k + 1]]).collect();
-        let area_normal: Vec3 = fan.iter().map(|t| (t[1] - t[0]).cross(&(t[2] - t[0]))).sum();
-        Some(if area_normal.dot(&away) >= 0.0 {
-            fan
-        } else {
-            fan.into_iter().map(|t| [t[0], t[2], t[1]]).collect()
-        })
+        let area_normal: Vec3 = (1..pts.len() - 1)
+            .map(|k| (pts[k] - pts[0]).cross(&(pts[k + 1] - pts[0])))
+            .sum();
+        if area_normal.dot(&(crack_c - own_c)) < 0.0 {
+            ring[1..].reverse();
+        }
+        Some(ring)
+    }
+
+    /// The corners of the part of face `face` (local nodes, outward order) that the
+    /// piece `piece` holds: its nodes in the piece and the cut points where the face's
+    /// boundary leaves or enters it, in the face's order.
+    pub fn face_corners(&self, tet: &[u32; 4], face: &[usize; 3], piece: &[usize]) -> Vec<Corner> {
+        let mut poly = Vec::with_capacity(5);
+        for k in 0..3 {
+            let (u, v) = (face[k], face[(k + 1) % 3]);
+            let (iu, iv) = (piece.contains(&u), piece.contains(&v));
+            if iu {
+                poly.push(Corner::Node(u));
+            }
+            if iu != iv && self.get(tet[u], tet[v]).is_some() {
+                poly.push(Corner::Cut(u, v));
+            }
+        }
+        poly
+    }
+
+    /// Where a corner of element `tet` is, for node positions `x`.
+    pub fn corner_position(&self, x: &[Vec3], tet: &[u32; 4], corner: Corner) -> Vec3 {
+        match corner {
+            Corner::Node(k) => x[tet[k] as usize],
+            Corner::Cut(i, j) => self.point(x, tet[i], tet[j]).unwrap_or(x[tet[i] as usize]),
+        }
     }
 
     /// Material volume of each piece of a split element (same order as
@@ -274,22 +325,11 @@ impl EdgeCuts {
         Some(volumes)
     }
 
-    /// The part of face `face` (local, outward) held by the piece `piece`: its nodes in
-    /// the piece and the cut points where the face's boundary leaves or enters it.
+    /// The part of face `face` (local, outward) held by the piece `piece`, as points.
     fn face_part(&self, x: &[Vec3], tet: &[u32; 4], face: &[usize; 3], piece: &[usize]) -> Vec<Vec3> {
-        let mut poly = Vec::with_capacity(5);
-        for k in 0..3 {
-            let (u, v) = (face[k], face[(k + 1) % 3]);
-            let (iu, iv) = (piece.contains(&u), piece.contains(&v));
-            if iu {
-                poly.push(x[tet[u] as usize]);
-            }
-            if iu != iv
-                && let Some(p) = self.point(x, tet[u], tet[v])
-            {
-                poly.push(p);
-            }
-        }
-        poly
+        self.face_corners(tet, face, piece)
+            .into_iter()
+            .map(|c| self.corner_position(x, tet, c))
+            .collect()
     }
 }

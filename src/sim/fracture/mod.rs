@@ -9,6 +9,6 @@ mod fracturing;
 mod virtual_nodes;
 
 pub use criterion::{CrackCandidate, CrackCriterion, StrengthSpread, StressField, element_neighbours};
-pub use cuts::{EdgeCuts, MIN_CUT_PARAMETER, TET_EDGES};
+pub use cuts::{Corner, EdgeCuts, MIN_CUT_PARAMETER, TET_EDGES, TET_FACES};
 pub use fracturing::{FractureError, FractureEvents, Fracturing};
 pub use virtual_nodes::{SplitError, SplitMesh, split};

@@ -15,6 +15,7 @@
 use std::collections::HashMap;
 
 use super::EdgeCuts;
+use crate::sim::mesh::EmbeddedSurface;
 use crate::sim::{MeshError, Real, TetMesh, Vec3};
 
 /// Why a mesh could not be split.
@@ -55,7 +56,9 @@ impl SplitMesh {
         let mut origin = Vec::new();
         let mut tets = Vec::new();
         let mut fraction = Vec::new();
+        let mut element_local = vec![u32::MAX; self.mesh.tet_count()];
         for &e in &self.fragments[fragment] {
+            element_local[e as usize] = tets.len() as u32;
             let t = self.mesh.tets()[e as usize];
             tets.push(t.map(|n| {
                 *local.entry(n).or_insert_with(|| {
@@ -66,7 +69,30 @@ impl SplitMesh {
             }));
             fraction.push(self.mesh.material_fraction(e as usize));
         }
-        Ok((TetMesh::fractured(nodes, tets, fraction)?, origin))
+        // The fragment's share of the drawn surface: triangles on its elements.
+        let s = self.mesh.surface();
+        let mut surface = EmbeddedSurface::default();
+        let mut vertex_local = vec![u32::MAX; s.vertex_count()];
+        for tri in &s.triangles {
+            if tri
+                .iter()
+                .any(|&v| element_local[s.vertex_tet[v as usize] as usize] == u32::MAX)
+            {
+                continue;
+            }
+            surface.triangles.push(tri.map(|v| {
+                let slot = &mut vertex_local[v as usize];
+                if *slot == u32::MAX {
+                    *slot = surface.vertex_tet.len() as u32;
+                    surface
+                        .vertex_tet
+                        .push(element_local[s.vertex_tet[v as usize] as usize]);
+                    surface.vertex_bary.push(s.vertex_bary[v as usize]);
+                }
+                *slot
+            }));
+        }
+        Ok((TetMesh::fractured_with_surface(nodes, tets, fraction, surface)?, origin))
     }
 }
 
@@ -206,6 +232,7 @@ pub fn split(mesh: &TetMesh, cuts: &EdgeCuts) -> Result<SplitMesh, SplitError> {
         }
     }
     let nodes: Vec<Vec3> = kept_origin.iter().map(|&o| x[o as usize]).collect();
+    let surface = fractured_surface(mesh, cuts, &faces, &merged_tets, &element_origin, &element_piece);
     // 5. Fragments: elements connected through shared node copies.
     let mut comp: Vec<u32> = (0..merged_tets.len() as u32).collect();
     let mut owner = vec![u32::MAX; nodes.len()];
@@ -224,7 +251,7 @@ pub fn split(mesh: &TetMesh, cuts: &EdgeCuts) -> Result<SplitMesh, SplitError> {
     }
     let mut fragments: Vec<Vec<u32>> = groups.into_values().collect();
     fragments.sort_by_key(|f| f[0]);
-    let mesh = TetMesh::fractured(nodes, merged_tets, fraction)?;
+    let mesh = TetMesh::fractured_with_surface(nodes, merged_tets, fraction, surface)?;
     Ok(SplitMesh {
         mesh,
         node_origin: kept_origin,
@@ -232,4 +259,107 @@ pub fn split(mesh: &TetMesh, cuts: &EdgeCuts) -> Result<SplitMesh, SplitError> {
         element_piece,
         fragments,
     })
+}
+
+/// The drawn surface of a split mesh. For a mesh drawn by its own boundary: each
+/// replica's part of the original boundary faces plus, for split elements, its side of
+/// the crack polygon — a closed surface per fragment, since crack polygons meet edge to
+/// edge and both sides use one triangulation. Vertices are shared by key: a node copy,
+/// or the cut point between two node copies. A mesh with a finer embedded surface
+/// keeps that surface (each vertex in the replica holding its element's nearest node)
+/// and gets the crack faces added; clipping the fine surface at the cracks is still to
+/// do.
+fn fractured_surface(
+    mesh: &TetMesh,
+    cuts: &EdgeCuts,
+    faces: &HashMap<[u32; 3], Vec<usize>>,
+    tets: &[[u32; 4]],
+    element_origin: &[u32],
+    element_piece: &[u8],
+) -> EmbeddedSurface {
+    use super::{Corner, TET_FACES};
+    let x = mesh.nodes();
+    let mut surface = EmbeddedSurface::default();
+    let mut vertex_of: HashMap<(u32, u32), u32> = HashMap::new();
+    let mut vertex = |surface: &mut EmbeddedSurface, r: usize, orig: &[u32; 4], piece: &[usize], c: Corner| -> u32 {
+        let t = &tets[r];
+        let (key, bary) = match c {
+            Corner::Node(k) => {
+                let mut w = [0.0; 4];
+                w[k] = 1.0;
+                ((t[k], u32::MAX), w)
+            }
+            Corner::Cut(u, v) => {
+                let (m, o) = if piece.contains(&u) { (u, v) } else { (v, u) };
+                let s = cuts.get(orig[m], orig[o]).unwrap_or(0.5);
+                let mut w = [0.0; 4];
+                w[m] = 1.0 - s;
+                w[o] = s;
+                ((t[m], t[o]), w)
+            }
+        };
+        *vertex_of.entry(key).or_insert_with(|| {
+            surface.vertex_tet.push(r as u32);
+            surface.vertex_bary.push(bary);
+            (surface.vertex_tet.len() - 1) as u32
+        })
+    };
+    let fan = |surface: &mut EmbeddedSurface, v: Vec<u32>| {
+        for k in 1..v.len().saturating_sub(1) {
+            surface.triangles.push([v[0], v[k], v[k + 1]]);
+        }
+    };
+    let boundary_drawn = mesh.surface_is_boundary();
+    for (r, (&e, &mask)) in element_origin.iter().zip(element_piece).enumerate() {
+        let orig = mesh.tets()[e as usize];
+        let piece: Vec<usize> = (0..4).filter(|&k| mask & (1 << k) != 0).collect();
+        if boundary_drawn {
+            for face in TET_FACES {
+                let mut key = face.map(|k| orig[k]);
+                key.sort_unstable();
+                if faces.get(&key).is_some_and(|f| f.len() == 1) {
+                    let corners = cuts.face_corners(&orig, &face, &piece);
+                    let v = corners
+                        .into_iter()
+                        .map(|c| vertex(&mut surface, r, &orig, &piece, c))
+                        .collect();
+                    fan(&mut surface, v);
+                }
+            }
+        }
+        if piece.len() < 4
+            && let Some(ring) = cuts.crack_ring(x, &orig, piece[0])
+        {
+            let v = ring
+                .into_iter()
+                .map(|(i, j)| vertex(&mut surface, r, &orig, &piece, Corner::Cut(i, j)))
+                .collect();
+            fan(&mut surface, v);
+        }
+    }
+    if !boundary_drawn {
+        // The fine surface rides on the replica of its element that holds the node
+        // with the largest weight.
+        let s = mesh.surface();
+        let base = surface.vertex_tet.len() as u32;
+        // Replicas are stored element by element: where each element's start.
+        let mut first = vec![usize::MAX; mesh.tet_count() + 1];
+        for (r, &e) in element_origin.iter().enumerate().rev() {
+            first[e as usize] = r;
+        }
+        for (&e, w) in s.vertex_tet.iter().zip(&s.vertex_bary) {
+            let k = (0..4).max_by(|&a, &b| w[a].total_cmp(&w[b])).unwrap_or(0);
+            let start = first[e as usize];
+            let r = (start..element_origin.len())
+                .take_while(|&r| element_origin[r] == e)
+                .find(|&r| element_piece[r] & (1 << k) != 0)
+                .unwrap_or(start);
+            surface.vertex_tet.push(r as u32);
+            surface.vertex_bary.push(*w);
+        }
+        surface
+            .triangles
+            .extend(s.triangles.iter().map(|t| t.map(|i| i + base)));
+    }
+    surface
 }

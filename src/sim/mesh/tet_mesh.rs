@@ -119,6 +119,34 @@ impl TetMesh {
         .with_material_fractions(fraction)
     }
 
+    /// [`TetMesh::fractured`] with a drawn surface of its own (validated).
+    pub fn fractured_with_surface(
+        nodes: Vec<Vec3>,
+        tets: Vec<[u32; 4]>,
+        fraction: Vec<Real>,
+        surface: EmbeddedSurface,
+    ) -> Result<Self, MeshError> {
+        validate_elements_inner(&nodes, &tets)?;
+        surface.validate(tets.len())?;
+        Self {
+            nodes,
+            tets,
+            surface,
+            fraction: None,
+        }
+        .with_material_fractions(fraction)
+    }
+
+    /// Whether the drawn surface is the elements' own boundary (one vertex per
+    /// boundary node) rather than a finer surface embedded in them.
+    pub fn surface_is_boundary(&self) -> bool {
+        let s = &self.surface;
+        s.triangles.len() == boundary_faces(&self.tets).len()
+            && s.vertex_bary
+                .iter()
+                .all(|w| w.iter().filter(|&&c| c == 1.0).count() == 1)
+    }
+
     /// Sets the fraction of each element's volume that holds material (elements that
     /// stick out of an embedded surface are partly void): mass and stiffness are
     /// weighted by it. Each value must lie in (0, 1].

@@ -264,6 +264,11 @@ impl Body {
         self.time
     }
 
+    /// Carries the simulated time over to a rebuilt body.
+    pub(crate) fn set_time(&mut self, time: Real) {
+        self.time = time;
+    }
+
     /// Current position of node `i`, m.
     pub fn position(&self, i: usize) -> Vec3 {
         vec3(&self.positions, i)

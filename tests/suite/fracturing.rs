@@ -144,3 +144,42 @@ fn two_runs_of_the_breaking_bar_are_bit_identical() {
     assert!(!a.2.is_empty(), "the bar cracked");
     assert_eq!(a, b, "same topology, same cuts, same bits");
 }
+
+#[test]
+fn a_wall_under_a_large_load_fails_at_its_base_where_the_bending_stress_is_largest() {
+    // A 1 m × 1 m × 0.1 m wall clamped along its base, pushed over by a pressure on its
+    // face. As a cantilever plate its bending moment, and so its tensile stress
+    // σ = 6 M / t² with M = p H² / 2 per unit width, is largest at the base.
+    let mesh = bevy_fracture::sim::mesh::box_lattice(Vec3::zeros(), Vec3::new(1.0, 1.0, 0.1), [10, 10, 2]).unwrap();
+    let material = ElasticMaterial::new(1e8, 0.2, 2400.0).with_fracture_stress(2e5);
+    let settings = BodySettings {
+        gravity: Vec3::zeros(),
+        ..Default::default()
+    };
+    let mut body = Body::new(mesh, material, settings).unwrap();
+    body.pin_where(|p| p.y < 1e-9);
+    let mut fracture = Fracturing::new(&body, CrackCriterion::default());
+    let original = body.mesh().clone();
+    // Pressure rising to 2 kPa: base stress 6 (p/2) / t² = 0.6 MPa > d_max = 0.2 MPa.
+    for step in 0..200 {
+        let p = 2e3 * (step as f64 / 50.0).min(1.0);
+        body.apply_surface_force(Vec3::new(0.0, 0.0, -p * 1.0), |x| (x.z - 0.1).abs() < 1e-9);
+        body.step(1e-3).unwrap();
+        if !fracture.step(&mut body).unwrap().cracked_elements.is_empty() {
+            break;
+        }
+    }
+    let cut: Vec<f64> = original
+        .tets()
+        .iter()
+        .filter(|t| fracture.cuts().pattern(t).iter().any(|&c| c))
+        .map(|t| t.iter().map(|&n| original.nodes()[n as usize].y).sum::<f64>() / 4.0)
+        .collect();
+    assert!(!cut.is_empty(), "the wall cracks");
+    let highest = cut.iter().cloned().fold(0.0, f64::max);
+    eprintln!("{} elements cut first, all below y = {highest:.3} m", cut.len());
+    assert!(
+        highest < 0.25,
+        "the first cracks are at the base, where σ is largest (up to y = {highest})"
+    );
+}

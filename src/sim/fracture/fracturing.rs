@@ -121,6 +121,7 @@ impl Fracturing {
         rebuilt.set_positions(|i, _| at(p, old_copy[i] as usize));
         rebuilt.set_velocities(|i, _| at(v, old_copy[i] as usize));
         rebuilt.pin_nodes((0..rebuilt.node_count() as u32).filter(|&i| body.is_pinned(old_copy[i as usize] as usize)));
+        rebuilt.set_time(body.time());
         self.field = StressField::new(&rebuilt, self.criterion);
         *body = rebuilt;
         self.cuts = cuts;

@@ -7,12 +7,12 @@
 //! plus the tip's trajectory as CSV, into `demo-output/`, and says so.
 
 use std::fmt::Write as _;
-use std::time::Duration;
 
 use bevy::prelude::*;
-use bevy::time::TimeUpdateStrategy;
 use bevy_fracture::prelude::*;
 use bevy_fracture::sim::Vec3 as SimVec3;
+
+mod common;
 use bevy_fracture::sim::mesh::box_lattice;
 
 /// The beam: 2 m × 0.2 m × 0.2 m of a soft solid (E = 50 MPa), clamped at x = 0: it sags
@@ -35,35 +35,15 @@ fn settings() -> FractureSettings {
 }
 
 fn main() {
-    let display = std::env::var_os("DISPLAY").is_some() || std::env::var_os("WAYLAND_DISPLAY").is_some();
     #[cfg(feature = "viewer")]
-    if display {
-        return windowed::run();
-    }
-    if display {
-        eprintln!("(built without the `viewer` feature: running headless)");
-    }
-    headless();
+    common::run(windowed::run, headless);
+    #[cfg(not(feature = "viewer"))]
+    common::run(headless, headless);
 }
 
 fn headless() {
-    let out = std::path::PathBuf::from("demo-output");
-    if let Err(e) = std::fs::create_dir_all(&out) {
-        eprintln!("cannot create {}: {e}", out.display());
-        std::process::exit(1);
-    }
-    let mut app = App::new();
-    app.add_plugins((
-        MinimalPlugins,
-        AssetPlugin::default(),
-        bevy::mesh::MeshPlugin,
-        FracturePlugins::default(),
-    ))
-    .insert_resource(settings())
-    .insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f64(1.0 / 60.0)))
-    .insert_resource(Time::<Fixed>::from_hz(60.0));
-    app.finish();
-    app.cleanup();
+    let out = common::output_dir();
+    let mut app = common::headless_app(settings(), 60.0);
     let e = app.world_mut().spawn((beam(), Transform::from_xyz(0.0, 1.0, 0.0))).id();
     let mut csv = String::from("time_s,tip_x_m,tip_y_m,tip_z_m,kinetic_j,elastic_j\n");
     let mut written = 0;
@@ -98,7 +78,7 @@ fn headless() {
                 .resource::<Assets<Mesh>>()
                 .get(&handle.0)
                 .expect("the body's mesh");
-            let obj = to_obj(mesh, t.translation);
+            let obj = common::to_obj(mesh, t.translation);
             let path = out.join(format!("beam_{frame:03}.obj"));
             if std::fs::write(&path, obj).is_ok() {
                 written += 1;
@@ -115,23 +95,6 @@ fn headless() {
         csv_path.display(),
         std::fs::canonicalize(&out).unwrap_or(out).display()
     );
-}
-
-/// The mesh as Wavefront OBJ, in world coordinates.
-fn to_obj(mesh: &Mesh, offset: Vec3) -> String {
-    let mut s = String::from("# bevy_fracture demo frame\n");
-    if let Some(p) = mesh.attribute(Mesh::ATTRIBUTE_POSITION).and_then(|a| a.as_float3()) {
-        for v in p {
-            let _ = writeln!(s, "v {} {} {}", v[0] + offset.x, v[1] + offset.y, v[2] + offset.z);
-        }
-    }
-    if let Some(indices) = mesh.indices() {
-        let idx: Vec<usize> = indices.iter().collect();
-        for t in idx.chunks_exact(3) {
-            let _ = writeln!(s, "f {} {} {}", t[0] + 1, t[1] + 1, t[2] + 1);
-        }
-    }
-    s
 }
 
 #[cfg(feature = "viewer")]

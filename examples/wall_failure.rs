@@ -6,14 +6,12 @@
 //! there is a display; otherwise it runs headless, prints when and where it cracked,
 //! and writes the broken wall's surface to `demo-output/wall_failure.obj`.
 
-use std::fmt::Write as _;
-use std::time::Duration;
-
 use bevy::prelude::*;
-use bevy::time::TimeUpdateStrategy;
 use bevy_fracture::prelude::*;
 use bevy_fracture::sim::Vec3 as SimVec3;
 use bevy_fracture::sim::mesh::box_lattice;
+
+mod common;
 
 const PRESSURE: f32 = 6e3; // Pa
 const FACE_AREA: f32 = 2.0; // m²
@@ -49,31 +47,15 @@ fn settings() -> FractureSettings {
 }
 
 fn main() {
-    let display = std::env::var_os("DISPLAY").is_some() || std::env::var_os("WAYLAND_DISPLAY").is_some();
     #[cfg(feature = "viewer")]
-    if display {
-        return windowed::run();
-    }
-    if display {
-        eprintln!("(built without the `viewer` feature: running headless)");
-    }
-    headless();
+    common::run(windowed::run, headless);
+    #[cfg(not(feature = "viewer"))]
+    common::run(headless, headless);
 }
 
 fn headless() {
-    let mut app = App::new();
-    app.add_plugins((
-        MinimalPlugins,
-        AssetPlugin::default(),
-        bevy::mesh::MeshPlugin,
-        FracturePlugins::default(),
-    ))
-    .insert_resource(settings())
-    .insert_resource(Time::<Fixed>::from_hz(1000.0))
-    .insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_millis(1)))
-    .add_systems(FixedUpdate, push.before(FractureSystems::Sync));
-    app.finish();
-    app.cleanup();
+    let mut app = common::headless_app(settings(), 1000.0);
+    app.add_systems(FixedUpdate, push.before(FractureSystems::Sync));
     let e = app.world_mut().spawn(wall()).id();
     let mut first: Option<(f64, f64)> = None;
     let mut cursor = app.world().resource::<Messages<CrackOpened>>().get_cursor();
@@ -105,29 +87,11 @@ fn headless() {
         ),
         None => eprintln!("the wall did not crack"),
     }
-    let out = std::path::PathBuf::from("demo-output");
-    let _ = std::fs::create_dir_all(&out);
+    let out = common::output_dir();
     if let (Some(handle), Some(t)) = (world.get::<FractureMesh>(e), world.get::<Transform>(e))
         && let Some(mesh) = world.resource::<Assets<Mesh>>().get(&handle.0)
     {
-        let mut obj = String::from("# bevy_fracture wall_failure\n");
-        if let Some(p) = mesh.attribute(Mesh::ATTRIBUTE_POSITION).and_then(|a| a.as_float3()) {
-            for v in p {
-                let _ = writeln!(
-                    obj,
-                    "v {} {} {}",
-                    v[0] + t.translation.x,
-                    v[1] + t.translation.y,
-                    v[2] + t.translation.z
-                );
-            }
-        }
-        if let Some(indices) = mesh.indices() {
-            let idx: Vec<usize> = indices.iter().collect();
-            for tri in idx.chunks_exact(3) {
-                let _ = writeln!(obj, "f {} {} {}", tri[0] + 1, tri[1] + 1, tri[2] + 1);
-            }
-        }
+        let obj = common::to_obj(mesh, t.translation);
         let path = out.join("wall_failure.obj");
         if std::fs::write(&path, obj).is_ok() {
             eprintln!("wrote {}", std::fs::canonicalize(&path).unwrap_or(path).display());

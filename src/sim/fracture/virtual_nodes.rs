@@ -92,7 +92,7 @@ impl SplitMesh {
                 *slot
             }));
         }
-        Ok((TetMesh::fractured_with_surface(nodes, tets, fraction, surface)?, origin))
+        Ok((TetMesh::fractured(nodes, tets, fraction, surface)?, origin))
     }
 }
 
@@ -251,7 +251,7 @@ pub fn split(mesh: &TetMesh, cuts: &EdgeCuts) -> Result<SplitMesh, SplitError> {
     }
     let mut fragments: Vec<Vec<u32>> = groups.into_values().collect();
     fragments.sort_by_key(|f| f[0]);
-    let mesh = TetMesh::fractured_with_surface(nodes, merged_tets, fraction, surface)?;
+    let mesh = TetMesh::fractured(nodes, merged_tets, fraction, surface)?;
     Ok(SplitMesh {
         mesh,
         node_origin: kept_origin,

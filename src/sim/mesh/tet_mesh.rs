@@ -101,26 +101,11 @@ impl TetMesh {
         })
     }
 
-    /// A mesh made by fracture (the virtual node algorithm's replicas): every
-    /// element-level invariant is checked, but not manifoldness — replicas of a cut
-    /// element overlap in space and their boundary is not a manifold of the lattice.
-    /// The drawn surface is the boundary of the elements (crack surfaces are the
-    /// fracture module's to add).
-    pub fn fractured(nodes: Vec<Vec3>, tets: Vec<[u32; 4]>, fraction: Vec<Real>) -> Result<Self, MeshError> {
-        validate_elements_inner(&nodes, &tets)?;
-        let boundary = boundary_faces(&tets);
-        let surface = EmbeddedSurface::from_boundary(&tets, &boundary);
-        Self {
-            nodes,
-            tets,
-            surface,
-            fraction: None,
-        }
-        .with_material_fractions(fraction)
-    }
-
-    /// [`TetMesh::fractured`] with a drawn surface of its own (validated).
-    pub fn fractured_with_surface(
+    /// A mesh made by fracture (the virtual node algorithm's replicas) with its drawn
+    /// surface: every element-level invariant and the surface are checked, but not
+    /// manifoldness — replicas of a cut element overlap in space and their boundary is
+    /// not a manifold of the lattice.
+    pub fn fractured(
         nodes: Vec<Vec3>,
         tets: Vec<[u32; 4]>,
         fraction: Vec<Real>,

@@ -177,8 +177,8 @@ impl Fracturing {
                 None => self.original.tets()[e],
                 Some(cur) => {
                     // The old replica of e whose piece holds that node.
-                    let k = (0..cur.mesh.tet_count())
-                        .find(|&q| cur.element_origin[q] as usize == e && cur.element_piece[q] & (1 << own) != 0)
+                    let k = cur
+                        .replica_holding(e, own)
                         .expect("pieces only get smaller, so an old replica holds the new piece");
                     cur.mesh.tets()[k]
                 }

@@ -43,11 +43,25 @@ pub struct SplitMesh {
     pub element_origin: Vec<u32>,
     /// For each element of `mesh`, the local nodes (bits 0–3) of its piece of material.
     pub element_piece: Vec<u8>,
+    /// Replicas are stored element by element: those of original element `e` are
+    /// `first_replica[e]..first_replica[e + 1]`.
+    pub first_replica: Vec<u32>,
     /// Elements of `mesh` grouped into fragments (connected through shared nodes).
     pub fragments: Vec<Vec<u32>>,
 }
 
+/// The replica of original element `e` whose piece holds local node `k`, from the
+/// per-element ranges `first` (see [`SplitMesh::first_replica`]).
+fn replica_holding(first: &[u32], piece: &[u8], e: usize, k: usize) -> Option<usize> {
+    (first[e] as usize..first[e + 1] as usize).find(|&r| piece[r] & (1 << k) != 0)
+}
+
 impl SplitMesh {
+    /// The replica of original element `e` whose piece holds its local node `k`.
+    pub fn replica_holding(&self, e: usize, k: usize) -> Option<usize> {
+        replica_holding(&self.first_replica, &self.element_piece, e, k)
+    }
+
     /// The mesh of one fragment on its own, with the original node of each of its
     /// nodes.
     pub fn fragment_mesh(&self, fragment: usize) -> Result<(TetMesh, Vec<u32>), MeshError> {
@@ -232,7 +246,22 @@ pub fn split(mesh: &TetMesh, cuts: &EdgeCuts) -> Result<SplitMesh, SplitError> {
         }
     }
     let nodes: Vec<Vec3> = kept_origin.iter().map(|&o| x[o as usize]).collect();
-    let surface = fractured_surface(mesh, cuts, &faces, &merged_tets, &element_origin, &element_piece);
+    let mut first_replica = vec![0u32; mesh.tet_count() + 1];
+    for &e in &element_origin {
+        first_replica[e as usize + 1] += 1;
+    }
+    for e in 0..mesh.tet_count() {
+        first_replica[e + 1] += first_replica[e];
+    }
+    let surface = fractured_surface(
+        mesh,
+        cuts,
+        &faces,
+        &merged_tets,
+        &element_origin,
+        &element_piece,
+        &first_replica,
+    );
     // 5. Fragments: elements connected through shared node copies.
     let mut comp: Vec<u32> = (0..merged_tets.len() as u32).collect();
     let mut owner = vec![u32::MAX; nodes.len()];
@@ -257,6 +286,7 @@ pub fn split(mesh: &TetMesh, cuts: &EdgeCuts) -> Result<SplitMesh, SplitError> {
         node_origin: kept_origin,
         element_origin,
         element_piece,
+        first_replica,
         fragments,
     })
 }
@@ -276,6 +306,7 @@ fn fractured_surface(
     tets: &[[u32; 4]],
     element_origin: &[u32],
     element_piece: &[u8],
+    first_replica: &[u32],
 ) -> EmbeddedSurface {
     use super::{Corner, TET_FACES};
     let x = mesh.nodes();
@@ -342,18 +373,10 @@ fn fractured_surface(
         // with the largest weight.
         let s = mesh.surface();
         let base = surface.vertex_tet.len() as u32;
-        // Replicas are stored element by element: where each element's start.
-        let mut first = vec![usize::MAX; mesh.tet_count() + 1];
-        for (r, &e) in element_origin.iter().enumerate().rev() {
-            first[e as usize] = r;
-        }
         for (&e, w) in s.vertex_tet.iter().zip(&s.vertex_bary) {
             let k = (0..4).max_by(|&a, &b| w[a].total_cmp(&w[b])).unwrap_or(0);
-            let start = first[e as usize];
-            let r = (start..element_origin.len())
-                .take_while(|&r| element_origin[r] == e)
-                .find(|&r| element_piece[r] & (1 << k) != 0)
-                .unwrap_or(start);
+            let r = replica_holding(first_replica, element_piece, e as usize, k)
+                .unwrap_or(first_replica[e as usize] as usize);
             surface.vertex_tet.push(r as u32);
             surface.vertex_bary.push(*w);
         }

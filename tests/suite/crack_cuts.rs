@@ -162,3 +162,17 @@ fn crack_polygons_lie_inside_elements_and_neighbours_share_their_cut_points() {
         assert_eq!(*count, 2, "crack edge {a:?}–{b:?} is used {count} times");
     }
 }
+
+#[test]
+fn rolled_back_cuts_leave_the_crack_as_it_was() {
+    let (x, t) = tet();
+    let mut cuts = EdgeCuts::default();
+    cuts.cut_edge(0, 1, 0.3);
+    let before = cuts.clone();
+    let mark = cuts.mark();
+    cuts.cut_element(&x, &t, &Vec3::x());
+    assert!(cuts.len() > before.len());
+    cuts.rollback(mark);
+    assert_eq!(cuts, before);
+    assert_eq!(cuts.get(0, 1), Some(0.3));
+}

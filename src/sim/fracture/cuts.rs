@@ -38,9 +38,18 @@ pub enum Corner {
 pub const TET_FACES: [[usize; 3]; 4] = FACES;
 
 /// The cut points of a body's cracks.
-#[derive(Debug, Clone, Default, PartialEq)]
+#[derive(Debug, Clone, Default)]
 pub struct EdgeCuts {
     cuts: HashMap<(u32, u32), Real>,
+    /// Edges in the order they were cut, so tentative cuts can be withdrawn.
+    order: Vec<(u32, u32)>,
+}
+
+impl PartialEq for EdgeCuts {
+    /// Equal when the same edges are cut at the same places, in whatever order.
+    fn eq(&self, other: &Self) -> bool {
+        self.cuts == other.cuts
+    }
 }
 
 impl EdgeCuts {
@@ -60,7 +69,20 @@ impl EdgeCuts {
         let t = t.clamp(MIN_CUT_PARAMETER, 1.0 - MIN_CUT_PARAMETER);
         let (lo, hi) = (a.min(b), a.max(b));
         self.cuts.insert((lo, hi), if a == lo { t } else { 1.0 - t });
+        self.order.push((lo, hi));
         true
+    }
+
+    /// A mark to [`EdgeCuts::rollback`] to: the number of cuts made so far.
+    pub fn mark(&self) -> usize {
+        self.order.len()
+    }
+
+    /// Withdraws every cut made since `mark`.
+    pub fn rollback(&mut self, mark: usize) {
+        for key in self.order.drain(mark.min(self.order.len())..) {
+            self.cuts.remove(&key);
+        }
     }
 
     /// Number of cut edges.

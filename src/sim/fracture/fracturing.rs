@@ -97,9 +97,9 @@ impl Fracturing {
                 .current
                 .as_ref()
                 .map_or(c.element, |s| s.element_origin[c.element] as usize);
-            let before = cuts.clone();
+            let mark = cuts.mark();
             if !self.cut_with_ring(&mut cuts, e, &c.normal) {
-                cuts = before;
+                cuts.rollback(mark);
                 continue;
             }
             events.cracked_elements.push(e);
@@ -134,7 +134,7 @@ impl Fracturing {
     /// Cuts element `e` and then, with the same normal, every unsplit element around
     /// the edges this cut: a plane through an edge's interior crosses every element
     /// around it, and any of them left whole would hold the crack closed beside it
-    /// rather than at its front. Returns false (the caller restores the cuts) if an
+    /// rather than at its front. Returns false (the caller rolls the cuts back) if an
     /// element would be left in more than two pieces (a second crack through it, not
     /// handled yet) or nothing was cut.
     fn cut_with_ring(&self, cuts: &mut EdgeCuts, e: usize, normal: &crate::sim::Vec3) -> bool {

@@ -114,18 +114,7 @@ mod windowed {
     }
 
     fn setup(mut commands: Commands, mut materials: ResMut<Assets<StandardMaterial>>) {
-        commands.spawn((
-            Camera3d::default(),
-            bevy::core_pipeline::tonemapping::Tonemapping::None,
-            Transform::from_xyz(3.0, 1.5, 3.5).looking_at(Vec3::new(1.0, 0.5, 0.0), Vec3::Y),
-        ));
-        commands.spawn((
-            DirectionalLight {
-                illuminance: 8_000.0,
-                ..default()
-            },
-            Transform::from_xyz(2.0, 4.0, 3.0).looking_at(Vec3::ZERO, Vec3::Y),
-        ));
+        common::spawn_camera_and_light(&mut commands, Vec3::new(3.0, 1.5, 3.5), Vec3::new(1.0, 0.5, 0.0));
         commands.spawn((
             wall(),
             Transform::default(),

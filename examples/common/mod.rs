@@ -67,3 +67,21 @@ pub fn to_obj(mesh: &Mesh, offset: Vec3) -> String {
     }
     s
 }
+
+/// A camera at `eye` looking at `target` (no tonemapping, so no LUT assets are
+/// needed) and a sun.
+#[cfg(feature = "viewer")]
+pub fn spawn_camera_and_light(commands: &mut Commands, eye: Vec3, target: Vec3) {
+    commands.spawn((
+        Camera3d::default(),
+        bevy::core_pipeline::tonemapping::Tonemapping::None,
+        Transform::from_translation(eye).looking_at(target, Vec3::Y),
+    ));
+    commands.spawn((
+        DirectionalLight {
+            illuminance: 8_000.0,
+            ..default()
+        },
+        Transform::from_xyz(2.0, 4.0, 3.0).looking_at(Vec3::ZERO, Vec3::Y),
+    ));
+}

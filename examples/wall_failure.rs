@@ -64,7 +64,7 @@ fn headless() {
         let world = app.world();
         let cracked: usize = cursor
             .read(world.resource::<Messages<CrackOpened>>())
-            .map(|c| c.cracked_elements)
+            .map(|c| c.elements.len())
             .sum();
         if cracked > 0 && first.is_none() {
             let body = &world.get::<SimBody>(e).expect("the wall").0;

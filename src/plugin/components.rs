@@ -223,18 +223,49 @@ pub struct SimBody(pub Body);
 pub struct BodyFracture(pub Fracturing);
 
 /// Sent (and triggered as an entity event) when a body cracks: elements were cut this
-/// step, and perhaps the crack opened and the body came apart.
+/// step, and perhaps the crack opened and pieces broke off (each then announced by a
+/// [`FragmentSplit`]).
 #[derive(Message, EntityEvent, Debug, Clone, PartialEq)]
 pub struct CrackOpened {
     /// The body's entity.
     pub entity: Entity,
-    /// Elements of the original mesh newly cut.
-    pub cracked_elements: usize,
+    /// Elements newly cut, as elements of the root mesh (the mesh the body was
+    /// spawned with).
+    pub elements: Vec<usize>,
+    /// Area of crack surface added (rest shape, one side), m².
+    pub area: f64,
     /// Whether the crack opened (the mesh was split and the body rebuilt on it).
     pub topology_changed: bool,
-    /// Pieces the body is in now (all still one entity: separate fragment entities
-    /// come with the fracture issue's remaining work).
-    pub fragments: usize,
+    /// How many fragments broke off the body this step.
+    pub broken_off: usize,
+}
+
+/// Sent (and triggered as an event on the new entity) when a piece of material breaks
+/// off a body and becomes a body of its own, on a new entity with a [`Fragment`],
+/// [`SimBody`], [`BodyFracture`] and (with meshes) a `Mesh3d` of its surface — add a
+/// material to draw it.
+#[derive(Message, EntityEvent, Debug, Clone, PartialEq)]
+pub struct FragmentSplit {
+    /// The new fragment's entity.
+    pub entity: Entity,
+    /// The body it broke off.
+    pub parent: Entity,
+    /// Its mass, kg.
+    pub mass: f64,
+    /// Its volume of material, m³.
+    pub volume: f64,
+}
+
+/// A body that broke off another. Like a [`FracturableBody`] it is simulated, pushed by
+/// [`ApplyForce`], [`ApplyImpulse`] and [`Explode`] (regions in the root body's mesh
+/// coordinates) and breaks further; despawn it to remove it.
+#[derive(Component, Debug, Clone)]
+pub struct Fragment {
+    /// The body it broke off (which may be gone by now).
+    pub parent: Entity,
+    /// The rest mesh of the body it all started as, in that body's local coordinates,
+    /// m: regions and pins refer to it.
+    pub root_mesh: Arc<TetMesh>,
 }
 
 /// A body at rest that is not being stepped (see [`FractureSettings::sleep_speed`]).

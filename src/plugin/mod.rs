@@ -13,8 +13,8 @@ use bevy::prelude::*;
 
 pub use components::{
     ApplyForce, ApplyImpulse, BlastStrength, BodyFracture, BodyFrozen, CrackOpened, Explode, FracturableBody,
-    FracturableBodyFromAsset, FractureMesh, FractureSettings, Frozen, NodeRegion, PinRegion, RestTime, SimBody,
-    Sleeping,
+    FracturableBodyFromAsset, FractureMesh, FractureSettings, Fragment, FragmentSplit, Frozen, NodeRegion, PinRegion,
+    RestTime, SimBody, Sleeping,
 };
 pub use loader::{TetMeshAsset, TetMeshLoadError, TetMeshLoader, TetMeshLoaderSettings};
 
@@ -89,6 +89,7 @@ impl Plugin for FractureCorePlugin {
             .add_message::<ApplyImpulse>()
             .add_message::<BodyFrozen>()
             .add_message::<CrackOpened>()
+            .add_message::<FragmentSplit>()
             .add_message::<Explode>()
             .configure_sets(
                 self.schedule,

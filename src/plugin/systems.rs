@@ -126,34 +126,49 @@ pub(crate) fn spawn_loaded_bodies(
     }
 }
 
+/// The body parts a request reaches: the root rest mesh its regions refer to, its
+/// simulation, its rest time, its fracture.
+type Pushable<'a> = (
+    Option<&'a FracturableBody>,
+    Option<&'a Fragment>,
+    &'a mut SimBody,
+    &'a mut RestTime,
+    Option<&'a BodyFracture>,
+);
+
 /// Applies the forces and impulses the game asked for (waking the bodies they push).
 pub(crate) fn apply_requests(
     mut forces: MessageReader<ApplyForce>,
     mut impulses: MessageReader<ApplyImpulse>,
     mut blasts: MessageReader<Explode>,
-    mut bodies: Query<(&FracturableBody, &mut SimBody, &mut RestTime, Option<&BodyFracture>)>,
+    mut bodies: Query<Pushable>,
     mut commands: Commands,
 ) {
     let mut push = |body: Entity, region: &NodeRegion, amount: Vec3, impulse: bool| {
-        if let Ok((spec, mut sim, mut rest, fracture)) = bodies.get_mut(body) {
-            let mut nodes = region.nodes(&spec.mesh);
-            // After a split, a region's nodes are all the copies of its original nodes.
-            if let Some(split) = fracture.and_then(|f| f.0.split()) {
-                let mut wanted = vec![false; spec.mesh.node_count()];
-                nodes.iter().for_each(|&n| wanted[n as usize] = true);
-                nodes = (0..split.node_origin.len() as u32)
-                    .filter(|&i| wanted[split.node_origin[i as usize] as usize])
-                    .collect();
-            }
-            let n = if impulse {
-                sim.0.apply_impulse_to(&nodes, to_sim(amount))
-            } else {
-                sim.0.apply_force_to(&nodes, to_sim(amount))
-            };
-            if n > 0 {
-                rest.0 = 0.0;
-                commands.entity(body).remove::<Sleeping>();
-            }
+        let Ok((spec, fragment, mut sim, mut rest, fracture)) = bodies.get_mut(body) else {
+            return;
+        };
+        let Some(root) = spec.map(|s| &s.mesh).or(fragment.map(|f| &f.root_mesh)) else {
+            return;
+        };
+        let mut nodes = region.nodes(root);
+        // After a split, a region's nodes are all the copies of its root nodes.
+        if let Some(f) = fracture.filter(|f| f.0.split().is_some() || fragment.is_some()) {
+            let mut wanted = vec![false; root.node_count()];
+            nodes.iter().for_each(|&n| wanted[n as usize] = true);
+            let roots = f.0.root_nodes();
+            nodes = (0..roots.len() as u32)
+                .filter(|&i| wanted[roots[i as usize] as usize])
+                .collect();
+        }
+        let n = if impulse {
+            sim.0.apply_impulse_to(&nodes, to_sim(amount))
+        } else {
+            sim.0.apply_force_to(&nodes, to_sim(amount))
+        };
+        if n > 0 {
+            rest.0 = 0.0;
+            commands.entity(body).remove::<Sleeping>();
         }
     };
     for f in forces.read() {
@@ -163,7 +178,7 @@ pub(crate) fn apply_requests(
         push(j.body, &j.region, j.impulse, true);
     }
     for b in blasts.read() {
-        if let Ok((_, mut sim, mut rest, _)) = bodies.get_mut(b.body) {
+        if let Ok((_, _, mut sim, mut rest, _)) = bodies.get_mut(b.body) {
             let (c, r) = (to_sim(b.center), b.radius as f64);
             let impulse = match b.strength {
                 BlastStrength::Impulse(i) => i as f64,
@@ -236,27 +251,72 @@ pub(crate) fn step_bodies(
     }
 }
 
-/// Cracks bodies whose stress exceeds their strength (see [`Fracturing::step`]).
+/// A breakable body: its entity, simulation, fracture and root (spawned or broken off).
+type Breakable<'a> = (
+    Entity,
+    &'a mut SimBody,
+    &'a mut BodyFracture,
+    Option<&'a FracturableBody>,
+    Option<&'a Fragment>,
+);
+
+/// Cracks bodies whose stress exceeds their strength (see [`Fracturing::step`]) and
+/// spawns the fragments that broke off as bodies of their own.
 pub(crate) fn fracture_bodies(
-    mut bodies: Query<(Entity, &mut SimBody, &mut BodyFracture), AwakeBodies>,
+    mut bodies: Query<Breakable, AwakeBodies>,
+    mut meshes: Option<ResMut<Assets<Mesh>>>,
     mut cracked: MessageWriter<CrackOpened>,
+    mut split: MessageWriter<FragmentSplit>,
     mut frozen: MessageWriter<BodyFrozen>,
     mut commands: Commands,
 ) {
-    for (entity, mut sim, mut fracture) in &mut bodies {
-        match fracture.0.step(&mut sim.0) {
-            Ok(events) if !events.cracked_elements.is_empty() => {
-                let event = CrackOpened {
-                    entity,
-                    cracked_elements: events.cracked_elements.len(),
-                    topology_changed: events.topology_changed,
-                    fragments: events.fragments,
-                };
-                cracked.write(event.clone());
-                commands.trigger(event);
+    for (entity, mut sim, mut fracture, spec, fragment) in &mut bodies {
+        let events = match fracture.0.step(&mut sim.0) {
+            Ok(events) => events,
+            Err(err) => {
+                freeze(entity, format!("fracture failed: {err}"), &mut frozen, &mut commands);
+                continue;
             }
-            Ok(_) => {}
-            Err(err) => freeze(entity, format!("fracture failed: {err}"), &mut frozen, &mut commands),
+        };
+        if events.cracked_elements.is_empty() {
+            continue;
+        }
+        let event = CrackOpened {
+            entity,
+            elements: events.cracked_elements,
+            area: events.crack_area,
+            topology_changed: events.topology_changed,
+            broken_off: events.broken_off,
+        };
+        cracked.write(event.clone());
+        commands.trigger(event);
+        let Some(root_mesh) = spec.map(|s| s.mesh.clone()).or(fragment.map(|f| f.root_mesh.clone())) else {
+            continue;
+        };
+        for piece in fracture.0.take_fragments() {
+            let (mass, volume) = (piece.body.total_mass(), piece.body.mesh().material_volume());
+            let com = piece.body.center_of_mass();
+            let mut e = commands.spawn((
+                Fragment {
+                    parent: entity,
+                    root_mesh: root_mesh.clone(),
+                },
+                Transform::from_xyz(com.x as f32, com.y as f32, com.z as f32),
+                RestTime(0.0),
+            ));
+            if let Some(meshes) = meshes.as_mut() {
+                let handle = meshes.add(super::writeback::surface_mesh(&piece.body));
+                e.insert((FractureMesh(handle.clone()), Mesh3d(handle)));
+            }
+            e.insert((SimBody(piece.body), BodyFracture(piece.fracture)));
+            let event = FragmentSplit {
+                entity: e.id(),
+                parent: entity,
+                mass,
+                volume,
+            };
+            split.write(event.clone());
+            commands.trigger(event);
         }
     }
 }

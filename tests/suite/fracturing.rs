@@ -3,7 +3,7 @@
 //! and the bar comes apart, with mass conserved to 1e-12 at every topology change and
 //! no NaN.
 
-use bevy_fracture::sim::fracture::{CrackCriterion, Fracturing};
+use bevy_fracture::sim::fracture::{CrackCriterion, FractureSet, Fracturing};
 use bevy_fracture::sim::mesh::box_lattice_where;
 use bevy_fracture::sim::{Body, BodySettings, ElasticMaterial, Vec3};
 
@@ -21,10 +21,13 @@ fn notched_bar(fracture_stress: f64) -> Body {
     body
 }
 
-fn run(fracture_stress: f64, steps: usize) -> (Body, Fracturing, Vec<usize>) {
-    let mut body = notched_bar(fracture_stress);
-    let mut fracture = Fracturing::new(&body, CrackCriterion::default());
-    let mass = body.total_mass();
+/// Pulls the notched bar for `steps` steps while it breaks. Returns the bodies and the
+/// steps at which a topology changed. Checks at every step that mass is conserved to
+/// 1e-12 and volume to 1e-9 over all bodies and that nothing went non-finite.
+fn run(fracture_stress: f64, steps: usize) -> (FractureSet, Vec<usize>) {
+    let body = notched_bar(fracture_stress);
+    let (mass, volume) = (body.total_mass(), body.mesh().material_volume());
+    let mut set = FractureSet::new(body, CrackCriterion::default());
     let mut changes = Vec::new();
     for step in 0..steps {
         // Up to 10 kN pulling the free end (nominal 1 MPa in the section), ramped over
@@ -32,30 +35,40 @@ fn run(fracture_stress: f64, steps: usize) -> (Body, Fracturing, Vec<usize>) {
         // is quasi-static: a sudden pull would double the stress at the clamp as its
         // wave reflects there, and crack the bar at the wrong end.
         let ramp = (step as f64 / 30.0).min(1.0);
-        let tip = body.mesh().nodes_where(|p| p.x > 1.0 - 1e-9);
-        body.apply_force_to(&tip, Vec3::new(1e4 * ramp, 0.0, 0.0));
-        body.step(1e-3).unwrap();
-        let events = fracture.step(&mut body).unwrap();
-        if events.topology_changed {
+        for (body, _) in &mut set.bodies {
+            // Rest positions: the copies of the end's nodes, whichever body holds them.
+            let tip = body.mesh().nodes_where(|p| p.x > 1.0 - 1e-9);
+            body.apply_force_to(&tip, Vec3::new(1e4 * ramp, 0.0, 0.0));
+        }
+        let report = set.step(1e-3).unwrap();
+        if report.topology_changes > 0 {
             changes.push(step);
             assert!(
-                (body.total_mass() - mass).abs() < 1e-12 * mass,
+                (set.total_mass() - mass).abs() < 1e-12 * mass,
                 "mass conserved at step {step}"
             );
+            assert!(
+                (set.material_volume() - volume).abs() < 1e-9 * volume,
+                "volume conserved at step {step}"
+            );
         }
-        assert!(
-            body.positions_flat()
-                .iter()
-                .chain(body.velocities_flat())
-                .all(|v| v.is_finite())
-        );
+        for (body, _) in &set.bodies {
+            assert!(
+                body.positions_flat()
+                    .iter()
+                    .chain(body.velocities_flat())
+                    .all(|v| v.is_finite())
+            );
+        }
     }
-    (body, fracture, changes)
+    (set, changes)
 }
 
 #[test]
 fn below_the_fracture_stress_the_bar_never_cracks() {
-    let (body, fracture, changes) = run(5e6, 60);
+    let (set, changes) = run(5e6, 60);
+    assert_eq!(set.bodies.len(), 1);
+    let (body, fracture) = &set.bodies[0];
     assert!(fracture.cuts().is_empty() && changes.is_empty());
     assert_eq!(fracture.fragment_count(), 1);
     assert_eq!(body.mesh().tet_count(), notched_bar(5e6).mesh().tet_count());
@@ -99,49 +112,71 @@ fn a_notched_bar_pulled_apart_cracks_open_at_the_notch_first() {
 
 #[test]
 fn the_crack_runs_through_the_section_and_the_bar_comes_apart() {
-    let (body, fracture, changes) = run(1.5e6, 120);
-    let split = fracture.split().expect("cracks opened");
+    let (set, changes) = run(1.5e6, 120);
     eprintln!(
-        "{} cut edges, {} topology changes, {} fragments, {} → {} elements",
-        fracture.cuts().len(),
+        "{} topology changes, {} bodies, {} → {} elements",
         changes.len(),
-        fracture.fragment_count(),
+        set.bodies.len(),
         notched_bar(1.5e6).mesh().tet_count(),
-        body.mesh().tet_count()
+        set.bodies.iter().map(|(b, _)| b.mesh().tet_count()).sum::<usize>()
     );
-    // The clamped end and the pulled end are in different fragments.
-    let fragment_of = |x0: f64| {
-        let node = (0..split.mesh.node_count())
-            .find(|&i| (split.mesh.nodes()[i].x - x0).abs() < 1e-9)
-            .unwrap() as u32;
-        split
-            .fragments
-            .iter()
-            .position(|f| f.iter().any(|&e| split.mesh.tets()[e as usize].contains(&node)))
+    // The clamped end and the pulled end are different bodies now.
+    let holding = |x0: f64| {
+        (0..set.bodies.len())
+            .find(|&k| set.bodies[k].0.mesh().nodes().iter().any(|p| (p.x - x0).abs() < 1e-9))
             .unwrap()
     };
-    assert_ne!(fragment_of(0.0), fragment_of(1.0), "the bar is in two");
-    // The pulled piece moves away from the clamped one.
-    let free: Vec<usize> = (0..body.node_count())
-        .filter(|&i| body.mesh().nodes()[i].x > 0.9)
-        .collect();
-    let v = free.iter().map(|&i| body.velocity(i).x).sum::<f64>() / free.len() as f64;
-    assert!(v > 0.0, "the free end flies off along the pull ({v} m/s)");
+    let (clamped, pulled) = (holding(0.0), holding(1.0));
+    assert_ne!(clamped, pulled, "the bar is in two bodies");
+    for (body, fracture) in &set.bodies {
+        assert_eq!(fracture.fragment_count(), 1, "each body is one piece of material");
+        // Closed and outward, in the deformed shape and at rest, where it encloses
+        // exactly the body's material.
+        let (mesh, s) = (body.mesh(), body.mesh().surface());
+        let deformed = s.enclosed_volume(&body.surface_positions());
+        assert!(
+            deformed.is_ok_and(|v| v > 0.0),
+            "each body's surface is closed: {deformed:?}"
+        );
+        let rest = s.enclosed_volume(&s.positions(mesh.tets(), mesh.nodes())).unwrap();
+        let material = mesh.material_volume();
+        assert!(
+            (rest - material).abs() < 1e-6 * material,
+            "the surface encloses the material: {rest} vs {material} m³"
+        );
+    }
+    // The pulled piece flies off along the pull; the clamped one stays.
+    let mean_vx = |k: usize| {
+        let b = &set.bodies[k].0;
+        (0..b.node_count()).map(|i| b.velocity(i).x).sum::<f64>() / b.node_count() as f64
+    };
+    assert!(
+        mean_vx(pulled) > 0.0,
+        "the free end flies off ({} m/s)",
+        mean_vx(pulled)
+    );
+    assert!(
+        mean_vx(pulled) > 10.0 * mean_vx(clamped).abs(),
+        "the clamped end stays behind"
+    );
 }
 
 #[test]
 fn two_runs_of_the_breaking_bar_are_bit_identical() {
     use std::hash::{Hash, Hasher};
     let hash = || {
-        let (body, fracture, changes) = run(1.5e6, 60);
+        let (set, changes) = run(1.5e6, 60);
         let mut h = std::collections::hash_map::DefaultHasher::new();
-        for x in body.positions_flat().iter().chain(body.velocities_flat()) {
-            x.to_bits().hash(&mut h);
+        for (body, fracture) in &set.bodies {
+            for x in body.positions_flat().iter().chain(body.velocities_flat()) {
+                x.to_bits().hash(&mut h);
+            }
+            (body.mesh().tet_count(), fracture.cuts().len()).hash(&mut h);
         }
-        (body.mesh().tet_count(), fracture.cuts().len(), changes, h.finish())
+        (set.bodies.len(), changes, h.finish())
     };
     let (a, b) = (hash(), hash());
-    assert!(!a.2.is_empty(), "the bar cracked");
+    assert!(!a.1.is_empty(), "the bar cracked");
     assert_eq!(a, b, "same topology, same cuts, same bits");
 }
 

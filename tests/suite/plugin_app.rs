@@ -307,9 +307,10 @@ fn a_settled_body_falls_asleep_stops_stepping_and_an_impulse_wakes_it() {
 }
 
 #[test]
-fn a_breakable_body_cracks_in_the_app_and_its_mesh_is_rebuilt() {
+fn a_breakable_body_cracks_in_the_app_and_the_piece_that_breaks_off_is_an_entity_of_its_own() {
     // The notched bar of the fracturing tests, pulled through ApplyForce messages at
-    // 1 kHz: it cracks at the notch and comes apart; the game hears of each crack.
+    // 1 kHz: it cracks at the notch and comes apart; the game hears of each crack and
+    // of the fragment, which is a body of its own with its own mesh.
     let mut app = app();
     app.insert_resource(Time::<Fixed>::from_hz(1000.0))
         .insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_millis(1)))
@@ -319,6 +320,7 @@ fn a_breakable_body_cracks_in_the_app_and_its_mesh_is_rebuilt() {
         });
     app.init_resource::<Observed>();
     app.add_observer(|crack: On<CrackOpened>, mut seen: ResMut<Observed>| seen.0.push(crack.entity));
+    app.add_observer(|split: On<FragmentSplit>, mut seen: ResMut<Observed>| seen.0.push(split.entity));
     let keep = |i: usize, j: usize, _k: usize| !((i == 19 || i == 20) && j == 3);
     let mesh =
         bevy_fracture::sim::mesh::box_lattice_where(SimVec3::zeros(), SimVec3::new(1.0, 0.1, 0.1), [40, 4, 4], keep)
@@ -333,49 +335,69 @@ fn a_breakable_body_cracks_in_the_app_and_its_mesh_is_rebuilt() {
         app.world().get::<BodyFracture>(e).is_some(),
         "a finite fracture stress makes the body breakable"
     );
-    let handle = app.world().get::<FractureMesh>(e).unwrap().0.clone();
-    let vertices_before = app
-        .world()
-        .resource::<Assets<Mesh>>()
-        .get(&handle)
-        .unwrap()
-        .count_vertices();
+    let mass = app.world().get::<SimBody>(e).unwrap().0.total_mass();
     let end = NodeRegion::Aabb {
         min: Vec3::new(0.999, -1.0, -1.0),
         max: Vec3::new(2.0, 1.0, 1.0),
     };
-    let mut fragments = 1;
+    let mut splits = app.world().resource::<Messages<FragmentSplit>>().get_cursor();
+    let mut born: Vec<FragmentSplit> = Vec::new();
     for step in 0..200 {
         let ramp = (step as f32 / 30.0).min(1.0);
-        app.world_mut().write_message(ApplyForce {
-            body: e,
-            force: Vec3::new(1e4 * ramp, 0.0, 0.0),
-            region: end.clone(),
-        });
-        app.update();
-        if let Some(f) = app.world().get::<BodyFracture>(e) {
-            fragments = f.0.fragment_count();
+        // Pull the end, whichever body holds it now.
+        let mut bodies = app.world_mut().query_filtered::<Entity, With<SimBody>>();
+        let all: Vec<Entity> = bodies.iter(app.world()).collect();
+        for body in all {
+            app.world_mut().write_message(ApplyForce {
+                body,
+                force: Vec3::new(1e4 * ramp, 0.0, 0.0),
+                region: end.clone(),
+            });
         }
-        if fragments >= 2 {
+        app.update();
+        born.extend(splits.read(app.world().resource::<Messages<FragmentSplit>>()).cloned());
+        if !born.is_empty() {
             break;
         }
     }
     assert!(app.world().get::<Frozen>(e).is_none());
-    assert!(fragments >= 2, "the bar came apart ({fragments} fragments)");
+    let split = born.first().expect("a piece broke off the bar").clone();
+    assert_eq!(split.parent, e);
+    let seen = &app.world().resource::<Observed>().0;
     assert!(
-        !app.world().resource::<Observed>().0.is_empty(),
-        "CrackOpened events reached observers"
+        seen.contains(&e) && seen.contains(&split.entity),
+        "CrackOpened and FragmentSplit reached observers"
     );
-    app.update();
-    let vertices_after = app
+    for _ in 0..20 {
+        app.update();
+    }
+    let fragment = app
         .world()
-        .resource::<Assets<Mesh>>()
-        .get(&handle)
-        .unwrap()
-        .count_vertices();
+        .get::<Fragment>(split.entity)
+        .expect("the fragment is an entity");
+    assert_eq!(fragment.parent, e);
+    let mut all = app.world_mut().query::<&SimBody>();
+    let total: f64 = all.iter(app.world()).map(|s| s.0.total_mass()).sum();
+    assert!((total - mass).abs() < 1e-12 * mass, "the bodies hold the bar's mass");
+    let world = app.world();
+    let (a, b) = (
+        &world.get::<SimBody>(e).unwrap().0,
+        &world.get::<SimBody>(split.entity).unwrap().0,
+    );
+    assert!((b.total_mass() - split.mass).abs() < 1e-12 * mass);
+    // The fragment's own mesh is drawn at its own centre of mass, and is closed.
+    let handle = &world.get::<FractureMesh>(split.entity).unwrap().0;
+    let drawn = world.resource::<Assets<Mesh>>().get(handle).unwrap();
+    assert_eq!(drawn.count_vertices(), b.mesh().surface().vertex_count());
+    let com = b.center_of_mass();
+    let t = world.get::<Transform>(split.entity).unwrap().translation;
+    assert!((t - Vec3::new(com.x as f32, com.y as f32, com.z as f32)).length() < 1e-4);
+    assert!(b.mesh().surface().enclosed_volume(&b.surface_positions()).is_ok());
+    // And it moved apart from the clamped piece: its centre keeps going along the pull.
+    let (xa, xb) = (a.center_of_mass().x, com.x);
     assert!(
-        vertices_after > vertices_before,
-        "the Mesh was rebuilt for the split body ({vertices_before} → {vertices_after})"
+        (xa < 0.5) != (xb < 0.5),
+        "one piece each side of the notch ({xa:.3}, {xb:.3})"
     );
 }
 

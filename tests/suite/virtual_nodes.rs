@@ -137,32 +137,13 @@ fn the_fragments_are_bodies_that_separate_under_gravity() {
     assert!(drop[held] < 0.05, "the held fragment stays ({} m)", drop[held]);
 }
 
-/// Each undirected edge of `tris` in exactly two triangles, once in each direction
-/// (closed and consistently oriented); returns the enclosed volume.
+/// The volume `tris` encloses, if closed and consistently oriented.
 fn closed_volume(points: &[Vec3], tris: &[[u32; 3]]) -> Result<f64, String> {
-    let mut directed: std::collections::HashMap<(u32, u32), i32> = Default::default();
-    for t in tris {
-        for k in 0..3 {
-            *directed.entry((t[k], t[(k + 1) % 3])).or_default() += 1;
-        }
-    }
-    for (&(a, b), &n) in &directed {
-        let back = directed.get(&(b, a)).copied().unwrap_or(0);
-        if n != 1 || back != 1 {
-            return Err(format!("edge {a}–{b} is used {n} times forward, {back} back"));
-        }
-    }
-    Ok(tris
-        .iter()
-        .map(|t| {
-            bevy_fracture::sim::mesh::tet_signed_volume(
-                &Vec3::zeros(),
-                &points[t[0] as usize],
-                &points[t[1] as usize],
-                &points[t[2] as usize],
-            )
-        })
-        .sum())
+    let surface = bevy_fracture::sim::EmbeddedSurface {
+        triangles: tris.to_vec(),
+        ..Default::default()
+    };
+    surface.enclosed_volume(points).map_err(|e| e.to_string())
 }
 
 #[test]

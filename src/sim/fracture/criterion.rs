@@ -110,12 +110,19 @@ pub struct StressField {
 impl StressField {
     /// The criterion for `body` with fracture stress `body.material().fracture_stress`.
     pub fn new(body: &Body, criterion: CrackCriterion) -> Self {
+        Self::with_keys(body, criterion, |e| e as u64)
+    }
+
+    /// As [`StressField::new`], drawing element `e`'s random strength from `key(e)`:
+    /// fracture keys the replicas of a broken body by the element they came from, so
+    /// material keeps its strength through every topology change.
+    pub fn with_keys(body: &Body, criterion: CrackCriterion, key: impl Fn(usize) -> u64) -> Self {
         let mesh = body.mesh();
         let d_max = body.material().fracture_stress;
         let strength = (0..mesh.tet_count())
             .map(|e| match criterion.spread {
                 StrengthSpread::None => d_max,
-                StrengthSpread::Weibull { modulus, seed } => d_max * weibull_unit_mean(modulus, seed, e as u64),
+                StrengthSpread::Weibull { modulus, seed } => d_max * weibull_unit_mean(modulus, seed, key(e)),
             })
             .collect();
         Self {

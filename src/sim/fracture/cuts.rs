@@ -85,6 +85,12 @@ impl EdgeCuts {
         }
     }
 
+    /// The cut edges `((a, b), t)` with `a < b` and `t` measured from `a`, in the
+    /// order they were cut.
+    pub fn iter(&self) -> impl Iterator<Item = ((u32, u32), Real)> + '_ {
+        self.order.iter().map(|k| (*k, self.cuts[k]))
+    }
+
     /// Number of cut edges.
     pub fn len(&self) -> usize {
         self.cuts.len()
@@ -293,7 +299,8 @@ impl EdgeCuts {
 
     /// The corners of the part of face `face` (local nodes, outward order) that the
     /// piece `piece` holds: its nodes in the piece and the cut points where the face's
-    /// boundary leaves or enters it, in the face's order.
+    /// boundary leaves or enters it — or, on an edge inside the piece, where a crack
+    /// front ends — in the face's order.
     pub fn face_corners(&self, tet: &[u32; 4], face: &[usize; 3], piece: &[usize]) -> Vec<Corner> {
         let mut poly = Vec::with_capacity(5);
         for k in 0..3 {
@@ -302,7 +309,9 @@ impl EdgeCuts {
             if iu {
                 poly.push(Corner::Node(u));
             }
-            if iu != iv && self.get(tet[u], tet[v]).is_some() {
+            // A cut inside the piece (a crack front ending on this edge) is kept as
+            // a corner too, so the face meets its neighbour's vertex there.
+            if (iu || iv) && self.get(tet[u], tet[v]).is_some() {
                 poly.push(Corner::Cut(u, v));
             }
         }

@@ -1,13 +1,16 @@
 //! Fracture during simulation: after each step, the criterion picks overstressed
 //! elements, the crack is cut through them, the mesh is split by the virtual node
 //! algorithm, and the body continues on the split mesh with its state carried over.
+//! When the material comes apart, each fragment becomes a body of its own — its own
+//! mesh, factorisation, state and fracture — and the body keeps the largest.
 //!
-//! The cuts live on the *original* mesh; every split starts from it, so topology never
-//! drifts. Each node copy of the new split takes the position and velocity of the
-//! copy that held the same material before (pieces only ever get smaller).
+//! The cuts live on the body's [`Domain`] (its rest mesh before it broke, or the part
+//! of it a fragment covers); every split starts from it, so topology never drifts.
+//! Each node copy of a new split takes the position and velocity of the copy that held
+//! the same material before (pieces only ever get smaller).
 
-use super::{CrackCriterion, EdgeCuts, SplitError, SplitMesh, StressField, TET_EDGES, split};
-use crate::sim::{Body, BodyError, Real, TetMesh};
+use super::{CrackCriterion, Domain, EdgeCuts, SplitError, SplitMesh, StressField, TET_EDGES, split_domain};
+use crate::sim::{Body, BodyError, Real, Vec3};
 
 /// Why fracture could not proceed. The body is left as it was.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -23,45 +26,59 @@ pub enum FractureError {
 /// What one fracture step did.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct FractureEvents {
-    /// Original elements newly cut this step.
+    /// Elements newly cut this step, as elements of the root mesh (the body's mesh
+    /// before it first broke).
     pub cracked_elements: Vec<usize>,
+    /// Area of the crack surface added this step (rest shape, one side), m².
+    pub crack_area: Real,
     /// Whether the mesh topology changed (a crack opened, the body was rebuilt).
     pub topology_changed: bool,
-    /// Fragments after the step.
-    pub fragments: usize,
+    /// Fragments that broke off this step, waiting in [`Fracturing::take_fragments`].
+    pub broken_off: usize,
+}
+
+/// A piece of material that broke off a body: a body of its own, with its fracture.
+pub struct Fragment {
+    /// The fragment's body, carrying the positions, velocities, pins and time of the
+    /// material it holds.
+    pub body: Body,
+    /// Its fracture state, for it to break further.
+    pub fracture: Fracturing,
 }
 
 /// The fracture state of one body.
 pub struct Fracturing {
-    original: TetMesh,
-    /// The original elements around each original node.
+    domain: Domain,
+    /// The domain's elements around each of its nodes.
     node_elements: Vec<Vec<u32>>,
     cuts: EdgeCuts,
     criterion: CrackCriterion,
     current: Option<SplitMesh>,
     field: StressField,
+    broken_off: Vec<Fragment>,
 }
 
 impl Fracturing {
     /// Fracture for `body`, whose current mesh is taken as the original.
     pub fn new(body: &Body, criterion: CrackCriterion) -> Self {
-        let mut node_elements = vec![Vec::new(); body.node_count()];
-        for (e, t) in body.mesh().tets().iter().enumerate() {
-            for &n in t {
-                node_elements[n as usize].push(e as u32);
-            }
-        }
+        let domain = Domain::new(body.mesh().clone());
         Self {
-            node_elements,
-            original: body.mesh().clone(),
+            node_elements: domain.node_elements(),
+            domain,
             cuts: EdgeCuts::default(),
             criterion,
             current: None,
             field: StressField::new(body, criterion),
+            broken_off: Vec::new(),
         }
     }
 
-    /// The cracks so far, on the original mesh's edges.
+    /// The rest mesh and the material of it this body owns, which the cuts refer to.
+    pub fn domain(&self) -> &Domain {
+        &self.domain
+    }
+
+    /// The cracks so far, on the domain mesh's edges.
     pub fn cuts(&self) -> &EdgeCuts {
         &self.cuts
     }
@@ -71,27 +88,50 @@ impl Fracturing {
         self.current.as_ref()
     }
 
-    /// Number of fragments.
+    /// Number of pieces the body's material is in (1 once fragments are taken off).
     pub fn fragment_count(&self) -> usize {
         self.current.as_ref().map_or(1, |s| s.fragments.len())
     }
 
+    /// For each node of the body, the node of the root mesh it is a copy of.
+    pub fn root_nodes(&self) -> Vec<u32> {
+        let roots = self.domain.root_nodes();
+        match &self.current {
+            None => roots.to_vec(),
+            Some(s) => s.node_origin.iter().map(|&n| roots[n as usize]).collect(),
+        }
+    }
+
+    /// For each element of the body, the element of the root mesh it replicates.
+    pub fn root_elements(&self) -> Vec<u32> {
+        let roots = self.domain.root_elements();
+        match &self.current {
+            None => roots.to_vec(),
+            Some(s) => s.element_origin.iter().map(|&e| roots[e as usize]).collect(),
+        }
+    }
+
+    /// Takes the fragments that broke off the body since the last call.
+    pub fn take_fragments(&mut self) -> Vec<Fragment> {
+        std::mem::take(&mut self.broken_off)
+    }
+
     /// Cracks the overstressed elements of `body` and, if a crack opened, rebuilds
-    /// `body` on the split mesh with its state, material, settings and pins.
+    /// `body` on the split mesh with its state, material, settings and pins. If the
+    /// material came apart, `body` keeps the largest fragment (by volume) and the
+    /// others wait in [`Fracturing::take_fragments`].
     pub fn step(&mut self, body: &mut Body) -> Result<FractureEvents, FractureError> {
-        let (cuts, original, current) = (&self.cuts, &self.original, &self.current);
+        let (cuts, domain, current) = (&self.cuts, &self.domain, &self.current);
         let candidates = self.field.update_where(body, |e| {
             let e = current.as_ref().map_or(e, |s| s.element_origin[e] as usize);
-            cuts.pieces(&original.tets()[e]).len() == 1
+            cuts.pieces(&domain.mesh().tets()[e]).len() == 1
         });
-        let mut events = FractureEvents {
-            fragments: self.fragment_count(),
-            ..Default::default()
-        };
+        let mut events = FractureEvents::default();
         if candidates.is_empty() {
             return Ok(events);
         }
         let mut cuts = self.cuts.clone();
+        let mut cracked = Vec::new();
         for c in &candidates {
             let e = self
                 .current
@@ -102,12 +142,24 @@ impl Fracturing {
                 cuts.rollback(mark);
                 continue;
             }
-            events.cracked_elements.push(e);
+            cracked.push(e);
         }
-        if events.cracked_elements.is_empty() {
+        if cracked.is_empty() {
             return Ok(events);
         }
-        let next = split(&self.original, &cuts)?;
+        let x = self.domain.mesh().nodes();
+        let tets = self.domain.mesh().tets();
+        events.crack_area = cracked
+            .iter()
+            .filter_map(|&e| cuts.crack_triangles(x, &tets[e], 0))
+            .flatten()
+            .map(|t| 0.5 * (t[1] - t[0]).cross(&(t[2] - t[0])).norm())
+            .sum();
+        events.cracked_elements = cracked
+            .iter()
+            .map(|&e| self.domain.root_elements()[e] as usize)
+            .collect();
+        let next = split_domain(&self.domain, &cuts)?;
         let before = (body.node_count(), body.mesh().tet_count());
         if (next.mesh.node_count(), next.mesh.tet_count()) == before {
             // A crack front inside the material: cut points recorded, nothing opened.
@@ -115,19 +167,62 @@ impl Fracturing {
             return Ok(events);
         }
         let old_copy = self.old_copies(&next);
-        let mut rebuilt = Body::new(next.mesh.clone(), *body.material(), *body.settings())?;
-        let (p, v) = (body.positions_flat(), body.velocities_flat());
-        let at = |flat: &[Real], i: usize| crate::sim::Vec3::new(flat[3 * i], flat[3 * i + 1], flat[3 * i + 2]);
-        rebuilt.set_positions(|i, _| at(p, old_copy[i] as usize));
-        rebuilt.set_velocities(|i, _| at(v, old_copy[i] as usize));
-        rebuilt.pin_nodes((0..rebuilt.node_count() as u32).filter(|&i| body.is_pinned(old_copy[i as usize] as usize)));
-        rebuilt.set_time(body.time());
-        self.field = StressField::new(&rebuilt, self.criterion);
-        *body = rebuilt;
-        self.cuts = cuts;
         events.topology_changed = true;
-        events.fragments = next.fragments.len();
-        self.current = Some(next);
+        if next.fragments.len() == 1 {
+            let rebuilt = carry_over(body, &next, |i| old_copy[i] as usize)?;
+            self.field = keyed_field(&rebuilt, self.criterion, &self.domain, &next);
+            *body = rebuilt;
+            self.cuts = cuts;
+            self.current = Some(next);
+            return Ok(events);
+        }
+        // The material came apart: one body per fragment, each on its own domain.
+        let mut pieces = Vec::with_capacity(next.fragments.len());
+        for (domain, sub_cuts, parent_element) in self.domain.fragments(&next, &cuts) {
+            let split = split_domain(&domain, &sub_cuts)?;
+            // Each node of the fragment's split is the node of `next` in the replica of
+            // the same element holding the same material.
+            let mut to_next = vec![0u32; split.mesh.node_count()];
+            for (r, t) in split.mesh.tets().iter().enumerate() {
+                let e = parent_element[split.element_origin[r] as usize] as usize;
+                let own = split.element_piece[r].trailing_zeros() as usize;
+                let k = next
+                    .replica_holding(e, own)
+                    .expect("the fragment's material is a piece of the split");
+                for (a, &b) in t.iter().zip(&next.mesh.tets()[k]) {
+                    to_next[*a as usize] = b;
+                }
+            }
+            let fragment = carry_over(body, &split, |i| old_copy[to_next[i] as usize] as usize)?;
+            let fracture = Fracturing {
+                node_elements: domain.node_elements(),
+                field: keyed_field(&fragment, self.criterion, &domain, &split),
+                domain,
+                cuts: sub_cuts,
+                criterion: self.criterion,
+                current: Some(split),
+                broken_off: Vec::new(),
+            };
+            pieces.push(Fragment {
+                body: fragment,
+                fracture,
+            });
+        }
+        // The body keeps the largest piece (the first of equals).
+        let largest = (0..pieces.len())
+            .max_by(|&a, &b| {
+                let v = |k: usize| pieces[k].body.mesh().material_volume();
+                v(a).total_cmp(&v(b)).then(b.cmp(&a))
+            })
+            .unwrap_or(0);
+        let kept = pieces.remove(largest);
+        *body = kept.body;
+        *self = Fracturing {
+            broken_off: std::mem::take(&mut self.broken_off),
+            ..kept.fracture
+        };
+        events.broken_off = pieces.len();
+        self.broken_off.extend(pieces);
         Ok(events)
     }
 
@@ -137,9 +232,9 @@ impl Fracturing {
     /// rather than at its front. Returns false (the caller rolls the cuts back) if an
     /// element would be left in more than two pieces (a second crack through it, not
     /// handled yet) or nothing was cut.
-    fn cut_with_ring(&self, cuts: &mut EdgeCuts, e: usize, normal: &crate::sim::Vec3) -> bool {
-        let x = self.original.nodes();
-        let tets = self.original.tets();
+    fn cut_with_ring(&self, cuts: &mut EdgeCuts, e: usize, normal: &Vec3) -> bool {
+        let x = self.domain.mesh().nodes();
+        let tets = self.domain.mesh().tets();
         let old: Vec<bool> = TET_EDGES
             .map(|(i, j)| cuts.get(tets[e][i], tets[e][j]).is_some())
             .to_vec();
@@ -174,7 +269,7 @@ impl Fracturing {
             let e = next.element_origin[r] as usize;
             let own = next.element_piece[r].trailing_zeros() as usize; // a material node of the new piece
             let previous = match &self.current {
-                None => self.original.tets()[e],
+                None => self.domain.mesh().tets()[e],
                 Some(cur) => {
                     // The old replica of e whose piece holds that node.
                     let k = cur
@@ -188,5 +283,121 @@ impl Fracturing {
             }
         }
         old
+    }
+}
+
+/// A body on `split` with `body`'s material and settings, each node taking the
+/// position, velocity and pin of `body`'s node `old(i)`, and `body`'s time.
+fn carry_over(body: &Body, split: &SplitMesh, old: impl Fn(usize) -> usize) -> Result<Body, BodyError> {
+    let mut rebuilt = Body::new(split.mesh.clone(), *body.material(), *body.settings())?;
+    let (p, v) = (body.positions_flat(), body.velocities_flat());
+    let at = |flat: &[Real], i: usize| Vec3::new(flat[3 * i], flat[3 * i + 1], flat[3 * i + 2]);
+    rebuilt.set_positions(|i, _| at(p, old(i)));
+    rebuilt.set_velocities(|i, _| at(v, old(i)));
+    rebuilt.pin_nodes((0..rebuilt.node_count() as u32).filter(|&i| body.is_pinned(old(i as usize))));
+    rebuilt.set_time(body.time());
+    Ok(rebuilt)
+}
+
+/// The stress field of a rebuilt body, its random strengths keyed by root element.
+fn keyed_field(body: &Body, criterion: CrackCriterion, domain: &Domain, split: &SplitMesh) -> StressField {
+    let roots = domain.root_elements();
+    StressField::with_keys(body, criterion, |r| roots[split.element_origin[r] as usize] as u64)
+}
+
+/// Bodies breaking together without Bevy (tests, tools, the benchmark): each
+/// [`FractureSet::step`] steps every body, cracks it, and adds the fragments that broke
+/// off as bodies of their own.
+#[derive(Default)]
+pub struct FractureSet {
+    /// The bodies with their fracture, the original first, fragments in the order they
+    /// broke off.
+    pub bodies: Vec<(Body, Fracturing)>,
+}
+
+/// What one [`FractureSet::step`] did, summed over the bodies.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct SetStep {
+    /// Elements newly cut.
+    pub cracked_elements: usize,
+    /// Crack area added (rest shape, one side), m².
+    pub crack_area: Real,
+    /// Bodies whose topology changed.
+    pub topology_changes: usize,
+    /// Fragments that broke off.
+    pub broken_off: usize,
+    /// Time spent in the implicit Euler steps, s.
+    pub step_seconds: Real,
+    /// Time spent in fracture (criterion, cuts, splits, rebuilding bodies), s.
+    pub fracture_seconds: Real,
+}
+
+/// Why a [`FractureSet::step`] failed, and on which body.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SetError {
+    /// A body's step failed.
+    #[error("body {body}: {error}")]
+    Step {
+        /// Index into [`FractureSet::bodies`].
+        body: usize,
+        /// The failure.
+        error: crate::sim::StepError,
+    },
+    /// A body's fracture failed.
+    #[error("body {body}: {error}")]
+    Fracture {
+        /// Index into [`FractureSet::bodies`].
+        body: usize,
+        /// The failure.
+        error: FractureError,
+    },
+}
+
+impl FractureSet {
+    /// A set holding `body`, breaking by `criterion`.
+    pub fn new(body: Body, criterion: CrackCriterion) -> Self {
+        let fracture = Fracturing::new(&body, criterion);
+        Self {
+            bodies: vec![(body, fracture)],
+        }
+    }
+
+    /// Steps every body by `dt` (s), then fractures it. A failing body stops the step
+    /// with its index; bodies before it have moved.
+    pub fn step(&mut self, dt: Real) -> Result<SetStep, SetError> {
+        let mut out = SetStep::default();
+        let mut born = Vec::new();
+        for (i, (body, fracture)) in self.bodies.iter_mut().enumerate() {
+            let t = std::time::Instant::now();
+            body.step(dt).map_err(|error| SetError::Step { body: i, error })?;
+            out.step_seconds += t.elapsed().as_secs_f64();
+            let t = std::time::Instant::now();
+            let events = fracture
+                .step(body)
+                .map_err(|error| SetError::Fracture { body: i, error })?;
+            out.fracture_seconds += t.elapsed().as_secs_f64();
+            out.cracked_elements += events.cracked_elements.len();
+            out.crack_area += events.crack_area;
+            out.topology_changes += events.topology_changed as usize;
+            out.broken_off += events.broken_off;
+            born.extend(fracture.take_fragments().into_iter().map(|f| (f.body, f.fracture)));
+        }
+        self.bodies.extend(born);
+        Ok(out)
+    }
+
+    /// Total mass, kg.
+    pub fn total_mass(&self) -> Real {
+        self.bodies.iter().map(|(b, _)| b.total_mass()).sum()
+    }
+
+    /// Total volume of material, m³.
+    pub fn material_volume(&self) -> Real {
+        self.bodies.iter().map(|(b, _)| b.mesh().material_volume()).sum()
+    }
+
+    /// Total energy (kinetic, elastic, gravitational), J.
+    pub fn total_energy(&self) -> Real {
+        self.bodies.iter().map(|(b, _)| b.total_energy()).sum()
     }
 }

@@ -14,7 +14,7 @@
 
 use std::collections::HashMap;
 
-use super::EdgeCuts;
+use super::{EdgeCuts, TET_EDGES, TET_FACES};
 use crate::sim::mesh::EmbeddedSurface;
 use crate::sim::{MeshError, Real, TetMesh, Vec3};
 
@@ -125,28 +125,267 @@ fn union(parent: &mut [u32], a: u32, b: u32) {
     }
 }
 
-/// Splits `mesh` along `cuts` (see the module docs).
+/// Bit mask of local nodes.
+fn mask_of(piece: &[usize]) -> u8 {
+    piece.iter().fold(0u8, |m, &k| m | (1 << k))
+}
+
+/// No neighbour across a face.
+const NONE: u32 = u32::MAX;
+
+/// What a split starts from: a rest mesh — a body's original mesh, or the part of it a
+/// fragment covers — and which of its material this body owns. A whole body owns every
+/// element whole; a fragment that broke off owns some elements whole and one piece of
+/// others (the material on its side of a crack through them).
+#[derive(Debug, Clone)]
+pub struct Domain {
+    mesh: TetMesh,
+    /// Per element, the local nodes (bits 0–3) whose material is this body's.
+    owned: Vec<u8>,
+    /// Per element, which faces ([`TET_FACES`] order, bits 0–3) lie on the root mesh's
+    /// boundary.
+    boundary: Vec<u8>,
+    /// Per element, the element across each face ([`TET_FACES`] order), or `NONE`.
+    adjacent: Vec<[u32; 4]>,
+    /// Whether the root mesh is drawn by its own boundary faces.
+    boundary_drawn: bool,
+    /// For each node, the root mesh's node it is.
+    root_node: Vec<u32>,
+    /// For each element, the root mesh's element it is.
+    root_element: Vec<u32>,
+}
+
+impl Domain {
+    /// The whole of `mesh`, owned whole.
+    pub fn new(mesh: TetMesh) -> Self {
+        let n = mesh.tet_count();
+        let mut adjacent = vec![[NONE; 4]; n];
+        let mut open: HashMap<[u32; 3], (u32, u8)> = HashMap::with_capacity(2 * n);
+        for (e, t) in mesh.tets().iter().enumerate() {
+            for (f, face) in TET_FACES.iter().enumerate() {
+                let mut key = face.map(|k| t[k]);
+                key.sort_unstable();
+                match open.remove(&key) {
+                    Some((g, h)) => {
+                        adjacent[e][f] = g;
+                        adjacent[g as usize][h as usize] = e as u32;
+                    }
+                    None => {
+                        open.insert(key, (e as u32, f as u8));
+                    }
+                }
+            }
+        }
+        let boundary = adjacent
+            .iter()
+            .map(|a| (0..4).filter(|&f| a[f] == NONE).fold(0u8, |m, f| m | (1 << f)))
+            .collect();
+        Self {
+            owned: vec![0b1111; n],
+            boundary,
+            adjacent,
+            boundary_drawn: mesh.surface_is_boundary(),
+            root_node: (0..mesh.node_count() as u32).collect(),
+            root_element: (0..n as u32).collect(),
+            mesh,
+        }
+    }
+
+    /// The rest mesh the cuts refer to.
+    pub fn mesh(&self) -> &TetMesh {
+        &self.mesh
+    }
+
+    /// The local nodes (bits 0–3) of element `e` whose material this body owns.
+    pub fn owned(&self, e: usize) -> u8 {
+        self.owned[e]
+    }
+
+    /// For each node of [`Domain::mesh`], the node of the root mesh (the body's mesh
+    /// before it first broke) it is.
+    pub fn root_nodes(&self) -> &[u32] {
+        &self.root_node
+    }
+
+    /// For each element of [`Domain::mesh`], the root mesh's element it is.
+    pub fn root_elements(&self) -> &[u32] {
+        &self.root_element
+    }
+
+    /// The original elements around each node.
+    pub fn node_elements(&self) -> Vec<Vec<u32>> {
+        let mut around = vec![Vec::new(); self.mesh.node_count()];
+        for (e, t) in self.mesh.tets().iter().enumerate() {
+            for &n in t {
+                around[n as usize].push(e as u32);
+            }
+        }
+        around
+    }
+
+    /// The domain of each fragment of `split` (a split of this domain by `cuts`), with
+    /// the cuts on its elements and, per element, the element of this domain it was.
+    /// Each covers only the elements its fragment holds material of, so splitting it
+    /// costs what the fragment costs, not the whole body.
+    pub fn fragments(&self, split: &SplitMesh, cuts: &EdgeCuts) -> Vec<(Domain, EdgeCuts, Vec<u32>)> {
+        let n = self.mesh.tet_count();
+        let mut fragment_of = vec![NONE; split.mesh.tet_count()];
+        for (i, f) in split.fragments.iter().enumerate() {
+            for &r in f {
+                fragment_of[r as usize] = i as u32;
+            }
+        }
+        // Which fragment each fine-surface triangle goes with (that of its first vertex).
+        let mut triangles: Vec<Vec<u32>> = vec![Vec::new(); split.fragments.len()];
+        if !self.boundary_drawn {
+            let s = self.mesh.surface();
+            for (k, t) in s.triangles.iter().enumerate() {
+                let rides: Vec<u32> = t
+                    .iter()
+                    .filter_map(|&v| self.ride(split, v as usize).map(|r| fragment_of[r]))
+                    .collect();
+                if rides.len() == 3 && rides.iter().all(|&f| f == rides[0]) {
+                    triangles[rides[0] as usize].push(k as u32);
+                }
+            }
+        }
+        let mut local_element = vec![NONE; n];
+        let mut local_node = vec![NONE; self.mesh.node_count()];
+        let mut out = Vec::with_capacity(split.fragments.len());
+        for (i, replicas) in split.fragments.iter().enumerate() {
+            let mut elements: Vec<u32> = Vec::new();
+            let mut owned: Vec<u8> = Vec::new();
+            for &r in replicas {
+                let e = split.element_origin[r as usize];
+                if local_element[e as usize] == NONE {
+                    local_element[e as usize] = elements.len() as u32;
+                    elements.push(e);
+                    owned.push(0);
+                }
+                owned[local_element[e as usize] as usize] |= split.element_piece[r as usize];
+            }
+            let mut nodes = Vec::new();
+            let mut root_node = Vec::new();
+            let mut tets = Vec::with_capacity(elements.len());
+            for &e in &elements {
+                tets.push(self.mesh.tets()[e as usize].map(|g| {
+                    let slot = &mut local_node[g as usize];
+                    if *slot == NONE {
+                        *slot = nodes.len() as u32;
+                        nodes.push(self.mesh.nodes()[g as usize]);
+                        root_node.push(self.root_node[g as usize]);
+                    }
+                    *slot
+                }));
+            }
+            let mut surface = EmbeddedSurface::default();
+            let s = self.mesh.surface();
+            let mut local_vertex: HashMap<u32, u32> = HashMap::new();
+            for &k in &triangles[i] {
+                let t = s.triangles[k as usize].map(|v| {
+                    *local_vertex.entry(v).or_insert_with(|| {
+                        surface
+                            .vertex_tet
+                            .push(local_element[s.vertex_tet[v as usize] as usize]);
+                        surface.vertex_bary.push(s.vertex_bary[v as usize]);
+                        (surface.vertex_tet.len() - 1) as u32
+                    })
+                });
+                surface.triangles.push(t);
+            }
+            let fraction = elements
+                .iter()
+                .map(|&e| self.mesh.material_fraction(e as usize))
+                .collect();
+            let mut sub_cuts = EdgeCuts::default();
+            for &e in &elements {
+                let t = self.mesh.tets()[e as usize];
+                for (a, b) in TET_EDGES.map(|(i, j)| (t[i], t[j])) {
+                    if let Some(c) = cuts.get(a, b) {
+                        sub_cuts.cut_edge(local_node[a as usize], local_node[b as usize], c);
+                    }
+                }
+            }
+            let mesh = TetMesh::fractured(nodes, tets, fraction, surface)
+                .expect("a fragment's elements are valid elements of a valid mesh");
+            let domain = Domain {
+                owned,
+                boundary: elements.iter().map(|&e| self.boundary[e as usize]).collect(),
+                adjacent: elements
+                    .iter()
+                    .map(|&e| {
+                        self.adjacent[e as usize].map(|g| if g == NONE { NONE } else { local_element[g as usize] })
+                    })
+                    .collect(),
+                boundary_drawn: self.boundary_drawn,
+                root_node,
+                root_element: elements.iter().map(|&e| self.root_element[e as usize]).collect(),
+                mesh,
+            };
+            // Reset the scratch maps for the next fragment.
+            for &e in &elements {
+                for &g in &self.mesh.tets()[e as usize] {
+                    local_node[g as usize] = NONE;
+                }
+                local_element[e as usize] = NONE;
+            }
+            out.push((domain, sub_cuts, elements));
+        }
+        out
+    }
+
+    /// The replica of `split` the fine-surface vertex `v` rides on: the one holding
+    /// its element's node of largest weight (else any replica of the element).
+    fn ride(&self, split: &SplitMesh, v: usize) -> Option<usize> {
+        let s = self.mesh.surface();
+        ride(
+            &split.first_replica,
+            &split.element_piece,
+            s.vertex_tet[v] as usize,
+            &s.vertex_bary[v],
+        )
+    }
+}
+
+fn ride(first: &[u32], piece: &[u8], e: usize, w: &[Real; 4]) -> Option<usize> {
+    let k = (0..4).max_by(|&a, &b| w[a].total_cmp(&w[b])).unwrap_or(0);
+    replica_holding(first, piece, e, k).or_else(|| (first[e] < first[e + 1]).then_some(first[e] as usize))
+}
+
+/// Splits `mesh` along `cuts` (see the module docs): [`split_domain`] of the whole mesh.
 pub fn split(mesh: &TetMesh, cuts: &EdgeCuts) -> Result<SplitMesh, SplitError> {
+    split_domain(&Domain::new(mesh.clone()), cuts)
+}
+
+/// Splits the material `domain` owns along `cuts` (see the module docs).
+pub fn split_domain(domain: &Domain, cuts: &EdgeCuts) -> Result<SplitMesh, SplitError> {
+    let mesh = &domain.mesh;
     let x = mesh.nodes();
-    // 1. Replicas: (element, local nodes of its piece, material fraction).
-    let mut replicas: Vec<(usize, Vec<usize>, Real)> = Vec::with_capacity(mesh.tet_count());
+    let tets = mesh.tets();
+    // 1. Replicas: (element, local nodes of its piece as bits, material fraction).
+    let mut replicas: Vec<(usize, u8, Real)> = Vec::with_capacity(mesh.tet_count());
     let mut first_replica = Vec::with_capacity(mesh.tet_count() + 1);
-    for (e, t) in mesh.tets().iter().enumerate() {
+    for (e, t) in tets.iter().enumerate() {
         first_replica.push(replicas.len());
+        let own = domain.owned[e];
         let pieces = cuts.pieces(t);
         let base = mesh.material_fraction(e);
         match pieces.len() {
-            1 => replicas.push((e, pieces[0].clone(), base)),
+            1 => replicas.push((e, 0b1111, base)),
             2 => {
                 let vols = cuts
                     .piece_volumes(x, t)
                     .ok_or(SplitError::TooManyPieces { element: e, pieces: 2 })?;
                 let v = mesh.tet_volume(e);
-                for (piece, vol) in pieces.into_iter().zip(vols) {
+                for (piece, vol) in pieces.iter().zip(vols) {
+                    let m = mask_of(piece);
+                    if m & own != m {
+                        continue; // another fragment's material
+                    }
                     if vol <= 0.0 {
                         return Err(SplitError::EmptyPiece { element: e });
                     }
-                    replicas.push((e, piece, base * vol / v));
+                    replicas.push((e, m, base * vol / v));
                 }
             }
             n => return Err(SplitError::TooManyPieces { element: e, pieces: n }),
@@ -155,35 +394,25 @@ pub fn split(mesh: &TetMesh, cuts: &EdgeCuts) -> Result<SplitMesh, SplitError> {
     first_replica.push(replicas.len());
     // 2. Glue replicas across shared faces where their material meets.
     let mut parent: Vec<u32> = (0..(4 * replicas.len()) as u32).collect();
-    let mut faces: HashMap<[u32; 3], Vec<usize>> = HashMap::new();
-    for (e, t) in mesh.tets().iter().enumerate() {
-        for skip in 0..4 {
-            let mut f: Vec<u32> = (0..4).filter(|&i| i != skip).map(|i| t[i]).collect();
-            f.sort_unstable();
-            faces.entry([f[0], f[1], f[2]]).or_default().push(e);
-        }
-    }
-    let slot = |e: usize, node: u32| {
-        mesh.tets()[e]
-            .iter()
-            .position(|&n| n == node)
-            .expect("face node in element")
-    };
-    for (face, elems) in &faces {
-        if elems.len() != 2 {
-            continue;
-        }
-        let (e1, e2) = (elems[0], elems[1]);
-        for r1 in first_replica[e1]..first_replica[e1 + 1] {
-            for r2 in first_replica[e2]..first_replica[e2 + 1] {
-                let holds = |r: usize, e: usize, n: u32| replicas[r].1.contains(&slot(e, n));
-                if face.iter().any(|&n| holds(r1, e1, n) && holds(r2, e2, n)) {
-                    for &n in face {
-                        union(
-                            &mut parent,
-                            (4 * r1 + slot(e1, n)) as u32,
-                            (4 * r2 + slot(e2, n)) as u32,
-                        );
+    let slot = |e: usize, node: u32| tets[e].iter().position(|&n| n == node).expect("face node in element");
+    for e1 in 0..tets.len() {
+        for (f, face) in TET_FACES.iter().enumerate() {
+            let e2 = domain.adjacent[e1][f] as usize;
+            if domain.adjacent[e1][f] == NONE || e2 < e1 {
+                continue;
+            }
+            let nodes = face.map(|k| tets[e1][k]);
+            for r1 in first_replica[e1]..first_replica[e1 + 1] {
+                for r2 in first_replica[e2]..first_replica[e2 + 1] {
+                    let holds = |r: usize, e: usize, n: u32| replicas[r].1 & (1 << slot(e, n)) != 0;
+                    if nodes.iter().any(|&n| holds(r1, e1, n) && holds(r2, e2, n)) {
+                        for &n in &nodes {
+                            union(
+                                &mut parent,
+                                (4 * r1 + slot(e1, n)) as u32,
+                                (4 * r2 + slot(e2, n)) as u32,
+                            );
+                        }
                     }
                 }
             }
@@ -195,9 +424,9 @@ pub fn split(mesh: &TetMesh, cuts: &EdgeCuts) -> Result<SplitMesh, SplitError> {
     // 3. Node copies: one per union-find set.
     let mut copy_of_set: HashMap<u32, u32> = HashMap::new();
     let mut node_origin = Vec::new();
-    let mut tets: Vec<[u32; 4]> = Vec::with_capacity(replicas.len());
-    for (r, (e, _, _)) in replicas.iter().enumerate() {
-        let t = mesh.tets()[*e];
+    let mut copies: Vec<[u32; 4]> = Vec::with_capacity(replicas.len());
+    for (r, &(e, _, _)) in replicas.iter().enumerate() {
+        let t = tets[e];
         let mut out = [0u32; 4];
         for k in 0..4 {
             let root = find(&mut parent, (4 * r + k) as u32);
@@ -206,24 +435,24 @@ pub fn split(mesh: &TetMesh, cuts: &EdgeCuts) -> Result<SplitMesh, SplitError> {
                 (node_origin.len() - 1) as u32
             });
         }
-        tets.push(out);
+        copies.push(out);
     }
     // 4. Replicas of one element with identical copies are one piece of material after
     //    all (the crack stops inside it): merge them.
-    let mut merged_tets = Vec::with_capacity(tets.len());
-    let mut fraction = Vec::with_capacity(tets.len());
-    let mut element_origin = Vec::with_capacity(tets.len());
-    let mut element_piece = Vec::with_capacity(tets.len());
-    for e in 0..mesh.tet_count() {
+    let mut merged_tets = Vec::with_capacity(copies.len());
+    let mut fraction = Vec::with_capacity(copies.len());
+    let mut element_origin = Vec::with_capacity(copies.len());
+    let mut element_piece = Vec::with_capacity(copies.len());
+    for e in 0..tets.len() {
         let mut here: Vec<([u32; 4], Real, u8)> = Vec::new();
         for r in first_replica[e]..first_replica[e + 1] {
-            let mask = replicas[r].1.iter().fold(0u8, |m, &k| m | (1 << k));
-            match here.iter_mut().find(|(t, _, _)| *t == tets[r]) {
-                Some((_, f, m)) => {
-                    *f += replicas[r].2;
+            let (_, mask, f) = replicas[r];
+            match here.iter_mut().find(|(t, _, _)| *t == copies[r]) {
+                Some((_, g, m)) => {
+                    *g += f;
                     *m |= mask;
                 }
-                None => here.push((tets[r], replicas[r].2, mask)),
+                None => here.push((copies[r], f, mask)),
             }
         }
         for (t, f, m) in here {
@@ -246,17 +475,16 @@ pub fn split(mesh: &TetMesh, cuts: &EdgeCuts) -> Result<SplitMesh, SplitError> {
         }
     }
     let nodes: Vec<Vec3> = kept_origin.iter().map(|&o| x[o as usize]).collect();
-    let mut first_replica = vec![0u32; mesh.tet_count() + 1];
+    let mut first_replica = vec![0u32; tets.len() + 1];
     for &e in &element_origin {
         first_replica[e as usize + 1] += 1;
     }
-    for e in 0..mesh.tet_count() {
+    for e in 0..tets.len() {
         first_replica[e + 1] += first_replica[e];
     }
     let surface = fractured_surface(
-        mesh,
+        domain,
         cuts,
-        &faces,
         &merged_tets,
         &element_origin,
         &element_piece,
@@ -292,23 +520,24 @@ pub fn split(mesh: &TetMesh, cuts: &EdgeCuts) -> Result<SplitMesh, SplitError> {
 }
 
 /// The drawn surface of a split mesh. For a mesh drawn by its own boundary: each
-/// replica's part of the original boundary faces plus, for split elements, its side of
+/// replica's part of the root boundary faces plus, for split elements, its side of
 /// the crack polygon — a closed surface per fragment, since crack polygons meet edge to
 /// edge and both sides use one triangulation. Vertices are shared by key: a node copy,
-/// or the cut point between two node copies. A mesh with a finer embedded surface
+/// or the cut point between two node copies; a crack that stops inside the material is
+/// a sheet whose two sides meet along its front. A mesh with a finer embedded surface
 /// keeps that surface (each vertex in the replica holding its element's nearest node)
 /// and gets the crack faces added; clipping the fine surface at the cracks is still to
 /// do.
 fn fractured_surface(
-    mesh: &TetMesh,
+    domain: &Domain,
     cuts: &EdgeCuts,
-    faces: &HashMap<[u32; 3], Vec<usize>>,
     tets: &[[u32; 4]],
     element_origin: &[u32],
     element_piece: &[u8],
     first_replica: &[u32],
 ) -> EmbeddedSurface {
-    use super::{Corner, TET_FACES};
+    use super::Corner;
+    let mesh = &domain.mesh;
     let x = mesh.nodes();
     let mut surface = EmbeddedSurface::default();
     let mut vertex_of: HashMap<(u32, u32), u32> = HashMap::new();
@@ -326,7 +555,10 @@ fn fractured_surface(
                 let mut w = [0.0; 4];
                 w[m] = 1.0 - s;
                 w[o] = s;
-                ((t[m], t[o]), w)
+                // Unordered: where both sides of a crack have the same copies (its
+                // front, where the material still holds together) they share the
+                // vertex, so the sheet's two sides close along the front.
+                ((t[m].min(t[o]), t[m].max(t[o])), w)
             }
         };
         *vertex_of.entry(key).or_insert_with(|| {
@@ -340,16 +572,20 @@ fn fractured_surface(
             surface.triangles.push([v[0], v[k], v[k + 1]]);
         }
     };
-    let boundary_drawn = mesh.surface_is_boundary();
     for (r, (&e, &mask)) in element_origin.iter().zip(element_piece).enumerate() {
         let orig = mesh.tets()[e as usize];
         let piece: Vec<usize> = (0..4).filter(|&k| mask & (1 << k) != 0).collect();
-        if boundary_drawn {
-            for face in TET_FACES {
-                let mut key = face.map(|k| orig[k]);
-                key.sort_unstable();
-                if faces.get(&key).is_some_and(|f| f.len() == 1) {
-                    let corners = cuts.face_corners(&orig, &face, &piece);
+        if domain.boundary_drawn {
+            for (f, face) in TET_FACES.iter().enumerate() {
+                if domain.boundary[e as usize] & (1 << f) != 0 {
+                    let mut corners = cuts.face_corners(&orig, face, &piece);
+                    // Fan from a crack front's cut point on an edge inside the piece
+                    // (it lies between two corners on one line), so no triangle is flat.
+                    let inside =
+                        |c: &Corner| matches!(*c, Corner::Cut(u, v) if piece.contains(&u) && piece.contains(&v));
+                    if let Some(k) = corners.iter().position(inside) {
+                        corners.rotate_left(k);
+                    }
                     let v = corners
                         .into_iter()
                         .map(|c| vertex(&mut surface, r, &orig, &piece, c))
@@ -368,21 +604,24 @@ fn fractured_surface(
             fan(&mut surface, v);
         }
     }
-    if !boundary_drawn {
+    if !domain.boundary_drawn {
         // The fine surface rides on the replica of its element that holds the node
         // with the largest weight.
         let s = mesh.surface();
-        let base = surface.vertex_tet.len() as u32;
-        for (&e, w) in s.vertex_tet.iter().zip(&s.vertex_bary) {
-            let k = (0..4).max_by(|&a, &b| w[a].total_cmp(&w[b])).unwrap_or(0);
-            let r = replica_holding(first_replica, element_piece, e as usize, k)
-                .unwrap_or(first_replica[e as usize] as usize);
-            surface.vertex_tet.push(r as u32);
-            surface.vertex_bary.push(*w);
+        let mut index = vec![u32::MAX; s.vertex_count()];
+        for (v, (&e, w)) in s.vertex_tet.iter().zip(&s.vertex_bary).enumerate() {
+            if let Some(r) = ride(first_replica, element_piece, e as usize, w) {
+                index[v] = surface.vertex_tet.len() as u32;
+                surface.vertex_tet.push(r as u32);
+                surface.vertex_bary.push(*w);
+            }
         }
-        surface
-            .triangles
-            .extend(s.triangles.iter().map(|t| t.map(|i| i + base)));
+        surface.triangles.extend(
+            s.triangles
+                .iter()
+                .map(|t| t.map(|i| index[i as usize]))
+                .filter(|t| t.iter().all(|&i| i != u32::MAX)),
+        );
     }
     surface
 }

@@ -50,6 +50,43 @@ impl EmbeddedSurface {
         self.vertex_tet.len()
     }
 
+    /// The volume the surface encloses for vertex positions `points` (m³), if it is
+    /// closed and consistently oriented: every edge in exactly two triangles, once in
+    /// each direction. Outward-oriented surfaces enclose a positive volume.
+    pub fn enclosed_volume(&self, points: &[Vec3]) -> Result<Real, OpenEdge> {
+        let mut directed: std::collections::HashMap<(u32, u32), u32> =
+            std::collections::HashMap::with_capacity(3 * self.triangles.len());
+        for t in &self.triangles {
+            for k in 0..3 {
+                *directed.entry((t[k], t[(k + 1) % 3])).or_default() += 1;
+            }
+        }
+        for t in &self.triangles {
+            for k in 0..3 {
+                let (a, b) = (t[k], t[(k + 1) % 3]);
+                let (forward, backward) = (directed[&(a, b)], directed.get(&(b, a)).copied().unwrap_or(0));
+                if forward != 1 || backward != 1 {
+                    return Err(OpenEdge {
+                        a,
+                        b,
+                        forward,
+                        backward,
+                    });
+                }
+            }
+        }
+        // About the centroid, so a surface far from the origin loses no digits.
+        let c: Vec3 = points.iter().sum::<Vec3>() / points.len().max(1) as Real;
+        Ok(self
+            .triangles
+            .iter()
+            .map(|t| {
+                let [a, b, d] = t.map(|i| points[i as usize] - c);
+                a.dot(&b.cross(&d)) / 6.0
+            })
+            .sum())
+    }
+
     /// Positions of the surface vertices given the element node positions `nodes`.
     pub fn positions(&self, tets: &[[u32; 4]], nodes: &[Vec3]) -> Vec<Vec3> {
         self.vertex_tet
@@ -94,4 +131,19 @@ impl EmbeddedSurface {
         }
         Ok(())
     }
+}
+
+/// An edge of a surface that is not in exactly two triangles, once each way (the
+/// surface has a hole, a fold or a flipped triangle there).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, thiserror::Error)]
+#[error("surface edge {a}–{b} is used {forward} times forward and {backward} back (closed: 1 and 1)")]
+pub struct OpenEdge {
+    /// First vertex.
+    pub a: u32,
+    /// Second vertex.
+    pub b: u32,
+    /// Triangles using the edge from `a` to `b`.
+    pub forward: u32,
+    /// Triangles using it from `b` to `a`.
+    pub backward: u32,
 }

@@ -6,6 +6,9 @@
 //! - `cantilever --res N --model linear|corotational --mass lumped|consistent --solver direct|cg`
 //! - `step --shape box|torus|sphere --tets N --model … --solver … --steps K`
 //! - `mesh --surface FILE.obj --tets N` (or `--shape torus|sphere` for a built-in surface)
+//! - `notched_bar --res N --load F`, `wall --res N --load P`, `explode --shape S | --surface
+//!   FILE --tets N --impulse J`: fracture (cracked elements, fragments, watertight
+//!   fragments, time per step and where it went, mass and volume error)
 //! - `table`: the README's performance table (every variant above, in one run).
 
 use std::collections::HashMap;
@@ -213,12 +216,125 @@ fn mesh_scenario(a: &Args) -> Value {
     })
 }
 
+/// What a run of breaking bodies measured, step by step.
+#[derive(Default)]
+struct BreakRun {
+    /// Per step: step + fracture wall time, ms.
+    total_ms: Vec<f64>,
+    /// Per step: fracture time (topology update + rebuilding bodies), ms.
+    fracture_ms: Vec<f64>,
+    /// Per step: of fracture_ms, building the new bodies (assembly), ms.
+    rebuild_ms: Vec<f64>,
+    /// Per step: of the step time, the steps that refactored, ms.
+    refactor_ms: Vec<f64>,
+    /// Root elements cut, in order.
+    cracked: Vec<usize>,
+    /// Steps at which a topology changed.
+    changes: Vec<usize>,
+    /// Worst relative mass and volume error over all bodies at any topology change.
+    mass_err: f64,
+    volume_err: f64,
+}
+
+/// Steps `set` for `steps` steps of `dt`, calling `load` before each, and measures.
+fn run_breaking(
+    set: &mut bevy_fracture::sim::fracture::FractureSet,
+    steps: usize,
+    dt: f64,
+    mut load: impl FnMut(usize, &mut bevy_fracture::sim::fracture::FractureSet),
+) -> BreakRun {
+    let (mass, volume) = (set.total_mass(), set.material_volume());
+    let mut run = BreakRun::default();
+    for step in 0..steps {
+        load(step, set);
+        let t = Instant::now();
+        let r = set.step(dt).expect("the bodies step");
+        run.total_ms.push(t.elapsed().as_secs_f64() * 1e3);
+        run.fracture_ms.push(r.fracture_seconds * 1e3);
+        run.rebuild_ms.push(r.rebuild_seconds * 1e3);
+        run.refactor_ms.push(r.refactor_seconds * 1e3);
+        run.cracked.extend(r.cracked_elements);
+        if r.topology_changes > 0 {
+            run.changes.push(step);
+            run.mass_err = run.mass_err.max((set.total_mass() - mass).abs() / mass);
+            run.volume_err = run.volume_err.max((set.material_volume() - volume).abs() / volume);
+        }
+    }
+    run
+}
+
+/// The figures every fracture scenario prints (the contract): cracked
+/// elements, fragments and how many of them have a closed, outward surface, time per
+/// step and where it went, mass and volume conservation.
+fn break_figures(set: &bevy_fracture::sim::fracture::FractureSet, run: &BreakRun, tets: usize) -> Value {
+    let steps = run.total_ms.len().max(1) as f64;
+    let watertight = set
+        .bodies
+        .iter()
+        .filter(|(b, _)| {
+            let v = b.mesh().surface().enclosed_volume(&b.surface_positions());
+            v.is_ok_and(|v| v > 0.0)
+        })
+        .count();
+    // Once the fragments exist: the steps after the last topology change.
+    let settled: Vec<f64> = match run.changes.last() {
+        Some(&last) if last + 1 < run.total_ms.len() => run.total_ms[last + 1..].to_vec(),
+        _ => run.total_ms.clone(),
+    };
+    let per_cut = |ms: &[f64]| {
+        if run.cracked.is_empty() {
+            0.0
+        } else {
+            ms.iter().sum::<f64>() * 1e3 / run.cracked.len() as f64
+        }
+    };
+    let topology: Vec<f64> = run
+        .fracture_ms
+        .iter()
+        .zip(&run.rebuild_ms)
+        .map(|(f, r)| f - r)
+        .collect();
+    json!({
+        "tets": tets, "tets_after": set.bodies.iter().map(|(b, _)| b.mesh().tet_count()).sum::<usize>(),
+        "cracked_elements": run.cracked.len(), "topology_changes": run.changes.len(),
+        "fragments": set.bodies.len(), "fragments_total": set.bodies.len(), "watertight_fragments": watertight,
+        "largest_fragment_tets": set.bodies.iter().map(|(b, _)| b.mesh().tet_count()).max().unwrap_or(0),
+        "ms_per_step": median(settled), "ms_per_step_all": median(run.total_ms.clone()),
+        "fracture_ms": run.fracture_ms.iter().sum::<f64>() / steps,
+        "topology_ms": topology.iter().sum::<f64>() / steps,
+        "rebuild_ms": run.rebuild_ms.iter().sum::<f64>() / steps,
+        "refactor_ms": run.refactor_ms.iter().sum::<f64>() / steps,
+        "topology_us_per_cut_element": per_cut(&topology),
+        "mass_rel_error": run.mass_err, "volume_rel_error": run.volume_err,
+    })
+}
+
+fn merge(mut a: Value, b: Value) -> Value {
+    if let (Some(a), Value::Object(b)) = (a.as_object_mut(), b) {
+        a.extend(b);
+    }
+    a
+}
+
+fn criterion_of(a: &Args, default_weibull: Option<f64>) -> bevy_fracture::sim::fracture::CrackCriterion {
+    use bevy_fracture::sim::fracture::{CrackCriterion, StrengthSpread};
+    let weibull = a.get("weibull").and_then(|m| m.parse::<f64>().ok()).or(default_weibull);
+    CrackCriterion {
+        spatial_smoothing: num(a, "smoothing", 0.5),
+        temporal_smoothing: num(a, "temporal", 0.0),
+        spread: match weibull {
+            Some(modulus) if modulus > 0.0 => StrengthSpread::Weibull { modulus, seed: 1 },
+            _ => StrengthSpread::None,
+        },
+        max_cracks_per_step: num(a, "max-cracks", 64),
+    }
+}
+
 /// A notched bar (1 m × 0.1 m × 0.1 m, notch a quarter deep at mid-length) clamped at
-/// one end and pulled at the other by a load ramped over 30 steps, cracking as it goes
-/// (the fracture core: criterion, cuts, virtual nodes; crack surfaces are not built
-/// yet). Times the steps and the fracture work apart.
+/// one end and pulled at the other by a load ramped over 30 steps, cracking until it
+/// comes apart.
 fn notched_bar(a: &Args) -> Value {
-    use bevy_fracture::sim::fracture::{CrackCriterion, Fracturing};
+    use bevy_fracture::sim::fracture::FractureSet;
     let res: usize = num(a, "res", 4);
     let load: f64 = num(a, "load", 1e4);
     let steps: usize = num(a, "steps", 120);
@@ -231,6 +347,7 @@ fn notched_bar(a: &Args) -> Value {
         |i, j, _| !notch(i, j),
     )
     .expect("valid notched bar");
+    let original = mesh.clone();
     let tets = mesh.tet_count();
     let material = ElasticMaterial::new(1e8, 0.0, 1000.0).with_fracture_stress(d_max);
     let settings = BodySettings {
@@ -240,60 +357,136 @@ fn notched_bar(a: &Args) -> Value {
     };
     let mut body = Body::new(mesh, material, settings).expect("valid body");
     body.pin_where(|p| p.x < 1e-9);
-    let (mass, volume) = (body.total_mass(), body.mesh().material_volume());
-    let criterion = CrackCriterion {
-        spatial_smoothing: num(a, "smoothing", 0.5),
-        temporal_smoothing: num(a, "temporal", 0.0),
-        spread: match a.get("weibull").and_then(|m| m.parse::<f64>().ok()) {
-            Some(modulus) => bevy_fracture::sim::fracture::StrengthSpread::Weibull { modulus, seed: 1 },
-            None => bevy_fracture::sim::fracture::StrengthSpread::None,
-        },
-        ..Default::default()
-    };
-    let original = body.mesh().clone();
-    let mut fracture = Fracturing::new(&body, criterion);
-    let (mut step_ms, mut fracture_ms) = (Vec::new(), Vec::new());
-    let mut cracked = 0;
-    let mut changes = 0;
-    let (mut mass_err, mut volume_err): (f64, f64) = (0.0, 0.0);
-    for step in 0..steps {
+    let criterion = criterion_of(a, None);
+    let mut set = FractureSet::new(body, criterion);
+    let run = run_breaking(&mut set, steps, 1e-3, |step, set| {
         let ramp = (step as f64 / 30.0).min(1.0);
-        body.apply_surface_force(Vec3::new(load * ramp, 0.0, 0.0), |p| (p.x - 1.0).abs() < 1e-9);
-        let t = Instant::now();
-        body.step(1e-3).expect("step");
-        step_ms.push(t.elapsed().as_secs_f64() * 1e3);
-        let t = Instant::now();
-        let events = fracture.step(&mut body).expect("fracture");
-        fracture_ms.push(t.elapsed().as_secs_f64() * 1e3);
-        cracked += events.cracked_elements.len();
-        if events.topology_changed {
-            changes += 1;
-            mass_err = mass_err.max((body.total_mass() - mass).abs() / mass);
-            volume_err = volume_err.max((body.mesh().material_volume() - volume).abs() / volume);
+        for (body, _) in &mut set.bodies {
+            body.apply_surface_force(Vec3::new(load * ramp, 0.0, 0.0), |p| (p.x - 1.0).abs() < 1e-9);
         }
-    }
-    let topology_ms: Vec<f64> = fracture_ms.iter().copied().filter(|&m| m > 0.0).collect();
+    });
     // Where the crack went: the x of every cut element's centroid.
-    let xs: Vec<f64> = original
-        .tets()
+    let xs: Vec<f64> = run
+        .cracked
         .iter()
-        .filter(|t| fracture.cuts().pattern(t).iter().any(|&c| c))
-        .map(|t| t.iter().map(|&n| original.nodes()[n as usize].x).sum::<f64>() / 4.0)
+        .map(|&e| {
+            original.tets()[e]
+                .iter()
+                .map(|&n| original.nodes()[n as usize].x)
+                .sum::<f64>()
+                / 4.0
+        })
         .collect();
     let mean_x = xs.iter().sum::<f64>() / xs.len().max(1) as f64;
     let spread_x = (xs.iter().map(|x| (x - mean_x).powi(2)).sum::<f64>() / xs.len().max(1) as f64).sqrt();
-    json!({
-        "scenario": "notched_bar", "res": res, "load_n": load, "dmax_pa": d_max, "steps": steps,
-        "model": name_of(settings.model), "tets": tets, "tets_after": body.mesh().tet_count(),
-        "cracked_elements": cracked, "cut_edges": fracture.cuts().len(), "topology_changes": changes,
-        "fragments": fracture.fragment_count(), "ms_per_step": median(step_ms),
-        "fracture_ms": fracture_ms.iter().sum::<f64>() / steps as f64,
-        "fracture_ms_per_topology_change": if changes > 0 { topology_ms.iter().sum::<f64>() / changes as f64 } else { 0.0 },
-        "mass_rel_error": mass_err, "volume_rel_error": volume_err,
-        "spatial_smoothing": criterion.spatial_smoothing, "temporal_smoothing": criterion.temporal_smoothing,
-        "weibull_modulus": a.get("weibull").and_then(|m| m.parse::<f64>().ok()),
-        "crack_mean_x_m": mean_x, "crack_spread_x_m": spread_x,
-    })
+    merge(
+        json!({
+            "scenario": "notched_bar", "res": res, "load_n": load, "dmax_pa": d_max, "steps": steps,
+            "model": name_of(settings.model),
+            "spatial_smoothing": criterion.spatial_smoothing, "temporal_smoothing": criterion.temporal_smoothing,
+            "weibull_modulus": a.get("weibull").and_then(|m| m.parse::<f64>().ok()),
+            "crack_mean_x_m": mean_x, "crack_spread_x_m": spread_x,
+        }),
+        break_figures(&set, &run, tets),
+    )
+}
+
+/// The paper's Fig. 2: a 2 m × 1 m × 0.1 m wall clamped along its base, pushed over
+/// by a pressure on its face ramped over 0.1 s, fails at its base. `--res N`: N cells
+/// through the thickness (10N × 5N × N cells); `--load`: pressure, Pa.
+fn wall(a: &Args) -> Value {
+    use bevy_fracture::sim::fracture::FractureSet;
+    let res: usize = num(a, "res", 2);
+    let pressure: f64 = num(a, "load", 6e3);
+    let steps: usize = num(a, "steps", 300);
+    let d_max: f64 = num(a, "dmax", 2e5);
+    let (w, h, t) = (2.0, 1.0, 0.1);
+    let mesh = mesh::box_lattice(Vec3::zeros(), Vec3::new(w, h, t), [10 * res, 5 * res, res]).expect("wall");
+    let original = mesh.clone();
+    let tets = mesh.tet_count();
+    let material = ElasticMaterial::new(1e8, 0.2, 2400.0).with_fracture_stress(d_max);
+    let settings = BodySettings {
+        model: model(a),
+        ..Default::default()
+    };
+    let mut body = Body::new(mesh, material, settings).expect("valid body");
+    body.pin_where(|p| p.y < 1e-9);
+    let mut set = FractureSet::new(body, criterion_of(a, None));
+    let run = run_breaking(&mut set, steps, 1e-3, |step, set| {
+        let p = pressure * (step as f64 / 100.0).min(1.0);
+        for (body, _) in &mut set.bodies {
+            body.apply_surface_force(Vec3::new(0.0, 0.0, -p * w * h), |x| (x.z - t).abs() < 1e-9);
+        }
+    });
+    // The first elements to crack, and the analytic bending stress at the base of a
+    // cantilever plate under a uniform pressure: σ = 6 M / t², M = p H² / 2.
+    let first: Vec<f64> = run
+        .cracked
+        .iter()
+        .take(16)
+        .map(|&e| {
+            original.tets()[e]
+                .iter()
+                .map(|&n| original.nodes()[n as usize].y)
+                .sum::<f64>()
+                / 4.0
+        })
+        .collect();
+    merge(
+        json!({
+            "scenario": "wall", "res": res, "load_pa": pressure, "dmax_pa": d_max, "steps": steps,
+            "model": name_of(settings.model), "base_stress_analytic_pa": 3.0 * pressure * h * h / (t * t),
+            "first_cracks_max_y_m": first.iter().cloned().fold(f64::NAN, f64::max),
+        }),
+        break_figures(&set, &run, tets),
+    )
+}
+
+/// A body blown apart from its centre (the paper's Figs. 4–7): `--shape
+/// sphere|torus|box` or `--surface FILE.obj`, `--tets N`, `--impulse` (N·s, total, over
+/// a blast radius of 1.5 × the body's half-size), a Weibull strength spread
+/// (`--weibull`, default 6), free fall without ground.
+fn explode(a: &Args) -> Value {
+    use bevy_fracture::sim::fracture::FractureSet;
+    let tets: usize = num(a, "tets", 10_000);
+    let steps: usize = num(a, "steps", 60);
+    let d_max: f64 = num(a, "dmax", 1e5);
+    let young: f64 = num(a, "young", 1e8);
+    let dt: f64 = num(a, "dt", 1e-3);
+    let (mesh, name) = match a.get("surface") {
+        Some(path) => {
+            let bytes = std::fs::read(path).unwrap_or_else(|e| panic!("cannot read {path}: {e}"));
+            let surface = mesh::read_obj_surface(&bytes).unwrap_or_else(|e| panic!("{path}: {e}"));
+            let m = mesh::tetrahedralize_surface(&surface, Resolution::TargetTets(tets)).expect("surface meshes");
+            (m, path.clone())
+        }
+        None => {
+            let shape = get(a, "shape", "sphere").to_string();
+            (shape_mesh(&shape, tets), shape)
+        }
+    };
+    let n = mesh.tet_count();
+    let (lo, hi) = mesh.bounds();
+    let center = (lo + hi) / 2.0;
+    let half = (hi - lo).max() / 2.0;
+    let material = ElasticMaterial::new(young, 0.25, 2000.0).with_fracture_stress(d_max);
+    let settings = BodySettings {
+        model: model(a),
+        ..Default::default()
+    };
+    let mut body = Body::new(mesh, material, settings).expect("valid body");
+    let impulse: f64 = num(a, "impulse", 20.0 * body.total_mass());
+    let energy = body.apply_explosion(center, impulse, 1.5 * half);
+    let mut set = FractureSet::new(body, criterion_of(a, Some(6.0)));
+    let run = run_breaking(&mut set, steps, dt, |_, _| {});
+    merge(
+        json!({
+            "scenario": "explode", "shape": name, "impulse_ns": impulse, "blast_energy_j": energy,
+            "young_pa": young, "dmax_pa": d_max, "dt_s": dt, "steps": steps, "model": name_of(settings.model),
+            "peak_rss_mb": peak_rss_mb(),
+        }),
+        break_figures(&set, &run, n),
+    )
 }
 
 /// The CPU reference's specular transport (§2.2) on a glass icosphere in a sky with
@@ -408,6 +601,8 @@ fn main() {
         "step" => emit(step(&a)),
         "mesh" => emit(mesh_scenario(&a)),
         "notched_bar" => emit(notched_bar(&a)),
+        "wall" => emit(wall(&a)),
+        "explode" => emit(explode(&a)),
         "render" => render(&a).into_iter().for_each(emit),
         "table" => {
             // Each row in its own process, so `peak_rss_mb` is that row's alone.

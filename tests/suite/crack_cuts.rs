@@ -176,3 +176,38 @@ fn rolled_back_cuts_leave_the_crack_as_it_was() {
     assert_eq!(cuts, before);
     assert_eq!(cuts.get(0, 1), Some(0.3));
 }
+
+#[test]
+fn every_cut_pattern_splits_an_element_into_pieces_whose_volumes_add_up_to_it() {
+    // All 63 non-empty sets of cut edges — planar cracks, cracks meeting cracks, an
+    // element cut twice or into four — at random places along the edges: the pieces'
+    // volumes are positive and add up to the element's, and each piece's boundary (its
+    // face regions and crack surface) is closed, so neighbouring pieces share their
+    // crack triangles exactly.
+    let (x, t) = tet();
+    let v = tet_signed_volume(&x[0], &x[1], &x[2], &x[3]);
+    let mut rng = crate::Rng(7);
+    for pattern in 1u32..64 {
+        for _ in 0..5 {
+            let mut cuts = EdgeCuts::default();
+            for (k, &(i, j)) in TET_EDGES.iter().enumerate() {
+                if pattern & (1 << k) != 0 {
+                    cuts.cut_edge(t[i], t[j], 0.5 + 0.45 * rng.signed());
+                }
+            }
+            let pieces = cuts.pieces(&t);
+            let Some(vols) = cuts.piece_volumes(&x, &t) else {
+                assert_eq!(pieces.len(), 1, "pattern {pattern:06b}: split but no volumes");
+                continue;
+            };
+            assert_eq!(vols.len(), pieces.len());
+            assert!(vols.iter().all(|&p| p > 0.0), "pattern {pattern:06b}: {vols:?}");
+            let sum: f64 = vols.iter().sum();
+            assert!(
+                (sum - v).abs() < 1e-12 * v,
+                "pattern {pattern:06b} ({} pieces): {sum} vs {v}",
+                pieces.len()
+            );
+        }
+    }
+}

@@ -32,6 +32,12 @@ pub enum Corner {
     Node(usize),
     /// The cut point on the edge from local node `i` to `j`.
     Cut(usize, usize),
+    /// The mean of the three cut points of a face whose three edges are all cut (local
+    /// nodes of the face, sorted): the cracks on that face meet there.
+    FaceCenter([usize; 3]),
+    /// The element's centroid: where the cracks inside an element cut into more than
+    /// two pieces, or with a face cut on all three edges, meet.
+    Centroid,
 }
 
 /// The faces of a positively oriented tetrahedron, outward (as in `TetMesh`).
@@ -243,10 +249,21 @@ impl EdgeCuts {
         pieces
     }
 
-    /// The crack surface inside a split element as triangles, oriented out of the
-    /// piece that holds local node `side` (toward the other piece), for node positions
-    /// `x`. `None` unless the element is split in two by a triangle or quad pattern.
+    /// The crack surface inside a split element around the piece that holds local node
+    /// `side`, as triangles oriented out of that piece, for node positions `x`: the
+    /// flat polygon of a planar crack, else the piece's walls. `None` unless split.
     pub fn crack_triangles(&self, x: &[Vec3], tet: &[u32; 4], side: usize) -> Option<Vec<[Vec3; 3]>> {
+        if !self.is_planar(tet) {
+            let piece = self.pieces(tet).into_iter().find(|p| p.contains(&side))?;
+            let mask = piece.iter().fold(0u8, |m, &k| m | (1 << k));
+            let walls = self.walls(tet, mask);
+            return (!walls.is_empty()).then(|| {
+                walls
+                    .iter()
+                    .map(|w| w.map(|c| self.corner_position(x, tet, c)))
+                    .collect()
+            });
+        }
         let ring = self.crack_ring(x, tet, side)?;
         let pts: Vec<Vec3> = ring
             .iter()
@@ -320,21 +337,56 @@ impl EdgeCuts {
 
     /// Where a corner of element `tet` is, for node positions `x`.
     pub fn corner_position(&self, x: &[Vec3], tet: &[u32; 4], corner: Corner) -> Vec3 {
+        let w = self.corner_weights(tet, corner);
+        (0..4).map(|k| x[tet[k] as usize] * w[k]).sum()
+    }
+
+    /// A corner of element `tet` as barycentric weights of its four nodes.
+    pub fn corner_weights(&self, tet: &[u32; 4], corner: Corner) -> [Real; 4] {
+        let mut w = [0.0; 4];
+        let add_cut = |w: &mut [Real; 4], i: usize, j: usize, share: Real| {
+            let t = self.get(tet[i], tet[j]).unwrap_or(0.0);
+            w[i] += share * (1.0 - t);
+            w[j] += share * t;
+        };
         match corner {
-            Corner::Node(k) => x[tet[k] as usize],
-            Corner::Cut(i, j) => self.point(x, tet[i], tet[j]).unwrap_or(x[tet[i] as usize]),
+            Corner::Node(k) => w[k] = 1.0,
+            Corner::Cut(i, j) => add_cut(&mut w, i, j, 1.0),
+            Corner::FaceCenter([a, b, c]) => {
+                for (i, j) in [(a, b), (b, c), (a, c)] {
+                    add_cut(&mut w, i, j, 1.0 / 3.0);
+                }
+            }
+            Corner::Centroid => w = [0.25; 4],
         }
+        w
     }
 
     /// Material volume of each piece of a split element (same order as
     /// [`EdgeCuts::pieces`]), by the divergence theorem over the piece's boundary: its
-    /// parts of the element's faces plus the crack surface. Both pieces use one
-    /// triangulation of the crack, so their volumes add up to the element's exactly
-    /// (to round-off). `None` unless split in two.
+    /// parts of the element's faces plus its crack surface — the flat polygon of a
+    /// planar crack, else the walls to the centroid. Neighbouring pieces share their
+    /// crack triangles, so the volumes add up to the element's exactly (to round-off).
+    /// `None` unless split.
     pub fn piece_volumes(&self, x: &[Vec3], tet: &[u32; 4]) -> Option<Vec<Real>> {
         let pieces = self.pieces(tet);
-        if pieces.len() != 2 {
+        if pieces.len() < 2 {
             return None;
+        }
+        let c: Vec3 = tet.iter().map(|&n| x[n as usize]).sum::<Vec3>() / 4.0;
+        if !self.is_planar(tet) {
+            // Each piece is the cone from the centroid over its face regions.
+            let mut volumes = vec![0.0; pieces.len()];
+            for face in &FACES {
+                for (mask, poly) in self.face_regions(tet, face) {
+                    let k = pieces.iter().position(|p| p.iter().any(|&n| mask & (1 << n) != 0))?;
+                    let pts: Vec<Vec3> = poly.iter().map(|&q| self.corner_position(x, tet, q)).collect();
+                    for m in 1..pts.len().saturating_sub(1) {
+                        volumes[k] += tet_signed_volume(&c, &pts[0], &pts[m], &pts[m + 1]);
+                    }
+                }
+            }
+            return Some(volumes);
         }
         let reference = self.crack_triangles(x, tet, pieces[0][0])?;
         let mut volumes = Vec::with_capacity(2);
@@ -343,17 +395,119 @@ impl EdgeCuts {
             for face in FACES {
                 let poly = self.face_part(x, tet, &face, piece);
                 for m in 1..poly.len().saturating_sub(1) {
-                    v += tet_signed_volume(&Vec3::zeros(), &poly[0], &poly[m], &poly[m + 1]);
+                    v += tet_signed_volume(&c, &poly[0], &poly[m], &poly[m + 1]);
                 }
             }
             for t in &reference {
                 // The first piece's crack points away from it; the second sees it reversed.
-                let s = tet_signed_volume(&Vec3::zeros(), &t[0], &t[1], &t[2]);
+                let s = tet_signed_volume(&c, &t[0], &t[1], &t[2]);
                 v += if k == 0 { s } else { -s };
             }
             volumes.push(v);
         }
         Some(volumes)
+    }
+
+    /// Whether the element's crack is one flat polygon between two pieces (a triangle
+    /// or quad of cut points, [`EdgeCuts::crack_ring`]); otherwise — more than two
+    /// pieces, or a face cut on all three edges — its cracks are walls from the
+    /// cracks on its faces to its centroid ([`EdgeCuts::walls`]).
+    pub fn is_planar(&self, tet: &[u32; 4]) -> bool {
+        self.pieces(tet).len() == 2 && FACES.iter().all(|f| self.face_cut_count(tet, f) < 3)
+    }
+
+    fn face_cut_count(&self, tet: &[u32; 4], face: &[usize; 3]) -> usize {
+        (0..3)
+            .filter(|&i| self.get(tet[face[i]], tet[face[(i + 1) % 3]]).is_some())
+            .count()
+    }
+
+    /// The regions the cuts divide face `face` (local nodes, outward order) into, as
+    /// seen by the face alone — so both elements sharing it agree: each region's local
+    /// nodes (bits 0–3) and its corners in the face's order. Two cut edges part their
+    /// common node from the other two by the segment between their cut points; three
+    /// part every node from the others by segments to the face centre; a single cut
+    /// is a crack front ending on the edge (a corner, no segment).
+    pub fn face_regions(&self, tet: &[u32; 4], face: &[usize; 3]) -> Vec<(u8, Vec<Corner>)> {
+        let cut = |a: usize, b: usize| self.get(tet[a], tet[b]).is_some();
+        let three = self.face_cut_count(tet, face) == 3;
+        let mut label = [0usize, 1, 2];
+        for i in 0..3 {
+            if !cut(face[i], face[(i + 1) % 3]) {
+                let (a, b) = (label[i], label[(i + 1) % 3]);
+                let (lo, hi) = (a.min(b), a.max(b));
+                label.iter_mut().filter(|l| **l == hi).for_each(|l| *l = lo);
+            }
+        }
+        let mut center = *face;
+        center.sort_unstable();
+        let mut regions: Vec<(u8, Vec<Corner>)> = Vec::new();
+        for l in 0..3 {
+            let mask = (0..3).filter(|&i| label[i] == l).fold(0u8, |m, i| m | (1 << face[i]));
+            if mask == 0 {
+                continue;
+            }
+            let inside = |k: usize| mask & (1 << k) != 0;
+            let mut poly = Vec::with_capacity(6);
+            for k in 0..3 {
+                let (u, v) = (face[k], face[(k + 1) % 3]);
+                if inside(u) {
+                    poly.push(Corner::Node(u));
+                }
+                if cut(u, v) && (inside(u) || inside(v)) {
+                    poly.push(Corner::Cut(u, v));
+                }
+            }
+            if three {
+                // A corner region: node, cut, (centre), cut — the centre goes between
+                // its two cut points.
+                let n = poly.len();
+                if let Some(k) =
+                    (0..n).find(|&k| matches!(poly[k], Corner::Cut(..)) && matches!(poly[(k + 1) % n], Corner::Cut(..)))
+                {
+                    poly.insert(k + 1, Corner::FaceCenter(center));
+                }
+            }
+            regions.push((mask, poly));
+        }
+        regions
+    }
+
+    /// The crack walls bounding piece `piece` (local nodes as bits; a union of pieces
+    /// is bounded by the walls to the rest) of an element whose crack is not planar
+    /// ([`EdgeCuts::is_planar`]): for every segment on a face between a region of the
+    /// piece and a region outside it, the triangle from that segment to the centroid,
+    /// oriented out of the piece. The pieces, each the cone from the centroid over its
+    /// face regions, tile the element exactly.
+    pub fn walls(&self, tet: &[u32; 4], piece: u8) -> Vec<[Corner; 3]> {
+        let mut walls = Vec::new();
+        for face in &FACES {
+            for (mask, poly) in self.face_regions(tet, face) {
+                if mask & piece == 0 {
+                    continue;
+                }
+                let n = poly.len();
+                for k in 0..n {
+                    let (p, q) = (poly[k], poly[(k + 1) % n]);
+                    if matches!(p, Corner::Node(_)) || matches!(q, Corner::Node(_)) {
+                        continue;
+                    }
+                    // The node across the segment: the end of its cut edge outside
+                    // this region.
+                    let Some((a, b)) = [p, q].into_iter().find_map(|c| match c {
+                        Corner::Cut(a, b) => Some((a, b)),
+                        _ => None,
+                    }) else {
+                        continue;
+                    };
+                    let across = if mask & (1 << a) != 0 { b } else { a };
+                    if piece & (1 << across) == 0 {
+                        walls.push([q, p, Corner::Centroid]);
+                    }
+                }
+            }
+        }
+        walls
     }
 
     /// The part of face `face` (local, outward) held by the piece `piece`, as points.

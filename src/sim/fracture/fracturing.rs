@@ -35,6 +35,11 @@ pub struct FractureEvents {
     pub topology_changed: bool,
     /// Fragments that broke off this step, waiting in [`Fracturing::take_fragments`].
     pub broken_off: usize,
+    /// Of this step's fracture time, the seconds spent building the new bodies
+    /// (element matrices and assembly; their factorisation happens in their next
+    /// step); the rest is the topology update (criterion, cuts, splits, carrying the
+    /// state over).
+    pub rebuild_seconds: Real,
 }
 
 /// A piece of material that broke off a body: a body of its own, with its fracture.
@@ -169,7 +174,7 @@ impl Fracturing {
         let old_copy = self.old_copies(&next);
         events.topology_changed = true;
         if next.fragments.len() == 1 {
-            let rebuilt = carry_over(body, &next, |i| old_copy[i] as usize)?;
+            let rebuilt = carry_over(body, &next, |i| old_copy[i] as usize, &mut events.rebuild_seconds)?;
             self.field = keyed_field(&rebuilt, self.criterion, &self.domain, &next);
             *body = rebuilt;
             self.cuts = cuts;
@@ -193,7 +198,12 @@ impl Fracturing {
                     to_next[*a as usize] = b;
                 }
             }
-            let fragment = carry_over(body, &split, |i| old_copy[to_next[i] as usize] as usize)?;
+            let fragment = carry_over(
+                body,
+                &split,
+                |i| old_copy[to_next[i] as usize] as usize,
+                &mut events.rebuild_seconds,
+            )?;
             let fracture = Fracturing {
                 node_elements: domain.node_elements(),
                 field: keyed_field(&fragment, self.criterion, &domain, &split),
@@ -229,9 +239,8 @@ impl Fracturing {
     /// Cuts element `e` and then, with the same normal, every unsplit element around
     /// the edges this cut: a plane through an edge's interior crosses every element
     /// around it, and any of them left whole would hold the crack closed beside it
-    /// rather than at its front. Returns false (the caller rolls the cuts back) if an
-    /// element would be left in more than two pieces (a second crack through it, not
-    /// handled yet) or nothing was cut.
+    /// rather than at its front. Cuts may meet earlier cracks and cut their elements
+    /// into more pieces. Returns false if nothing was cut.
     fn cut_with_ring(&self, cuts: &mut EdgeCuts, e: usize, normal: &Vec3) -> bool {
         let x = self.domain.mesh().nodes();
         let tets = self.domain.mesh().tets();
@@ -241,7 +250,6 @@ impl Fracturing {
         if cuts.cut_element(x, &tets[e], normal) == 0 {
             return false;
         }
-        let mut touched: Vec<u32> = vec![e as u32];
         for (k, &(i, j)) in TET_EDGES.iter().enumerate() {
             let (a, b) = (tets[e][i], tets[e][j]);
             if old[k] || cuts.get(a, b).is_none() {
@@ -250,16 +258,10 @@ impl Fracturing {
             for &f in &self.node_elements[a as usize] {
                 if tets[f as usize].contains(&b) && f as usize != e && cuts.pieces(&tets[f as usize]).len() == 1 {
                     cuts.cut_element(x, &tets[f as usize], normal);
-                    touched.push(f);
                 }
             }
         }
-        touched.iter().all(|&f| {
-            tets[f as usize]
-                .iter()
-                .flat_map(|&n| self.node_elements[n as usize].iter())
-                .all(|&g| cuts.pieces(&tets[g as usize]).len() <= 2)
-        })
+        true
     }
 
     /// For each node of `next`, the node of the current body holding the same material.
@@ -287,9 +289,17 @@ impl Fracturing {
 }
 
 /// A body on `split` with `body`'s material and settings, each node taking the
-/// position, velocity and pin of `body`'s node `old(i)`, and `body`'s time.
-fn carry_over(body: &Body, split: &SplitMesh, old: impl Fn(usize) -> usize) -> Result<Body, BodyError> {
+/// position, velocity and pin of `body`'s node `old(i)`, and `body`'s time; adds the
+/// time spent building it to `seconds`.
+fn carry_over(
+    body: &Body,
+    split: &SplitMesh,
+    old: impl Fn(usize) -> usize,
+    seconds: &mut Real,
+) -> Result<Body, BodyError> {
+    let t = std::time::Instant::now();
     let mut rebuilt = Body::new(split.mesh.clone(), *body.material(), *body.settings())?;
+    *seconds += t.elapsed().as_secs_f64();
     let (p, v) = (body.positions_flat(), body.velocities_flat());
     let at = |flat: &[Real], i: usize| Vec3::new(flat[3 * i], flat[3 * i + 1], flat[3 * i + 2]);
     rebuilt.set_positions(|i, _| at(p, old(i)));
@@ -318,8 +328,8 @@ pub struct FractureSet {
 /// What one [`FractureSet::step`] did, summed over the bodies.
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct SetStep {
-    /// Elements newly cut.
-    pub cracked_elements: usize,
+    /// Elements newly cut, as elements of the root mesh.
+    pub cracked_elements: Vec<usize>,
     /// Crack area added (rest shape, one side), m².
     pub crack_area: Real,
     /// Bodies whose topology changed.
@@ -330,6 +340,11 @@ pub struct SetStep {
     pub step_seconds: Real,
     /// Time spent in fracture (criterion, cuts, splits, rebuilding bodies), s.
     pub fracture_seconds: Real,
+    /// Of `fracture_seconds`, the time spent building new bodies (assembly), s.
+    pub rebuild_seconds: Real,
+    /// Of `step_seconds`, the time of the body steps that refactored (a new body's
+    /// first step: ordering, symbolic and numeric factorisation, one solve), s.
+    pub refactor_seconds: Real,
 }
 
 /// Why a [`FractureSet::step`] failed, and on which body.
@@ -369,17 +384,22 @@ impl FractureSet {
         let mut born = Vec::new();
         for (i, (body, fracture)) in self.bodies.iter_mut().enumerate() {
             let t = std::time::Instant::now();
-            body.step(dt).map_err(|error| SetError::Step { body: i, error })?;
-            out.step_seconds += t.elapsed().as_secs_f64();
+            let stats = body.step(dt).map_err(|error| SetError::Step { body: i, error })?;
+            let seconds = t.elapsed().as_secs_f64();
+            out.step_seconds += seconds;
+            if stats.refactored {
+                out.refactor_seconds += seconds;
+            }
             let t = std::time::Instant::now();
             let events = fracture
                 .step(body)
                 .map_err(|error| SetError::Fracture { body: i, error })?;
             out.fracture_seconds += t.elapsed().as_secs_f64();
-            out.cracked_elements += events.cracked_elements.len();
+            out.cracked_elements.extend(&events.cracked_elements);
             out.crack_area += events.crack_area;
             out.topology_changes += events.topology_changed as usize;
             out.broken_off += events.broken_off;
+            out.rebuild_seconds += events.rebuild_seconds;
             born.extend(fracture.take_fragments().into_iter().map(|f| (f.body, f.fracture)));
         }
         self.bodies.extend(born);

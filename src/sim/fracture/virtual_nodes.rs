@@ -21,9 +21,6 @@ use crate::sim::{MeshError, Real, TetMesh, Vec3};
 /// Why a mesh could not be split.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 pub enum SplitError {
-    /// An element's cuts leave more than two pieces (it was cut twice); not handled yet.
-    #[error("element {element} is cut into {pieces} pieces; only two are supported so far")]
-    TooManyPieces { element: usize, pieces: usize },
     /// A piece's volume came out non-positive (a degenerate cut).
     #[error("a piece of element {element} has no volume")]
     EmptyPiece { element: usize },
@@ -142,6 +139,11 @@ pub struct Domain {
     mesh: TetMesh,
     /// Per element, the local nodes (bits 0–3) whose material is this body's.
     owned: Vec<u8>,
+    /// Per element, the share of its material this body owns, fixed when the body
+    /// broke off: later cracks divide it among its pieces but never change it, so
+    /// fragments that broke apart keep their masses exactly while their shared
+    /// elements' crack geometry goes on changing in each separately.
+    share: Vec<Real>,
     /// Per element, which faces ([`TET_FACES`] order, bits 0–3) lie on the root mesh's
     /// boundary.
     boundary: Vec<u8>,
@@ -182,6 +184,7 @@ impl Domain {
             .collect();
         Self {
             owned: vec![0b1111; n],
+            share: vec![1.0; n],
             boundary,
             adjacent,
             boundary_drawn: mesh.surface_is_boundary(),
@@ -255,14 +258,18 @@ impl Domain {
         for (i, replicas) in split.fragments.iter().enumerate() {
             let mut elements: Vec<u32> = Vec::new();
             let mut owned: Vec<u8> = Vec::new();
+            let mut share: Vec<Real> = Vec::new();
             for &r in replicas {
                 let e = split.element_origin[r as usize];
                 if local_element[e as usize] == NONE {
                     local_element[e as usize] = elements.len() as u32;
                     elements.push(e);
                     owned.push(0);
+                    share.push(0.0);
                 }
-                owned[local_element[e as usize] as usize] |= split.element_piece[r as usize];
+                let l = local_element[e as usize] as usize;
+                owned[l] |= split.element_piece[r as usize];
+                share[l] += split.mesh.material_fraction(r as usize) / self.mesh.material_fraction(e as usize);
             }
             let mut nodes = Vec::new();
             let mut root_node = Vec::new();
@@ -310,6 +317,7 @@ impl Domain {
                 .expect("a fragment's elements are valid elements of a valid mesh");
             let domain = Domain {
                 owned,
+                share: share.into_iter().map(|w| w.min(1.0)).collect(),
                 boundary: elements.iter().map(|&e| self.boundary[e as usize]).collect(),
                 adjacent: elements
                     .iter()
@@ -370,25 +378,25 @@ pub fn split_domain(domain: &Domain, cuts: &EdgeCuts) -> Result<SplitMesh, Split
         let own = domain.owned[e];
         let pieces = cuts.pieces(t);
         let base = mesh.material_fraction(e);
-        match pieces.len() {
-            1 => replicas.push((e, 0b1111, base)),
-            2 => {
-                let vols = cuts
-                    .piece_volumes(x, t)
-                    .ok_or(SplitError::TooManyPieces { element: e, pieces: 2 })?;
-                let v = mesh.tet_volume(e);
-                for (piece, vol) in pieces.iter().zip(vols) {
-                    let m = mask_of(piece);
-                    if m & own != m {
-                        continue; // another fragment's material
-                    }
-                    if vol <= 0.0 {
-                        return Err(SplitError::EmptyPiece { element: e });
-                    }
-                    replicas.push((e, m, base * vol / v));
-                }
+        let share = base * domain.share[e];
+        if pieces.len() == 1 {
+            replicas.push((e, 0b1111, share));
+            continue;
+        }
+        // The owned pieces divide the owned share by their volumes.
+        let vols = cuts.piece_volumes(x, t).ok_or(SplitError::EmptyPiece { element: e })?;
+        let mine: Vec<(u8, Real)> = pieces
+            .iter()
+            .zip(vols)
+            .map(|(p, v)| (mask_of(p), v))
+            .filter(|&(m, _)| m & own == m)
+            .collect();
+        let total: Real = mine.iter().map(|&(_, v)| v).sum();
+        for (m, vol) in mine {
+            if vol <= 0.0 || total <= 0.0 {
+                return Err(SplitError::EmptyPiece { element: e });
             }
-            n => return Err(SplitError::TooManyPieces { element: e, pieces: n }),
+            replicas.push((e, m, share * vol / total));
         }
     }
     first_replica.push(replicas.len());
@@ -520,14 +528,16 @@ pub fn split_domain(domain: &Domain, cuts: &EdgeCuts) -> Result<SplitMesh, Split
 }
 
 /// The drawn surface of a split mesh. For a mesh drawn by its own boundary: each
-/// replica's part of the root boundary faces plus, for split elements, its side of
-/// the crack polygon — a closed surface per fragment, since crack polygons meet edge to
-/// edge and both sides use one triangulation. Vertices are shared by key: a node copy,
-/// or the cut point between two node copies; a crack that stops inside the material is
-/// a sheet whose two sides meet along its front. A mesh with a finer embedded surface
-/// keeps that surface (each vertex in the replica holding its element's nearest node)
-/// and gets the crack faces added; clipping the fine surface at the cracks is still to
-/// do.
+/// replica's part of the root boundary faces plus its side of the cracks through its
+/// element — a closed surface per fragment, since cracks meet edge to edge and
+/// neighbours agree on how a face is divided. Vertices are shared by key: a node copy,
+/// the cut point between two node copies, a face centre between three, an element's
+/// centroid per replica. A crack that stops inside the material is a sheet whose two
+/// sides meet along its front; where two sheets touch along an edge, the surface is
+/// made manifold by giving each side its own vertices there ([`make_manifold`]). A
+/// mesh with a finer embedded surface keeps that surface (each vertex in the replica
+/// holding its element's nearest node) and gets the crack faces added; clipping the
+/// fine surface at the cracks is still to do.
 fn fractured_surface(
     domain: &Domain,
     cuts: &EdgeCuts,
@@ -540,71 +550,97 @@ fn fractured_surface(
     let mesh = &domain.mesh;
     let x = mesh.nodes();
     let mut surface = EmbeddedSurface::default();
-    let mut vertex_of: HashMap<(u32, u32), u32> = HashMap::new();
-    let mut vertex = |surface: &mut EmbeddedSurface, r: usize, orig: &[u32; 4], piece: &[usize], c: Corner| -> u32 {
+    // The replica that drew each triangle.
+    let mut drawn_by: Vec<u32> = Vec::new();
+    let mut vertex_of: HashMap<(u8, u32, u32, u32), u32> = HashMap::new();
+    let mut vertex = |surface: &mut EmbeddedSurface, r: usize, orig: &[u32; 4], c: Corner| -> u32 {
         let t = &tets[r];
-        let (key, bary) = match c {
-            Corner::Node(k) => {
-                let mut w = [0.0; 4];
-                w[k] = 1.0;
-                ((t[k], u32::MAX), w)
+        let key = match c {
+            Corner::Node(k) => (0, t[k], 0, 0),
+            // Unordered: where both sides of a crack have the same copies (its front,
+            // where the material still holds together) they share the vertex.
+            Corner::Cut(u, v) => (1, t[u].min(t[v]), t[u].max(t[v]), 0),
+            Corner::FaceCenter([a, b, c]) => {
+                let mut k = [t[a], t[b], t[c]];
+                k.sort_unstable();
+                (2, k[0], k[1], k[2])
             }
-            Corner::Cut(u, v) => {
-                let (m, o) = if piece.contains(&u) { (u, v) } else { (v, u) };
-                let s = cuts.get(orig[m], orig[o]).unwrap_or(0.5);
-                let mut w = [0.0; 4];
-                w[m] = 1.0 - s;
-                w[o] = s;
-                // Unordered: where both sides of a crack have the same copies (its
-                // front, where the material still holds together) they share the
-                // vertex, so the sheet's two sides close along the front.
-                ((t[m].min(t[o]), t[m].max(t[o])), w)
-            }
+            Corner::Centroid => (3, r as u32, 0, 0),
         };
         *vertex_of.entry(key).or_insert_with(|| {
             surface.vertex_tet.push(r as u32);
-            surface.vertex_bary.push(bary);
+            surface.vertex_bary.push(cuts.corner_weights(orig, c));
             (surface.vertex_tet.len() - 1) as u32
         })
     };
-    let fan = |surface: &mut EmbeddedSurface, v: Vec<u32>| {
+    let fan = |surface: &mut EmbeddedSurface, drawn_by: &mut Vec<u32>, r: usize, v: Vec<u32>| {
         for k in 1..v.len().saturating_sub(1) {
             surface.triangles.push([v[0], v[k], v[k + 1]]);
+            drawn_by.push(r as u32);
         }
     };
     for (r, (&e, &mask)) in element_origin.iter().zip(element_piece).enumerate() {
         let orig = mesh.tets()[e as usize];
         let piece: Vec<usize> = (0..4).filter(|&k| mask & (1 << k) != 0).collect();
+        let planar = cuts.is_planar(&orig);
         if domain.boundary_drawn {
             for (f, face) in TET_FACES.iter().enumerate() {
-                if domain.boundary[e as usize] & (1 << f) != 0 {
-                    let mut corners = cuts.face_corners(&orig, face, &piece);
+                if domain.boundary[e as usize] & (1 << f) == 0 {
+                    continue;
+                }
+                let polygons = if planar {
+                    vec![cuts.face_corners(&orig, face, &piece)]
+                } else {
+                    cuts.face_regions(&orig, face)
+                        .into_iter()
+                        .filter(|(m, _)| m & mask != 0)
+                        .map(|(_, p)| p)
+                        .collect()
+                };
+                for mut corners in polygons {
                     // Fan from a crack front's cut point on an edge inside the piece
-                    // (it lies between two corners on one line), so no triangle is flat.
-                    let inside =
-                        |c: &Corner| matches!(*c, Corner::Cut(u, v) if piece.contains(&u) && piece.contains(&v));
-                    if let Some(k) = corners.iter().position(inside) {
+                    // (it lies between two corners on one line), so no triangle is
+                    // flat; else from a node.
+                    let front =
+                        |c: &Corner| matches!(*c, Corner::Cut(u, v) if mask & (1 << u) != 0 && mask & (1 << v) != 0);
+                    if let Some(k) = corners
+                        .iter()
+                        .position(front)
+                        .or_else(|| corners.iter().position(|c| matches!(c, Corner::Node(_))))
+                    {
                         corners.rotate_left(k);
                     }
-                    let v = corners
-                        .into_iter()
-                        .map(|c| vertex(&mut surface, r, &orig, &piece, c))
-                        .collect();
-                    fan(&mut surface, v);
+                    let v = corners.into_iter().map(|c| vertex(&mut surface, r, &orig, c)).collect();
+                    fan(&mut surface, &mut drawn_by, r, v);
                 }
             }
         }
-        if piece.len() < 4
-            && let Some(ring) = cuts.crack_ring(x, &orig, piece[0])
-        {
-            let v = ring
-                .into_iter()
-                .map(|(i, j)| vertex(&mut surface, r, &orig, &piece, Corner::Cut(i, j)))
-                .collect();
-            fan(&mut surface, v);
+        if planar {
+            if piece.len() < 4
+                && let Some(ring) = cuts.crack_ring(x, &orig, piece[0])
+            {
+                let v = ring
+                    .into_iter()
+                    .map(|(i, j)| vertex(&mut surface, r, &orig, Corner::Cut(i, j)))
+                    .collect();
+                fan(&mut surface, &mut drawn_by, r, v);
+            }
+        } else if mask != 0b1111 {
+            for wall in cuts.walls(&orig, mask) {
+                let v = wall.map(|c| vertex(&mut surface, r, &orig, c));
+                surface.triangles.push(v);
+                drawn_by.push(r as u32);
+            }
         }
     }
-    if !domain.boundary_drawn {
+    if domain.boundary_drawn {
+        let material = |r: u32, copy: u32| {
+            let t = &tets[r as usize];
+            (0..4).any(|k| t[k] == copy && element_piece[r as usize] & (1 << k) != 0)
+        };
+        let same_side = |a: u32, b: u32| tets[a as usize].iter().any(|&n| material(a, n) && material(b, n));
+        make_manifold(&mut surface, same_side, &drawn_by);
+    } else {
         // The fine surface rides on the replica of its element that holds the node
         // with the largest weight.
         let s = mesh.surface();
@@ -624,4 +660,65 @@ fn fractured_surface(
         );
     }
     surface
+}
+
+/// Makes a closed surface whose sheets touch along edges (an edge in four triangles:
+/// two coincident crack sides meeting two others) manifold: each use of an edge is
+/// paired with an opposite use, preferring one drawn by a replica on the same side of
+/// the crack (`same_side` of the two drawing replicas: they share material), and each
+/// vertex gets one copy per fan of triangles around it that the pairing connects.
+fn make_manifold(surface: &mut EmbeddedSurface, same_side: impl Fn(u32, u32) -> bool, drawn_by: &[u32]) {
+    let tris = &surface.triangles;
+    let mut uses: HashMap<(u32, u32), Vec<u32>> = HashMap::with_capacity(3 * tris.len());
+    for (t, tri) in tris.iter().enumerate() {
+        for k in 0..3 {
+            uses.entry((tri[k], tri[(k + 1) % 3]))
+                .or_default()
+                .push((3 * t + k) as u32);
+        }
+    }
+    // Corners (3 t + k) joined into fans.
+    let mut parent: Vec<u32> = (0..(3 * tris.len()) as u32).collect();
+    let mut keys: Vec<(u32, u32)> = uses.keys().copied().filter(|(a, b)| a < b).collect();
+    keys.sort_unstable();
+    for (a, b) in keys {
+        let (Some(fwd), Some(back)) = (uses.get(&(a, b)), uses.get(&(b, a))) else {
+            continue;
+        };
+        let mut taken = vec![false; back.len()];
+        for &h in fwd {
+            let t = h / 3;
+            let pick = (0..back.len())
+                .find(|&i| !taken[i] && same_side(drawn_by[t as usize], drawn_by[(back[i] / 3) as usize]))
+                .or_else(|| (0..back.len()).find(|&i| !taken[i]));
+            let Some(i) = pick else { break };
+            taken[i] = true;
+            let g = back[i];
+            let (t2, k2) = (g / 3, g % 3);
+            let k = h % 3;
+            // h runs a → b in t, g runs b → a in t2: a's corners and b's corners meet.
+            union(&mut parent, 3 * t + k, 3 * t2 + (k2 + 1) % 3);
+            union(&mut parent, 3 * t + (k + 1) % 3, 3 * t2 + k2);
+        }
+    }
+    let mut vertex_of_fan: HashMap<u32, u32> = HashMap::new();
+    let mut claimed = vec![false; surface.vertex_tet.len()];
+    let mut triangles = surface.triangles.clone();
+    for (t, tri) in triangles.iter_mut().enumerate() {
+        for k in 0..3 {
+            let fan = find(&mut parent, (3 * t + k) as u32);
+            let v = tri[k];
+            tri[k] = *vertex_of_fan.entry(fan).or_insert_with(|| {
+                if !claimed[v as usize] {
+                    claimed[v as usize] = true;
+                    v
+                } else {
+                    surface.vertex_tet.push(surface.vertex_tet[v as usize]);
+                    surface.vertex_bary.push(surface.vertex_bary[v as usize]);
+                    (surface.vertex_tet.len() - 1) as u32
+                }
+            });
+        }
+    }
+    surface.triangles = triangles;
 }

@@ -1,7 +1,9 @@
 //! The virtual node algorithm: without cuts the mesh is unchanged; a crack right
 //! through a block splits it into two fragments whose volumes are those on either side
 //! of the crack plane, with mass conserved to 1e-12; a crack front that stops inside
-//! the material leaves one body; the fragments are bodies that separate.
+//! the material leaves one body; the fragments are bodies that separate; cracks that
+//! cross or branch cut elements more than once and still leave closed fragments that
+//! hold exactly the block's material.
 
 use bevy_fracture::sim::fracture::{EdgeCuts, TET_EDGES, split};
 use bevy_fracture::sim::{Body, BodySettings, ElasticMaterial, TetMesh, Vec3};
@@ -176,4 +178,93 @@ fn every_fragment_surface_is_closed_outward_and_encloses_its_material_volume() {
     let points = s.mesh.surface().positions(s.mesh.tets(), s.mesh.nodes());
     let total = closed_volume(&points, &s.mesh.surface().triangles).unwrap();
     assert!((total - 1.0).abs() < 1e-9, "both fragments enclose the block: {total}");
+}
+
+/// The second plane, y = 0.41 + 0.15 x − 0.07 z, crossing the first inside the box.
+fn plane2(p: &Vec3) -> f64 {
+    p.y - 0.41 - 0.15 * p.x + 0.07 * p.z
+}
+
+/// Cuts every edge of `mesh` that `f` changes sign along (where `keep` holds for both
+/// ends) at its crossing, unless an earlier crack cut it already.
+fn cut_by(mesh: &TetMesh, cuts: &mut EdgeCuts, f: impl Fn(&Vec3) -> f64, keep: impl Fn(&Vec3) -> bool) {
+    let x = mesh.nodes();
+    for t in mesh.tets() {
+        for &(i, j) in &TET_EDGES {
+            let (a, b) = (&x[t[i] as usize], &x[t[j] as usize]);
+            let (da, db) = (f(a), f(b));
+            if da * db < 0.0 && keep(a) && keep(b) {
+                cuts.cut_edge(t[i], t[j], da / (da - db));
+            }
+        }
+    }
+}
+
+/// Each fragment's surface is closed, outward and encloses its material to 1e-9, and
+/// the fragments' material adds up to the block's to 1e-12. Returns the volumes.
+fn check_fragments(mesh: &TetMesh, cuts: &EdgeCuts) -> Vec<f64> {
+    let s = split(mesh, cuts).unwrap();
+    let mut volumes = Vec::new();
+    for f in 0..s.fragments.len() {
+        let (fragment, _) = s.fragment_mesh(f).unwrap();
+        let surface = fragment.surface();
+        let points = surface.positions(fragment.tets(), fragment.nodes());
+        let enclosed = closed_volume(&points, &surface.triangles).unwrap_or_else(|e| panic!("fragment {f}: {e}"));
+        let material = fragment.material_volume();
+        assert!(
+            (enclosed - material).abs() < 1e-9 * material,
+            "fragment {f}: surface encloses {enclosed}, material {material}"
+        );
+        volumes.push(material);
+    }
+    let total: f64 = volumes.iter().sum();
+    assert!((total - mesh.volume()).abs() < 1e-12, "material conserved: {total}");
+    volumes
+}
+
+#[test]
+fn two_cracks_that_cross_cut_elements_twice_and_make_four_closed_fragments() {
+    let mesh = boxed([1.0, 1.0, 1.0], [5, 5, 5]);
+    let mut cuts = EdgeCuts::default();
+    cut_by(&mesh, &mut cuts, plane, |_| true);
+    cut_by(&mesh, &mut cuts, plane2, |_| true);
+    let twice = mesh.tets().iter().filter(|t| cuts.pieces(t).len() > 2).count();
+    assert!(twice > 0, "elements on both planes are cut into more than two pieces");
+    let mut volumes = check_fragments(&mesh, &cuts);
+    assert_eq!(volumes.len(), 4, "two crossing cracks make four fragments: {volumes:?}");
+    // Near the quadrants either side of both planes (edges on both planes keep only one
+    // cut, so the crack follows the lattice within a cell there).
+    volumes.sort_by(f64::total_cmp);
+    let q = |sx: f64, sy: f64| {
+        let n = 60;
+        let mut inside = 0;
+        for i in 0..n {
+            for j in 0..n {
+                for k in 0..n {
+                    let p = Vec3::new(i as f64 + 0.5, j as f64 + 0.5, k as f64 + 0.5) / n as f64;
+                    inside += (plane(&p) * sx > 0.0 && plane2(&p) * sy > 0.0) as usize;
+                }
+            }
+        }
+        inside as f64 / (n * n * n) as f64
+    };
+    let mut expected = vec![q(1.0, 1.0), q(1.0, -1.0), q(-1.0, 1.0), q(-1.0, -1.0)];
+    expected.sort_by(f64::total_cmp);
+    for (v, e) in volumes.iter().zip(&expected) {
+        assert!(
+            (v - e).abs() < 0.03,
+            "fragment volumes {volumes:?} near the quadrants {expected:?}"
+        );
+    }
+}
+
+#[test]
+fn a_crack_that_branches_off_another_makes_three_closed_fragments() {
+    // The first crack right through; the second only on its +x side, ending on it.
+    let mesh = boxed([1.0, 1.0, 1.0], [5, 5, 5]);
+    let mut cuts = EdgeCuts::default();
+    cut_by(&mesh, &mut cuts, plane, |_| true);
+    cut_by(&mesh, &mut cuts, plane2, |p| plane(p) > 0.0);
+    let volumes = check_fragments(&mesh, &cuts);
+    assert_eq!(volumes.len(), 3, "a branch on one side: {volumes:?}");
 }

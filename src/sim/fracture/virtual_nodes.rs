@@ -639,7 +639,7 @@ fn fractured_surface(
             (0..4).any(|k| t[k] == copy && element_piece[r as usize] & (1 << k) != 0)
         };
         let same_side = |a: u32, b: u32| tets[a as usize].iter().any(|&n| material(a, n) && material(b, n));
-        make_manifold(&mut surface, same_side, &drawn_by);
+        make_manifold(&mut surface, tets, same_side, &drawn_by);
     } else {
         // The fine surface rides on the replica of its element that holds the node
         // with the largest weight.
@@ -667,7 +667,12 @@ fn fractured_surface(
 /// paired with an opposite use, preferring one drawn by a replica on the same side of
 /// the crack (`same_side` of the two drawing replicas: they share material), and each
 /// vertex gets one copy per fan of triangles around it that the pairing connects.
-fn make_manifold(surface: &mut EmbeddedSurface, same_side: impl Fn(u32, u32) -> bool, drawn_by: &[u32]) {
+fn make_manifold(
+    surface: &mut EmbeddedSurface,
+    tets: &[[u32; 4]],
+    same_side: impl Fn(u32, u32) -> bool,
+    drawn_by: &[u32],
+) {
     let tris = &surface.triangles;
     let mut uses: HashMap<(u32, u32), Vec<u32>> = HashMap::with_capacity(3 * tris.len());
     for (t, tri) in tris.iter().enumerate() {
@@ -681,6 +686,7 @@ fn make_manifold(surface: &mut EmbeddedSurface, same_side: impl Fn(u32, u32) -> 
     let mut parent: Vec<u32> = (0..(3 * tris.len()) as u32).collect();
     let mut keys: Vec<(u32, u32)> = uses.keys().copied().filter(|(a, b)| a < b).collect();
     keys.sort_unstable();
+    let mut matched: Vec<(u32, u32)> = Vec::new();
     for (a, b) in keys {
         let (Some(fwd), Some(back)) = (uses.get(&(a, b)), uses.get(&(b, a))) else {
             continue;
@@ -694,6 +700,7 @@ fn make_manifold(surface: &mut EmbeddedSurface, same_side: impl Fn(u32, u32) -> 
             let Some(i) = pick else { break };
             taken[i] = true;
             let g = back[i];
+            matched.push((h, g));
             let (t2, k2) = (g / 3, g % 3);
             let k = h % 3;
             // h runs a → b in t, g runs b → a in t2: a's corners and b's corners meet.
@@ -720,5 +727,50 @@ fn make_manifold(surface: &mut EmbeddedSurface, same_side: impl Fn(u32, u32) -> 
             });
         }
     }
+    // Two sides of a crack sheet whose rim runs through both ends of an edge are two
+    // edges between the same vertices (a flattened sphere's top and bottom chord):
+    // every such pair but the first gets a midpoint vertex of its own, so each edge is
+    // in exactly two triangles.
+    let mut seen: HashMap<(u32, u32), u32> = HashMap::new();
+    for (h, g) in matched {
+        let (t, k) = ((h / 3) as usize, (h % 3) as usize);
+        let (a, b) = (triangles[t][k], triangles[t][(k + 1) % 3]);
+        let count = seen.entry((a.min(b), a.max(b))).or_insert(0);
+        *count += 1;
+        if *count == 1 {
+            continue;
+        }
+        let r = drawn_by[t] as usize;
+        let (Some(wa), Some(wb)) = (
+            weights_in(surface, tets, a as usize, r),
+            weights_in(surface, tets, b as usize, r),
+        ) else {
+            continue;
+        };
+        surface.vertex_tet.push(r as u32);
+        surface.vertex_bary.push(std::array::from_fn(|i| 0.5 * (wa[i] + wb[i])));
+        let m = (surface.vertex_tet.len() - 1) as u32;
+        let (t2, k2) = ((g / 3) as usize, (g % 3) as usize);
+        let c = triangles[t][(k + 2) % 3];
+        let d = triangles[t2][(k2 + 2) % 3];
+        triangles[t] = [a, m, c];
+        triangles.push([m, b, c]);
+        triangles[t2] = [b, m, d];
+        triangles.push([m, a, d]);
+    }
     surface.triangles = triangles;
+}
+
+/// The barycentric weights of surface vertex `v` in replica `r` (whose node copies
+/// must include those `v` is weighted on), if it can be expressed there.
+fn weights_in(surface: &EmbeddedSurface, tets: &[[u32; 4]], v: usize, r: usize) -> Option<[Real; 4]> {
+    let (home, w) = (surface.vertex_tet[v] as usize, surface.vertex_bary[v]);
+    let mut out = [0.0; 4];
+    for k in 0..4 {
+        if w[k] != 0.0 {
+            let j = tets[r].iter().position(|&n| n == tets[home][k])?;
+            out[j] += w[k];
+        }
+    }
+    Some(out)
 }

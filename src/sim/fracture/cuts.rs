@@ -9,7 +9,7 @@
 //! connected. An element's material pieces are the connected components of its four
 //! nodes through uncut edges.
 
-use std::collections::HashMap;
+use rustc_hash::FxHashMap as HashMap;
 
 use crate::sim::mesh::tet_signed_volume;
 use crate::sim::{Real, Vec3};

@@ -12,7 +12,7 @@
 //! volume, so mass is conserved exactly. Two replicas of one element that end up with
 //! the same copies (a crack front that stops inside the material) are merged back.
 
-use std::collections::HashMap;
+use rustc_hash::FxHashMap as HashMap;
 
 use super::{EdgeCuts, TET_EDGES, TET_FACES};
 use crate::sim::mesh::EmbeddedSurface;
@@ -62,7 +62,7 @@ impl SplitMesh {
     /// The mesh of one fragment on its own, with the original node of each of its
     /// nodes.
     pub fn fragment_mesh(&self, fragment: usize) -> Result<(TetMesh, Vec<u32>), MeshError> {
-        let mut local = HashMap::new();
+        let mut local = HashMap::default();
         let mut nodes = Vec::new();
         let mut origin = Vec::new();
         let mut tets = Vec::new();
@@ -162,7 +162,7 @@ impl Domain {
     pub fn new(mesh: TetMesh) -> Self {
         let n = mesh.tet_count();
         let mut adjacent = vec![[NONE; 4]; n];
-        let mut open: HashMap<[u32; 3], (u32, u8)> = HashMap::with_capacity(2 * n);
+        let mut open: HashMap<[u32; 3], (u32, u8)> = HashMap::with_capacity_and_hasher(2 * n, Default::default());
         for (e, t) in mesh.tets().iter().enumerate() {
             for (f, face) in TET_FACES.iter().enumerate() {
                 let mut key = face.map(|k| t[k]);
@@ -287,7 +287,7 @@ impl Domain {
             }
             let mut surface = EmbeddedSurface::default();
             let s = self.mesh.surface();
-            let mut local_vertex: HashMap<u32, u32> = HashMap::new();
+            let mut local_vertex: HashMap<u32, u32> = HashMap::default();
             for &k in &triangles[i] {
                 let t = s.triangles[k as usize].map(|v| {
                     *local_vertex.entry(v).or_insert_with(|| {
@@ -430,7 +430,7 @@ pub fn split_domain(domain: &Domain, cuts: &EdgeCuts) -> Result<SplitMesh, Split
     // other); across replicas of one element, corners of a node are glued only by the
     // face rule above.
     // 3. Node copies: one per union-find set.
-    let mut copy_of_set: HashMap<u32, u32> = HashMap::new();
+    let mut copy_of_set: Vec<u32> = vec![u32::MAX; parent.len()];
     let mut node_origin = Vec::new();
     let mut copies: Vec<[u32; 4]> = Vec::with_capacity(replicas.len());
     for (r, &(e, _, _)) in replicas.iter().enumerate() {
@@ -438,10 +438,12 @@ pub fn split_domain(domain: &Domain, cuts: &EdgeCuts) -> Result<SplitMesh, Split
         let mut out = [0u32; 4];
         for k in 0..4 {
             let root = find(&mut parent, (4 * r + k) as u32);
-            out[k] = *copy_of_set.entry(root).or_insert_with(|| {
+            let slot = &mut copy_of_set[root as usize];
+            if *slot == u32::MAX {
                 node_origin.push(t[k]);
-                (node_origin.len() - 1) as u32
-            });
+                *slot = (node_origin.len() - 1) as u32;
+            }
+            out[k] = *slot;
         }
         copies.push(out);
     }
@@ -510,7 +512,7 @@ pub fn split_domain(domain: &Domain, cuts: &EdgeCuts) -> Result<SplitMesh, Split
             }
         }
     }
-    let mut groups: HashMap<u32, Vec<u32>> = HashMap::new();
+    let mut groups: HashMap<u32, Vec<u32>> = HashMap::default();
     for e in 0..merged_tets.len() as u32 {
         groups.entry(find(&mut comp, e)).or_default().push(e);
     }
@@ -552,7 +554,7 @@ fn fractured_surface(
     let mut surface = EmbeddedSurface::default();
     // The replica that drew each triangle.
     let mut drawn_by: Vec<u32> = Vec::new();
-    let mut vertex_of: HashMap<(u8, u32, u32, u32), u32> = HashMap::new();
+    let mut vertex_of: HashMap<(u8, u32, u32, u32), u32> = HashMap::default();
     let mut vertex = |surface: &mut EmbeddedSurface, r: usize, orig: &[u32; 4], c: Corner| -> u32 {
         let t = &tets[r];
         let key = match c {
@@ -674,28 +676,50 @@ fn make_manifold(
     drawn_by: &[u32],
 ) {
     let tris = &surface.triangles;
-    let mut uses: HashMap<(u32, u32), Vec<u32>> = HashMap::with_capacity(3 * tris.len());
+    // Half-edges (a → b, 3 t + k) sorted by (a, b): the uses of an edge are a range.
+    let mut half: Vec<(u64, u32)> = Vec::with_capacity(3 * tris.len());
     for (t, tri) in tris.iter().enumerate() {
         for k in 0..3 {
-            uses.entry((tri[k], tri[(k + 1) % 3]))
-                .or_default()
-                .push((3 * t + k) as u32);
+            let key = ((tri[k] as u64) << 32) | tri[(k + 1) % 3] as u64;
+            half.push((key, (3 * t + k) as u32));
         }
     }
+    half.sort_unstable();
+    let range = |key: u64| {
+        let lo = half.partition_point(|&(k, _)| k < key);
+        let hi = half.partition_point(|&(k, _)| k <= key);
+        lo..hi
+    };
     // Corners (3 t + k) joined into fans.
     let mut parent: Vec<u32> = (0..(3 * tris.len()) as u32).collect();
-    let mut keys: Vec<(u32, u32)> = uses.keys().copied().filter(|(a, b)| a < b).collect();
-    keys.sort_unstable();
     let mut matched: Vec<(u32, u32)> = Vec::new();
-    for (a, b) in keys {
-        let (Some(fwd), Some(back)) = (uses.get(&(a, b)), uses.get(&(b, a))) else {
+    let mut start = 0;
+    while start < half.len() {
+        let key = half[start].0;
+        let mut end = start + 1;
+        while end < half.len() && half[end].0 == key {
+            end += 1;
+        }
+        let (a, b) = ((key >> 32) as u32, key as u32);
+        let fwd: Vec<u32> = half[start..end].iter().map(|&(_, h)| h).collect();
+        start = end;
+        if a >= b {
             continue;
-        };
+        }
+        let back: Vec<u32> = half[range(((b as u64) << 32) | a as u64)]
+            .iter()
+            .map(|&(_, h)| h)
+            .collect();
+        if back.is_empty() {
+            continue;
+        }
         let mut taken = vec![false; back.len()];
-        for &h in fwd {
+        for &h in &fwd {
             let t = h / 3;
             let pick = (0..back.len())
-                .find(|&i| !taken[i] && same_side(drawn_by[t as usize], drawn_by[(back[i] / 3) as usize]))
+                .find(|&i| {
+                    !taken[i] && (back.len() == 1 || same_side(drawn_by[t as usize], drawn_by[(back[i] / 3) as usize]))
+                })
                 .or_else(|| (0..back.len()).find(|&i| !taken[i]));
             let Some(i) = pick else { break };
             taken[i] = true;
@@ -708,30 +732,32 @@ fn make_manifold(
             union(&mut parent, 3 * t + (k + 1) % 3, 3 * t2 + k2);
         }
     }
-    let mut vertex_of_fan: HashMap<u32, u32> = HashMap::new();
+    let mut vertex_of_fan: Vec<u32> = vec![u32::MAX; parent.len()];
     let mut claimed = vec![false; surface.vertex_tet.len()];
     let mut triangles = surface.triangles.clone();
     for (t, tri) in triangles.iter_mut().enumerate() {
         for k in 0..3 {
             let fan = find(&mut parent, (3 * t + k) as u32);
             let v = tri[k];
-            tri[k] = *vertex_of_fan.entry(fan).or_insert_with(|| {
-                if !claimed[v as usize] {
+            let slot = &mut vertex_of_fan[fan as usize];
+            if *slot == u32::MAX {
+                *slot = if !claimed[v as usize] {
                     claimed[v as usize] = true;
                     v
                 } else {
                     surface.vertex_tet.push(surface.vertex_tet[v as usize]);
                     surface.vertex_bary.push(surface.vertex_bary[v as usize]);
                     (surface.vertex_tet.len() - 1) as u32
-                }
-            });
+                };
+            }
+            tri[k] = *slot;
         }
     }
     // Two sides of a crack sheet whose rim runs through both ends of an edge are two
     // edges between the same vertices (a flattened sphere's top and bottom chord):
     // every such pair but the first gets a midpoint vertex of its own, so each edge is
     // in exactly two triangles.
-    let mut seen: HashMap<(u32, u32), u32> = HashMap::new();
+    let mut seen: HashMap<(u32, u32), u32> = HashMap::default();
     for (h, g) in matched {
         let (t, k) = ((h / 3) as usize, (h % 3) as usize);
         let (a, b) = (triangles[t][k], triangles[t][(k + 1) % 3]);

@@ -505,12 +505,45 @@ impl Body {
         nodes.len()
     }
 
+    /// `p − x` less its best-fit infinitesimal rigid motion `t + ω × (x − c)`: K
+    /// annihilates those, so this gives the same `K u` in exact arithmetic, and in
+    /// floating point keeps a stiff body that flies and spins from feeding round-off of
+    /// `|K| |p − x|` into its forces (measured: a free body at E = 1e12 Pa, ν = 0.499
+    /// gained 1.5e-5 of its energy in 20 steps without the translation removed, a
+    /// spinning fragment 2e-5 without the rotation).
+    fn displacements_less_rigid(&self) -> Vec<Real> {
+        let n = self.node_count();
+        let at = |v: &[Real], i: usize| Vec3::new(v[3 * i], v[3 * i + 1], v[3 * i + 2]);
+        let inv = 1.0 / n.max(1) as Real;
+        let (mut c, mut t) = (Vec3::zeros(), Vec3::zeros());
+        for i in 0..n {
+            c += at(&self.rest, i) * inv;
+            t += (at(&self.positions, i) - at(&self.rest, i)) * inv;
+        }
+        // J ω = Σ r × d with J = Σ (|r|² I − r rᵀ).
+        let (mut j, mut rhs) = (Mat3::zeros(), Vec3::zeros());
+        for i in 0..n {
+            let r = at(&self.rest, i) - c;
+            let d = at(&self.positions, i) - at(&self.rest, i) - t;
+            j += Mat3::identity() * r.norm_squared() - r * r.transpose();
+            rhs += r.cross(&d);
+        }
+        let omega = j.try_inverse().map_or(Vec3::zeros(), |ji| ji * rhs);
+        let mut u = vec![0.0; 3 * n];
+        for i in 0..n {
+            let r = at(&self.rest, i) - c;
+            let d = at(&self.positions, i) - at(&self.rest, i) - t - omega.cross(&r);
+            u[3 * i..3 * i + 3].copy_from_slice(d.as_slice());
+        }
+        u
+    }
+
     /// The elastic force term `g` of the step: `K (p − x)` for linear elements,
     /// `Σ_e R K_e (Rᵀ p − x)` for corotational ones, N (the force on the nodes is `−g`).
     fn elastic_term(&self, rotations: &[UnitQuaternion<Real>], out: &mut [Real]) {
         match self.settings.model {
             ElementModel::Linear => {
-                let u: Vec<Real> = self.positions.iter().zip(&self.rest).map(|(p, x)| p - x).collect();
+                let u = self.displacements_less_rigid();
                 self.stiffness.mul_vec(&u, out);
             }
             ElementModel::Corotational => {
@@ -743,7 +776,7 @@ impl Body {
     pub fn elastic_energy(&self) -> Real {
         match self.settings.model {
             ElementModel::Linear => {
-                let u: Vec<Real> = self.positions.iter().zip(&self.rest).map(|(p, x)| p - x).collect();
+                let u = self.displacements_less_rigid();
                 self.stiffness.half_quadratic_form(&u)
             }
             ElementModel::Corotational => {

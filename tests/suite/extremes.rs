@@ -62,3 +62,125 @@ fn extreme_stiffness_incompressibility_and_time_steps_stay_finite_and_bounded() 
     }
     assert_eq!(report.len(), 96);
 }
+
+/// After fracture the bodies keep stepping stably under the same matrix: a bar with a
+/// crack right through it (two fragments, each its own body) and a second crack that
+/// stops inside the material (replicated elements, node copies), each body stepped
+/// with its clamp, gravity and the 50 m/s kick. Linear elements still never gain
+/// energy; corotational ones stay within the foundation's bound.
+#[test]
+fn fractured_bodies_stay_finite_and_bounded_at_the_extremes() {
+    use bevy_fracture::sim::fracture::{EdgeCuts, TET_EDGES, split};
+    let mesh = boxed([1.0, 0.2, 0.2], [10, 2, 2]);
+    let x = mesh.nodes();
+    let mut cuts = EdgeCuts::default();
+    let through = |p: &Vec3| p.x - 0.53 - 0.1 * p.y;
+    let partial = |p: &Vec3| p.x - 0.27 + 0.05 * p.z;
+    for t in mesh.tets() {
+        for &(i, j) in &TET_EDGES {
+            let (a, b) = (&x[t[i] as usize], &x[t[j] as usize]);
+            for (f, keep) in [
+                (&through as &dyn Fn(&Vec3) -> f64, true),
+                (&partial, a.y < 0.15 && b.y < 0.15),
+            ] {
+                let (da, db) = (f(a), f(b));
+                if da * db < 0.0 && keep {
+                    cuts.cut_edge(t[i], t[j], da / (da - db));
+                }
+            }
+        }
+    }
+    let s = split(&mesh, &cuts).unwrap();
+    assert_eq!(s.fragments.len(), 2, "one crack through, one stopping inside");
+    let mut cases = 0;
+    for model in [ElementModel::Linear, ElementModel::Corotational] {
+        for e in [1e4, 1e7, 1e10, 1e12] {
+            for nu in [0.0, 0.3, 0.49, 0.499] {
+                for dt in [1e-4, 1.0 / 60.0, 1.0 / 20.0] {
+                    for f in 0..s.fragments.len() {
+                        let settings = BodySettings {
+                            model,
+                            ..Default::default()
+                        };
+                        let (fragment, _) = s.fragment_mesh(f).unwrap();
+                        let mut body = Body::new(fragment, ElasticMaterial::new(e, nu, 1000.0), settings).unwrap();
+                        body.pin_where(|p| p.x < 1e-9);
+                        let mass = body.total_mass();
+                        body.apply_impulse_where(Vec3::new(0.0, 50.0 * mass, 20.0 * mass), |p| p.x > 0.8 || p.x < 0.3);
+                        let e0 = body.total_energy();
+                        body.step(dt).unwrap();
+                        let e1 = body.total_energy();
+                        let mut peak = e1;
+                        for _ in 0..20 {
+                            body.step(dt)
+                                .unwrap_or_else(|err| panic!("{model:?} E={e} ν={nu} Δt={dt}: {err}"));
+                            assert!(
+                                body.positions_flat()
+                                    .iter()
+                                    .chain(body.velocities_flat())
+                                    .all(|x| x.is_finite())
+                            );
+                            peak = peak.max(body.total_energy());
+                        }
+                        let kick = (e1 - e0).abs().max(1.0);
+                        let bound = match model {
+                            ElementModel::Linear => e1 + 1e-9 * kick,
+                            ElementModel::Corotational => e1 + 4.0 * kick,
+                        };
+                        assert!(
+                            peak <= bound,
+                            "fragment {f}, {model:?} E={e} ν={nu} Δt={dt}: energy rose from {e1:e} to {peak:e} J"
+                        );
+                        cases += 1;
+                    }
+                }
+            }
+        }
+    }
+    assert_eq!(cases, 192);
+}
+
+/// Bodies that are breaking — a blast cracking a block, at most stiffnesses into 2–36
+/// fragments within 10 steps — keep stepping at every stiffness and Poisson ratio of
+/// the matrix at a game time step: no error, nothing non-finite, mass conserved.
+#[test]
+fn bodies_stay_finite_while_they_shatter_at_the_extremes() {
+    use bevy_fracture::sim::fracture::{CrackCriterion, FractureSet, StrengthSpread};
+    for e in [1e4, 1e7, 1e10, 1e12] {
+        for nu in [0.0, 0.3, 0.49, 0.499] {
+            // A blast of 20 m/s. At Δt = 1/60 s implicit Euler lets a stiff body take
+            // up only a stress of about ρ v L / Δt ≈ 0.2 MPa whatever E, so the
+            // fracture stress is that of a strain of 1e-3 or 20 kPa, the lower.
+            let material = ElasticMaterial::new(e, nu, 1000.0).with_fracture_stress((1e-3 * e).min(2e4));
+            let body = Body::new(boxed([0.4, 0.4, 0.4], [4, 4, 4]), material, BodySettings::default()).unwrap();
+            let criterion = CrackCriterion {
+                spread: StrengthSpread::Weibull { modulus: 6.0, seed: 3 },
+                ..Default::default()
+            };
+            let mut set = FractureSet::new(body, criterion);
+            let (body, _) = &mut set.bodies[0];
+            let mass = body.total_mass();
+            body.apply_explosion(Vec3::repeat(0.2), 20.0 * mass, 0.5);
+            let (mut broke, mut cracked) = (0, 0);
+            for _ in 0..10 {
+                let step = set.step(1.0 / 60.0).unwrap_or_else(|err| panic!("E={e} ν={nu}: {err}"));
+                broke += step.broken_off;
+                cracked += step.cracked_elements.len();
+                for (b, _) in &set.bodies {
+                    assert!(
+                        b.positions_flat()
+                            .iter()
+                            .chain(b.velocities_flat())
+                            .all(|x| x.is_finite()),
+                        "E={e} ν={nu}: finite"
+                    );
+                }
+            }
+            assert!(
+                (set.total_mass() - mass).abs() < 1e-12 * mass,
+                "E={e} ν={nu}: mass conserved through {broke} fragments"
+            );
+            assert!(cracked > 0, "E={e} ν={nu}: the blast cracks the block");
+        }
+    }
+}

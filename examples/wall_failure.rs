@@ -79,11 +79,12 @@ fn headless() {
             first = Some((body.time(), highest));
         }
     }
+    let world = app.world_mut();
+    let fragments = world.query::<&Fragment>().iter(world).count() + 1;
     let world = app.world();
-    let fragments = world.get::<BodyFracture>(e).map_or(1, |f| f.0.fragment_count());
     match first {
         Some((t, y)) => eprintln!(
-            "the wall cracked at t = {t:.3} s, all first cracks below y = {y:.3} m (the base); {fragments} fragments after 1 s"
+            "the wall cracked at t = {t:.3} s, all first cracks below y = {y:.3} m (the base); {fragments} bodies after 1 s"
         ),
         None => eprintln!("the wall did not crack"),
     }

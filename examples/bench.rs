@@ -630,6 +630,13 @@ fn main() {
                 "step --shape torus --tets 500000 --steps 3",
                 "mesh --shape torus --tets 500000",
                 "mesh --surface assets/trefoil.obj --tets 100000",
+                "notched_bar --res 4",
+                "notched_bar --res 6",
+                "wall --res 2",
+                "wall --res 3",
+                "explode --shape box --tets 10000 --max-cracks 1024",
+                "explode --shape sphere --tets 10000 --max-cracks 256",
+                "explode --surface assets/trefoil.obj --tets 10000 --max-cracks 256",
             ];
             let exe = std::env::current_exe().expect("own path");
             for row in rows {

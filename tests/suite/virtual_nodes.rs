@@ -268,3 +268,44 @@ fn a_crack_that_branches_off_another_makes_three_closed_fragments() {
     let volumes = check_fragments(&mesh, &cuts);
     assert_eq!(volumes.len(), 3, "a branch on one side: {volumes:?}");
 }
+
+#[test]
+fn a_crack_through_a_body_with_a_fine_surface_leaves_closed_fragments_clipped_at_the_crack() {
+    // A sphere made from its surface (a fine surface embedded in a lattice): the plane
+    // through it splits it into two fragments whose surfaces — the sphere's surface
+    // clipped at the crack, plus the crack faces clipped at the sphere — are closed,
+    // outward, and enclose the material on either side of the plane.
+    let mesh = bevy_fracture::sim::mesh::sphere(0.5, bevy_fracture::sim::mesh::Resolution::TargetTets(3_000)).unwrap();
+    let mut cuts = EdgeCuts::default();
+    cut_by(&mesh, &mut cuts, |p| p.x - 0.0123 - 0.1 * p.y, |_| true);
+    let s = split(&mesh, &cuts).unwrap();
+    assert_eq!(s.fragments.len(), 2);
+    let sphere = {
+        let surface = mesh.surface();
+        closed_volume(&surface.positions(mesh.tets(), mesh.nodes()), &surface.triangles).unwrap()
+    };
+    let mut total = 0.0;
+    for f in 0..2 {
+        let (fragment, _) = s.fragment_mesh(f).unwrap();
+        let surface = fragment.surface();
+        let points = surface.positions(fragment.tets(), fragment.nodes());
+        let enclosed = closed_volume(&points, &surface.triangles).unwrap_or_else(|e| panic!("fragment {f}: {e}"));
+        let material = fragment.material_volume();
+        eprintln!("fragment {f}: encloses {enclosed}, material {material}");
+        // The material fractions are sampled (35 points per cut element): within 2 %.
+        assert!(
+            (enclosed - material).abs() < 0.02 * material,
+            "fragment {f}: {enclosed} vs {material}"
+        );
+        // Crack faces run through elements: vertices inside them, not on their faces.
+        let inside = surface
+            .vertex_bary
+            .iter()
+            .filter(|w| w.iter().all(|&c| c > 0.0))
+            .count();
+        assert!(inside > 10, "fragment {f}: {inside} vertices inside elements");
+        total += enclosed;
+    }
+    // The two surfaces share the crack exactly: together they enclose the sphere.
+    assert!((total - sphere).abs() < 1e-9 * sphere, "{total} vs {sphere}");
+}

@@ -5,6 +5,8 @@
 
 mod criterion;
 mod cuts;
+mod fine_clip;
+mod fine_surface;
 mod fracturing;
 mod virtual_nodes;
 

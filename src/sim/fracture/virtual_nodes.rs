@@ -14,6 +14,8 @@
 
 use rustc_hash::FxHashMap as HashMap;
 
+use super::fine_clip::{self, GeoKey, Vtx};
+use super::fine_surface::{FineSurface, Support};
 use super::{EdgeCuts, TET_EDGES, TET_FACES};
 use crate::sim::mesh::EmbeddedSurface;
 use crate::sim::{MeshError, Real, TetMesh, Vec3};
@@ -151,6 +153,9 @@ pub struct Domain {
     adjacent: Vec<[u32; 4]>,
     /// Whether the root mesh is drawn by its own boundary faces.
     boundary_drawn: bool,
+    /// Otherwise its fine surface, cut along the element faces (the part on this
+    /// domain's elements).
+    fine: Option<FineSurface>,
     /// For each node, the root mesh's node it is.
     root_node: Vec<u32>,
     /// For each element, the root mesh's element it is.
@@ -182,12 +187,15 @@ impl Domain {
             .iter()
             .map(|a| (0..4).filter(|&f| a[f] == NONE).fold(0u8, |m, f| m | (1 << f)))
             .collect();
+        let boundary_drawn = mesh.surface_is_boundary();
+        let fine = (!boundary_drawn).then(|| FineSurface::cut(&mesh, &adjacent));
         Self {
             owned: vec![0b1111; n],
             share: vec![1.0; n],
+            fine,
             boundary,
             adjacent,
-            boundary_drawn: mesh.surface_is_boundary(),
+            boundary_drawn,
             root_node: (0..mesh.node_count() as u32).collect(),
             root_element: (0..n as u32).collect(),
             mesh,
@@ -238,24 +246,17 @@ impl Domain {
                 fragment_of[r as usize] = i as u32;
             }
         }
-        // Which fragment each fine-surface triangle goes with (that of its first vertex).
-        let mut triangles: Vec<Vec<u32>> = vec![Vec::new(); split.fragments.len()];
-        if !self.boundary_drawn {
-            let s = self.mesh.surface();
-            for (k, t) in s.triangles.iter().enumerate() {
-                let rides: Vec<u32> = t
-                    .iter()
-                    .filter_map(|&v| self.ride(split, v as usize).map(|r| fragment_of[r]))
-                    .collect();
-                if rides.len() == 3 && rides.iter().all(|&f| f == rides[0]) {
-                    triangles[rides[0] as usize].push(k as u32);
-                }
+        // The fine surface's triangles by element.
+        let mut fine_by_element: Vec<Vec<u32>> = vec![Vec::new(); if self.fine.is_some() { n } else { 0 }];
+        if let Some(fine) = &self.fine {
+            for (i, &e) in fine.element.iter().enumerate() {
+                fine_by_element[e as usize].push(i as u32);
             }
         }
         let mut local_element = vec![NONE; n];
         let mut local_node = vec![NONE; self.mesh.node_count()];
         let mut out = Vec::with_capacity(split.fragments.len());
-        for (i, replicas) in split.fragments.iter().enumerate() {
+        for replicas in &split.fragments {
             let mut elements: Vec<u32> = Vec::new();
             let mut owned: Vec<u8> = Vec::new();
             let mut share: Vec<Real> = Vec::new();
@@ -285,21 +286,43 @@ impl Domain {
                     *slot
                 }));
             }
-            let mut surface = EmbeddedSurface::default();
-            let s = self.mesh.surface();
-            let mut local_vertex: HashMap<u32, u32> = HashMap::default();
-            for &k in &triangles[i] {
-                let t = s.triangles[k as usize].map(|v| {
-                    *local_vertex.entry(v).or_insert_with(|| {
-                        surface
-                            .vertex_tet
-                            .push(local_element[s.vertex_tet[v as usize] as usize]);
-                        surface.vertex_bary.push(s.vertex_bary[v as usize]);
-                        (surface.vertex_tet.len() - 1) as u32
-                    })
-                });
-                surface.triangles.push(t);
-            }
+            // The fine surface on the fragment's elements (all of it on elements it
+            // shares: its split keeps only its pieces' parts).
+            let fine = self.fine.as_ref().map(|fine| {
+                let mut sub = FineSurface::default();
+                let mut local_vertex: HashMap<u32, u32> = HashMap::default();
+                let remap = |n: u32| local_node[n as usize];
+                for &e in &elements {
+                    for &ti in &fine_by_element[e as usize] {
+                        let tri = fine.triangles[ti as usize].map(|v| {
+                            *local_vertex.entry(v).or_insert_with(|| {
+                                sub.positions.push(fine.positions[v as usize]);
+                                sub.key.push(fine.key[v as usize]);
+                                sub.support.push(match fine.support[v as usize] {
+                                    Support::Node(a) => Support::Node(remap(a)),
+                                    Support::Edge(ab) => {
+                                        let mut ab = ab.map(remap);
+                                        ab.sort_unstable();
+                                        Support::Edge(ab)
+                                    }
+                                    Support::Face(abc) => {
+                                        let mut abc = abc.map(remap);
+                                        abc.sort_unstable();
+                                        Support::Face(abc)
+                                    }
+                                    Support::Interior(g) => Support::Interior(local_element[g as usize]),
+                                });
+                                (sub.positions.len() - 1) as u32
+                            })
+                        });
+                        sub.triangles.push(tri);
+                        sub.element.push(local_element[e as usize]);
+                        sub.source.push(fine.source[ti as usize]);
+                    }
+                }
+                sub
+            });
+            let surface = EmbeddedSurface::default();
             let fraction = elements
                 .iter()
                 .map(|&e| self.mesh.material_fraction(e as usize))
@@ -326,6 +349,7 @@ impl Domain {
                     })
                     .collect(),
                 boundary_drawn: self.boundary_drawn,
+                fine,
                 root_node,
                 root_element: elements.iter().map(|&e| self.root_element[e as usize]).collect(),
                 mesh,
@@ -341,23 +365,6 @@ impl Domain {
         }
         out
     }
-
-    /// The replica of `split` the fine-surface vertex `v` rides on: the one holding
-    /// its element's node of largest weight (else any replica of the element).
-    fn ride(&self, split: &SplitMesh, v: usize) -> Option<usize> {
-        let s = self.mesh.surface();
-        ride(
-            &split.first_replica,
-            &split.element_piece,
-            s.vertex_tet[v] as usize,
-            &s.vertex_bary[v],
-        )
-    }
-}
-
-fn ride(first: &[u32], piece: &[u8], e: usize, w: &[Real; 4]) -> Option<usize> {
-    let k = (0..4).max_by(|&a, &b| w[a].total_cmp(&w[b])).unwrap_or(0);
-    replica_holding(first, piece, e, k).or_else(|| (first[e] < first[e + 1]).then_some(first[e] as usize))
 }
 
 /// Splits `mesh` along `cuts` (see the module docs): [`split_domain`] of the whole mesh.
@@ -617,6 +624,9 @@ fn fractured_surface(
                 }
             }
         }
+        if !domain.boundary_drawn {
+            continue; // the fine surface's clipping draws the cracks (below)
+        }
         if planar {
             if piece.len() < 4
                 && let Some(ring) = cuts.crack_ring(x, &orig, piece[0])
@@ -635,33 +645,80 @@ fn fractured_surface(
             }
         }
     }
-    if domain.boundary_drawn {
-        let material = |r: u32, copy: u32| {
-            let t = &tets[r as usize];
-            (0..4).any(|k| t[k] == copy && element_piece[r as usize] & (1 << k) != 0)
-        };
-        let same_side = |a: u32, b: u32| tets[a as usize].iter().any(|&n| material(a, n) && material(b, n));
-        make_manifold(&mut surface, tets, same_side, &drawn_by);
-    } else {
-        // The fine surface rides on the replica of its element that holds the node
-        // with the largest weight.
-        let s = mesh.surface();
-        let mut index = vec![u32::MAX; s.vertex_count()];
-        for (v, (&e, w)) in s.vertex_tet.iter().zip(&s.vertex_bary).enumerate() {
-            if let Some(r) = ride(first_replica, element_piece, e as usize, w) {
-                index[v] = surface.vertex_tet.len() as u32;
-                surface.vertex_tet.push(r as u32);
-                surface.vertex_bary.push(*w);
-            }
-        }
-        surface.triangles.extend(
-            s.triangles
+    if let Some(fine) = domain.fine.as_ref().filter(|_| !domain.boundary_drawn) {
+        // The fine surface clipped at the cracks; its vertices are shared by what they
+        // are and the copies of the nodes they lie on, as the crack corners are.
+        let mut fine_vertex: HashMap<(GeoKey, [u32; 4]), u32> = HashMap::default();
+        let mut emit = |r: usize, poly: &[Vtx]| {
+            let orig = mesh.tets()[element_origin[r] as usize];
+            let t = &tets[r];
+            let ids: Vec<u32> = poly
                 .iter()
-                .map(|t| t.map(|i| index[i as usize]))
-                .filter(|t| t.iter().all(|&i| i != u32::MAX)),
+                .map(|v| {
+                    let mut copies = [u32::MAX; 4];
+                    for k in 0..4 {
+                        if v.support & (1 << k) != 0 {
+                            copies[k] = t[k];
+                        }
+                    }
+                    copies.sort_unstable();
+                    *fine_vertex.entry((v.key, copies)).or_insert_with(|| {
+                        surface.vertex_tet.push(r as u32);
+                        surface.vertex_bary.push(barycentric(x, &orig, &v.pos, v.support));
+                        (surface.vertex_tet.len() - 1) as u32
+                    })
+                })
+                .collect();
+            for k in 1..ids.len().saturating_sub(1) {
+                surface.triangles.push([ids[0], ids[k], ids[k + 1]]);
+                drawn_by.push(r as u32);
+            }
+        };
+        // Elements the surface misses are inside it (fraction 1) or outside (kept with
+        // the mesher's least fraction, 0.5 / 35).
+        let solid = |e: usize| mesh.material_fraction(e) >= 0.5;
+        fine_clip::clip(
+            x,
+            mesh.tets(),
+            fine,
+            cuts,
+            element_piece,
+            first_replica,
+            &solid,
+            &mut emit,
         );
     }
+    let material = |r: u32, copy: u32| {
+        let t = &tets[r as usize];
+        (0..4).any(|k| t[k] == copy && element_piece[r as usize] & (1 << k) != 0)
+    };
+    let same_side = |a: u32, b: u32| tets[a as usize].iter().any(|&n| material(a, n) && material(b, n));
+    make_manifold(&mut surface, tets, same_side, &drawn_by);
     surface
+}
+
+/// The barycentric weights of rest position `p` in element `t` (nodes `x`), kept to
+/// the local nodes `support` (bits) it lies on.
+fn barycentric(x: &[Vec3], t: &[u32; 4], p: &Vec3, support: u8) -> [Real; 4] {
+    use crate::sim::mesh::tet_signed_volume;
+    let n = t.map(|k| x[k as usize]);
+    let v = tet_signed_volume(&n[0], &n[1], &n[2], &n[3]);
+    let mut w = [0.0; 4];
+    for k in 0..4 {
+        if support & (1 << k) != 0 {
+            let mut q = n;
+            q[k] = *p;
+            w[k] = (tet_signed_volume(&q[0], &q[1], &q[2], &q[3]) / v).max(0.0);
+        }
+    }
+    let sum: Real = w.iter().sum();
+    if sum > 0.0 {
+        w.iter_mut().for_each(|c| *c /= sum);
+    } else {
+        let k = support.trailing_zeros().min(3) as usize;
+        w[k] = 1.0;
+    }
+    w
 }
 
 /// Makes a closed surface whose sheets touch along edges (an edge in four triangles:

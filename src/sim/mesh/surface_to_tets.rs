@@ -214,7 +214,11 @@ fn tetrahedralize_at(surface: &TriSurface, resolution: Resolution) -> Result<Tet
     if !(h.is_finite() && h > 0.0) {
         return Err(MeshError::Empty);
     }
-    let origin = lo - Vec3::repeat(0.5 * h);
+    // Unequal offsets per axis: the lattice's planes — axis planes and the Kuhn
+    // diagonals x − y, y − z, x − z = const — then miss the flat faces, straight
+    // edges and diagonals a modelled surface puts at round coordinates, which would
+    // otherwise lie exactly in element faces.
+    let origin = lo - Vec3::new(0.5, 0.627, 0.811) * h;
     let dims: [usize; 3] = std::array::from_fn(|a| (((hi[a] - origin[a]) / h).ceil() as usize + 1).max(1));
     let [nx, ny, nz] = dims;
     let cell = |i: usize, j: usize, k: usize| i + nx * (j + ny * k);

@@ -1,0 +1,665 @@
+//! Clipping a fine embedded surface at the cracks, element by element.
+//!
+//! The surface is first cut along the element faces ([`FineSurface`]), so each of its
+//! triangles lies in one element. In an element with cuts, the cracks divide it into
+//! the cones from its centroid over the regions its cuts make on its faces
+//! ([`EdgeCuts::face_regions`]); a piece of material is the union of its regions'
+//! cones. Each surface triangle is clipped by each cone (by the planes through the
+//! centroid and the region's edges) and the part inside goes to the replica of that
+//! region's piece. Each crack wall (a cone side between regions of different pieces)
+//! is split by the surface's trace on it and keeps the part behind the surface, inside
+//! the material. Every new vertex is named by what it lies on, so the parts made on
+//! either side of a wall, and by the elements on either side of a face, share their
+//! vertices: each fragment's surface is closed.
+
+use rustc_hash::FxHashMap as HashMap;
+
+use super::fine_surface::{FineSurface, Support};
+use super::{Corner, EdgeCuts, TET_FACES};
+use crate::sim::mesh::tet_signed_volume;
+use crate::sim::{Real, Vec3};
+
+/// A corner of the crack geometry named by global (domain) ids, the same from every
+/// element that sees it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub(crate) enum GCorner {
+    Node(u32),
+    Cut(u32, u32),
+    FaceCenter([u32; 3]),
+    Centroid(u32),
+}
+
+/// What a vertex of the clipped surface is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub(crate) enum GeoKey {
+    /// A corner of the crack geometry.
+    Corner(GCorner),
+    /// A vertex of the cut fine surface.
+    Fine(u32),
+    /// Where the fine surface edge crosses the plane through element `e`'s centroid
+    /// and two region corners.
+    ClipEdge((u32, u32), u32, GCorner, GCorner),
+    /// Where a fine surface edge on an element face crosses a segment of that face's
+    /// cuts.
+    FaceCross((u32, u32), GCorner, GCorner),
+    /// Where the line from element `e`'s centroid to a corner pierces a fine triangle.
+    ConeEdge(u32, u32, GCorner),
+    /// A crossing that a consistent clip later cuts away again.
+    Passing(u32, u32, u32, u32),
+}
+
+/// A vertex of a clipped polygon: its name, the local nodes (bits) of its element it
+/// lies on (all four: inside), its rest position, and — for corners of the crack
+/// geometry — its exact barycentric weights.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Vtx {
+    pub key: GeoKey,
+    pub support: u8,
+    pub pos: Vec3,
+}
+
+/// A segment of the surface's trace on a wall, as the surface runs it, with the
+/// surface's normal there.
+type Trace = (Vtx, Vtx, Vec3);
+
+/// A vertex while clipping: what it lies on too.
+#[derive(Debug, Clone, Copy)]
+struct Clip {
+    v: Vtx,
+    /// The fine edge it lies on (sorted vertex ids), if any.
+    fine_edge: Option<(u32, u32)>,
+    /// A second fine edge (a fine vertex lies on two of its triangle's edges).
+    fine_edge2: Option<(u32, u32)>,
+    /// The cone planes (index into the region's sides) it lies on, as bits.
+    planes: u32,
+}
+
+/// The canonical rest position of a crack corner.
+fn corner_pos(x: &[Vec3], cuts: &EdgeCuts, c: &GCorner, centroid: &Vec3) -> Vec3 {
+    let cut = |a: u32, b: u32| {
+        let t = cuts.get(a, b).unwrap_or(0.5);
+        x[a as usize] + (x[b as usize] - x[a as usize]) * t
+    };
+    match *c {
+        GCorner::Node(n) => x[n as usize],
+        GCorner::Cut(a, b) => cut(a, b),
+        GCorner::FaceCenter([a, b, c]) => (cut(a, b) + cut(b, c) + cut(a, c)) / 3.0,
+        GCorner::Centroid(_) => *centroid,
+    }
+}
+
+fn global(c: &Corner, t: &[u32; 4], e: u32) -> GCorner {
+    match *c {
+        Corner::Node(k) => GCorner::Node(t[k]),
+        Corner::Cut(u, v) => GCorner::Cut(t[u].min(t[v]), t[u].max(t[v])),
+        Corner::FaceCenter([a, b, c]) => {
+            let mut f = [t[a], t[b], t[c]];
+            f.sort_unstable();
+            GCorner::FaceCenter(f)
+        }
+        Corner::Centroid => GCorner::Centroid(e),
+    }
+}
+
+/// The local nodes (bits) a crack corner lies on.
+fn corner_support(c: &Corner) -> u8 {
+    match *c {
+        Corner::Node(k) => 1 << k,
+        Corner::Cut(u, v) => (1 << u) | (1 << v),
+        Corner::FaceCenter([a, b, c]) => (1 << a) | (1 << b) | (1 << c),
+        Corner::Centroid => 0b1111,
+    }
+}
+
+/// The local nodes (bits) of element `t` a fine vertex lies on.
+fn fine_support(s: &Support, t: &[u32; 4]) -> u8 {
+    let bit = |n: u32| t.iter().position(|&m| m == n).map_or(0u8, |k| 1 << k);
+    match s {
+        Support::Node(n) => bit(*n),
+        Support::Edge(e) => e.iter().fold(0, |m, &n| m | bit(n)),
+        Support::Face(f) => f.iter().fold(0, |m, &n| m | bit(n)),
+        Support::Interior(_) => 0b1111,
+    }
+}
+
+/// Where the segment `a → b` crosses the line through `p`, `q` (all in the plane of
+/// normal `n`), as a parameter from `a`.
+fn segment_line_parameter(a: &Vec3, b: &Vec3, p: &Vec3, q: &Vec3, n: &Vec3) -> Real {
+    let dir = q - p;
+    let side = |y: &Vec3| dir.cross(&(y - p)).dot(n);
+    let (da, db) = (side(a), side(b));
+    if da == db { 0.5 } else { da / (da - db) }
+}
+
+/// Where the line from `c` through `r` pierces the plane of triangle `tri`.
+fn line_plane(c: &Vec3, r: &Vec3, tri: [&Vec3; 3]) -> Vec3 {
+    let n = (tri[1] - tri[0]).cross(&(tri[2] - tri[0]));
+    let (dc, dr) = (n.dot(&(c - tri[0])), n.dot(&(r - tri[0])));
+    let t = if dc == dr { 0.5 } else { dc / (dc - dr) };
+    c + (r - c) * t
+}
+
+/// The parts of the fine surface each replica of a split holds, clipped at the
+/// cracks: `emit(replica, polygon)` for each (outward, as the surface). Elements
+/// without cuts pass their triangles through whole.
+#[allow(clippy::too_many_arguments)]
+pub(crate) fn clip(
+    x: &[Vec3],
+    tets: &[[u32; 4]],
+    fine: &FineSurface,
+    cuts: &EdgeCuts,
+    element_piece: &[u8],
+    first_replica: &[u32],
+    solid: &dyn Fn(usize) -> bool,
+    emit: &mut dyn FnMut(usize, &[Vtx]),
+) {
+    let mut by_element: Vec<Vec<u32>> = vec![Vec::new(); tets.len()];
+    for (i, &e) in fine.element.iter().enumerate() {
+        by_element[e as usize].push(i as u32);
+    }
+    let fine_vtx = |v: u32, t: &[u32; 4]| Vtx {
+        key: GeoKey::Fine(v),
+        support: fine_support(&fine.support[v as usize], t),
+        pos: fine.positions[v as usize],
+    };
+    for (e, orig) in tets.iter().enumerate() {
+        let replicas = first_replica[e] as usize..first_replica[e + 1] as usize;
+        if replicas.is_empty() {
+            continue;
+        }
+        let holding = |mask: u8| replicas.clone().find(|&r| element_piece[r] & mask != 0);
+        let cut_here = cuts.pattern(orig).iter().any(|&c| c);
+        if !cut_here {
+            for &i in &by_element[e] {
+                let poly: Vec<Vtx> = fine.triangles[i as usize].iter().map(|&v| fine_vtx(v, orig)).collect();
+                emit(replicas.start, &poly);
+            }
+            continue;
+        }
+        let centroid: Vec3 = orig.iter().map(|&n| x[n as usize]).sum::<Vec3>() / 4.0;
+        // The regions of the element's faces, with their replicas.
+        let mut regions: Vec<(u8, Vec<Corner>, usize)> = Vec::new();
+        for face in &TET_FACES {
+            for (mask, poly) in cuts.face_regions(orig, face) {
+                if let Some(r) = holding(mask) {
+                    regions.push((mask, poly, r));
+                }
+            }
+        }
+        // Trace of the surface on each wall: (wall's region index, side index) →
+        // segments with the surface normal.
+        let mut traces: HashMap<(usize, usize), Vec<Trace>> = HashMap::default();
+        for &i in &by_element[e] {
+            let tri = fine.triangles[i as usize];
+            let pts = tri.map(|v| &fine.positions[v as usize]);
+            let normal = (pts[1] - pts[0]).cross(&(pts[2] - pts[0]));
+            // The face (local node bits) a fine edge lies on, if any.
+            let edge_on_face = |fa: u32, fb: u32| {
+                let (sa, sb) = (
+                    fine_support(&fine.support[fa as usize], orig),
+                    fine_support(&fine.support[fb as usize], orig),
+                );
+                (0..4)
+                    .map(|skip| 0b1111u8 & !(1 << skip))
+                    .find(|&f| sa & !f == 0 && sb & !f == 0)
+            };
+            for (ri, (mask, corners, r)) in regions.iter().enumerate() {
+                let n = corners.len();
+                let gc: Vec<GCorner> = corners.iter().map(|c| global(c, orig, e as u32)).collect();
+                let cp: Vec<Vec3> = gc.iter().map(|c| corner_pos(x, cuts, c, &centroid)).collect();
+                let cs: Vec<u8> = corners.iter().map(corner_support).collect();
+                // The cone's sides, between the corners that are not crack fronts on
+                // an edge (those lie on the side along that element edge).
+                let front =
+                    |k: usize| matches!(corners[k], Corner::Cut(u, v) if mask & (1 << u) != 0 && mask & (1 << v) != 0);
+                let keep: Vec<usize> = (0..n).filter(|&k| !front(k)).collect();
+                let m = keep.len();
+                // Per side: corner indices, plane key, the plane's points, sign, the
+                // element edge it runs along (local node bits) if any.
+                struct Side {
+                    a: usize,
+                    b: usize,
+                    key: (GCorner, GCorner),
+                    plane: [Vec3; 3],
+                    sign: Real,
+                    along: u8,
+                }
+                let sides: Vec<Side> = (0..m)
+                    .map(|j| {
+                        let (a, b) = (keep[j], keep[(j + 1) % m]);
+                        let along = cs[a] | cs[b];
+                        if along.count_ones() == 2 {
+                            // Along an element edge: the plane through it and the
+                            // centroid, named by the edge, the same from every face.
+                            let ends: Vec<u32> = (0..4).filter(|k| along & (1 << k) != 0).map(|k| orig[k]).collect();
+                            let (lo, hi) = (ends[0].min(ends[1]), ends[0].max(ends[1]));
+                            let (pl, ph) = (x[lo as usize], x[hi as usize]);
+                            let sign = if (cp[b] - cp[a]).dot(&(ph - pl)) >= 0.0 {
+                                1.0
+                            } else {
+                                -1.0
+                            };
+                            Side {
+                                a,
+                                b,
+                                key: (GCorner::Node(lo), GCorner::Node(hi)),
+                                plane: [centroid, pl, ph],
+                                sign,
+                                along,
+                            }
+                        } else {
+                            let (g0, g1) = if gc[a] <= gc[b] { (a, b) } else { (b, a) };
+                            let sign = if g0 == a { 1.0 } else { -1.0 };
+                            Side {
+                                a,
+                                b,
+                                key: (gc[g0], gc[g1]),
+                                plane: [centroid, cp[g0], cp[g1]],
+                                sign,
+                                along: 0,
+                            }
+                        }
+                    })
+                    .collect();
+                let mut poly: Vec<Clip> = (0..3)
+                    .map(|k| Clip {
+                        v: fine_vtx(tri[k], orig),
+                        fine_edge: Some((tri[k].min(tri[(k + 1) % 3]), tri[k].max(tri[(k + 1) % 3]))),
+                        fine_edge2: Some((tri[k].min(tri[(k + 2) % 3]), tri[k].max(tri[(k + 2) % 3]))),
+                        planes: 0,
+                    })
+                    .collect();
+                for (j, side) in sides.iter().enumerate() {
+                    let [c0, c1, c2] = &side.plane;
+                    let dist = |c: &Clip| -> Real {
+                        if c.planes & (1 << j) != 0 {
+                            return 0.0;
+                        }
+                        if side.along != 0 && c.v.support & !side.along == 0 {
+                            return 0.0;
+                        }
+                        side.sign * tet_signed_volume(c0, c1, c2, &c.v.pos)
+                    };
+                    let d: Vec<Real> = poly.iter().map(dist).collect();
+                    for (c, &dv) in poly.iter_mut().zip(&d) {
+                        if dv == 0.0 {
+                            c.planes |= 1 << j;
+                        }
+                    }
+                    let mut next: Vec<Clip> = Vec::with_capacity(poly.len() + 2);
+                    for k in 0..poly.len() {
+                        let l = (k + 1) % poly.len();
+                        if d[k] >= 0.0 {
+                            next.push(poly[k]);
+                        }
+                        if (d[k] > 0.0 && d[l] < 0.0) || (d[k] < 0.0 && d[l] > 0.0) {
+                            let (p, q) = (&poly[k], &poly[l]);
+                            let common_edge = [p.fine_edge, p.fine_edge2]
+                                .into_iter()
+                                .flatten()
+                                .find(|fe| q.fine_edge == Some(*fe) || q.fine_edge2 == Some(*fe));
+                            let s = d[k] / (d[k] - d[l]);
+                            let mut c = Clip {
+                                v: Vtx {
+                                    key: GeoKey::Passing(i, ri as u32, j as u32, k as u32),
+                                    support: 0b1111,
+                                    pos: p.v.pos + (q.v.pos - p.v.pos) * s,
+                                },
+                                fine_edge: None,
+                                fine_edge2: None,
+                                // On every plane the clipped edge lay on, and this one.
+                                planes: (1 << j) | (p.planes & q.planes),
+                            };
+                            if let Some((fa, fb)) = common_edge {
+                                let (pa, pb) = (&fine.positions[fa as usize], &fine.positions[fb as usize]);
+                                c.fine_edge = Some((fa, fb));
+                                let on_face = edge_on_face(fa, fb);
+                                let side_on_face = on_face.filter(|f| (cs[side.a] | cs[side.b]) & !f == 0);
+                                if let (Some(face_mask), 0) = (side_on_face, side.along) {
+                                    // On a face, against a segment of that face's cuts:
+                                    // the same point from the element across it.
+                                    let mut sorted: Vec<u32> =
+                                        (0..4).filter(|k| face_mask & (1 << k) != 0).map(|k| orig[k]).collect();
+                                    sorted.sort_unstable();
+                                    let fx: Vec<&Vec3> = sorted.iter().map(|&g| &x[g as usize]).collect();
+                                    let nf = (fx[1] - fx[0]).cross(&(fx[2] - fx[0]));
+                                    let (g0, g1) = if gc[side.a] <= gc[side.b] {
+                                        (side.a, side.b)
+                                    } else {
+                                        (side.b, side.a)
+                                    };
+                                    let t = segment_line_parameter(pa, pb, &cp[g0], &cp[g1], &nf);
+                                    c.v.key = GeoKey::FaceCross((fa, fb), gc[g0], gc[g1]);
+                                    c.v.support = face_mask;
+                                    c.v.pos = pa + (pb - pa) * t;
+                                } else {
+                                    let da = tet_signed_volume(c0, c1, c2, pa);
+                                    let db = tet_signed_volume(c0, c1, c2, pb);
+                                    let t = if da == db { 0.5 } else { da / (da - db) };
+                                    c.v.key = GeoKey::ClipEdge((fa, fb), e as u32, side.key.0, side.key.1);
+                                    c.v.pos = pa + (pb - pa) * t;
+                                    if side.along != 0 {
+                                        // The pyramid boundary: on the face the fine edge
+                                        // lies on, if it does.
+                                        if let Some(f) = on_face {
+                                            c.v.support = f;
+                                        }
+                                    }
+                                }
+                            } else {
+                                // Along an earlier side: the cone edge they share.
+                                let shared = p.planes & q.planes & !(1 << j);
+                                if let Some(o) = (0..m).find(|&o| shared & (1 << o) != 0) {
+                                    let corner = if sides[o].b == side.a {
+                                        Some(side.a)
+                                    } else if sides[o].a == side.b {
+                                        Some(side.b)
+                                    } else {
+                                        None
+                                    };
+                                    if let Some(cr) = corner {
+                                        c.v.key = GeoKey::ConeEdge(i, e as u32, gc[cr]);
+                                        c.v.pos = line_plane(&centroid, &cp[cr], pts);
+                                        c.planes |= 1 << o;
+                                    }
+                                }
+                            }
+                            next.push(c);
+                        }
+                    }
+                    poly = next;
+                    if poly.is_empty() {
+                        break;
+                    }
+                }
+                let mut out: Vec<Clip> = poly;
+                out.dedup_by(|p, q| p.v.key == q.v.key);
+                while out.len() > 1 && out[0].v.key == out[out.len() - 1].v.key {
+                    out.pop();
+                }
+                if out.len() < 3 {
+                    continue;
+                }
+                // Where a side along an element edge passes that edge's cut point, the
+                // line from the centroid to it meets the polygon: a vertex there, as
+                // the faces on which that point is a corner make one.
+                let mut with_cuts: Vec<Clip> = Vec::with_capacity(out.len() + 2);
+                for k in 0..out.len() {
+                    let (p, q) = (out[k], out[(k + 1) % out.len()]);
+                    with_cuts.push(p);
+                    let on = p.planes & q.planes;
+                    for (j, side) in sides.iter().enumerate() {
+                        if side.along == 0 || on & (1 << j) == 0 {
+                            continue;
+                        }
+                        let ends: Vec<usize> = (0..4).filter(|k| side.along & (1 << k) != 0).collect();
+                        let (u, v) = (ends[0], ends[1]);
+                        if cuts.get(orig[u], orig[v]).is_none() {
+                            continue;
+                        }
+                        let g = global(&Corner::Cut(u, v), orig, e as u32);
+                        if p.v.key == GeoKey::ConeEdge(i, e as u32, g) || q.v.key == GeoKey::ConeEdge(i, e as u32, g) {
+                            continue;
+                        }
+                        let cpos = corner_pos(x, cuts, &g, &centroid);
+                        let [c0, c1, c2] = &side.plane;
+                        let nplane = (c1 - c0).cross(&(c2 - c0));
+                        let lside = |y: &Vec3| (cpos - c0).cross(&(y - c0)).dot(&nplane);
+                        let (sp, sq) = (lside(&p.v.pos), lside(&q.v.pos));
+                        if (sp > 0.0 && sq < 0.0) || (sp < 0.0 && sq > 0.0) {
+                            with_cuts.push(Clip {
+                                v: Vtx {
+                                    key: GeoKey::ConeEdge(i, e as u32, g),
+                                    support: 0b1111,
+                                    pos: line_plane(&centroid, &cpos, pts),
+                                },
+                                fine_edge: None,
+                                fine_edge2: None,
+                                planes: on,
+                            });
+                        }
+                    }
+                }
+                let out = with_cuts;
+                // Edges on a wall of this region: the surface's trace there.
+                for k in 0..out.len() {
+                    let (p, q) = (&out[k], &out[(k + 1) % out.len()]);
+                    let on = p.planes & q.planes;
+                    for (j, side) in sides.iter().enumerate() {
+                        if on & (1 << j) != 0 && is_wall(cuts, orig, &regions[ri], side.a, &holding) {
+                            traces.entry((ri, side.a)).or_default().push((p.v, q.v, normal));
+                        }
+                    }
+                }
+                let poly: Vec<Vtx> = out.iter().map(|c| c.v).collect();
+                emit(*r, &poly);
+            }
+        }
+        // The walls, behind the surface.
+        for (ri, (_, corners, r)) in regions.iter().enumerate() {
+            let n = corners.len();
+            for side in 0..n {
+                if !is_wall(cuts, orig, &regions[ri], side, &holding) {
+                    continue;
+                }
+                let (a, b) = (corners[side], corners[(side + 1) % n]);
+                let w = [b, a, Corner::Centroid].map(|c| {
+                    let g = global(&c, orig, e as u32);
+                    Vtx {
+                        key: GeoKey::Corner(g),
+                        support: corner_support(&c),
+                        pos: corner_pos(x, cuts, &g, &centroid),
+                    }
+                });
+                let trace = traces.get(&(ri, side)).map(Vec::as_slice).unwrap_or(&[]);
+                for part in split_wall(&w, trace) {
+                    let inside = match part.1 {
+                        Some(inside) => inside,
+                        // An element the surface does not pass through is all material
+                        // or all void.
+                        None if by_element[e].is_empty() => solid(e),
+                        None => point_inside(&fine_points(fine, &by_element[e]), &centroid_of(&part.0)),
+                    };
+                    if inside {
+                        emit(*r, &part.0);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// Whether side `side` of region `reg` is a crack wall: a segment between cut points
+/// (not along an element edge) with another piece's region across it.
+fn is_wall(
+    cuts: &EdgeCuts,
+    orig: &[u32; 4],
+    reg: &(u8, Vec<Corner>, usize),
+    side: usize,
+    holding: &dyn Fn(u8) -> Option<usize>,
+) -> bool {
+    let (mask, poly, r) = reg;
+    let n = poly.len();
+    let (p, q) = (poly[side], poly[(side + 1) % n]);
+    if matches!(p, Corner::Node(_)) || matches!(q, Corner::Node(_)) {
+        return false;
+    }
+    let Some((a, b)) = [p, q].into_iter().find_map(|c| match c {
+        Corner::Cut(a, b) => Some((a, b)),
+        _ => None,
+    }) else {
+        return false;
+    };
+    let _ = (cuts, orig);
+    let across = if mask & (1 << a) != 0 { b } else { a };
+    holding(1 << across) != Some(*r)
+}
+
+/// The fine triangles of an element as point triples.
+fn fine_points(fine: &FineSurface, triangles: &[u32]) -> Vec<[Vec3; 3]> {
+    triangles
+        .iter()
+        .map(|&i| fine.triangles[i as usize].map(|v| fine.positions[v as usize]))
+        .collect()
+}
+
+fn centroid_of(poly: &[Vtx]) -> Vec3 {
+    poly.iter().map(|v| v.pos).sum::<Vec3>() / poly.len().max(1) as Real
+}
+
+/// Whether `p` is behind the surface (inside the material) by the element's nearest
+/// surface triangle.
+fn point_inside(triangles: &[[Vec3; 3]], p: &Vec3) -> bool {
+    let mut best: Option<(Real, Real)> = None;
+    for t in triangles {
+        let (q, n) = closest_on_triangle(t, p);
+        let d2 = (p - q).norm_squared();
+        let side = (p - q).dot(&n);
+        if best.is_none_or(|(b, _)| d2 < b) {
+            best = Some((d2, side));
+        }
+    }
+    best.is_none_or(|(_, side)| side <= 0.0)
+}
+
+/// The point of triangle `t` closest to `p`, and the triangle's normal.
+fn closest_on_triangle(t: &[Vec3; 3], p: &Vec3) -> (Vec3, Vec3) {
+    let n = (t[1] - t[0]).cross(&(t[2] - t[0]));
+    let nn = n.norm_squared();
+    if nn == 0.0 {
+        return (t[0], n);
+    }
+    // Project, then clamp to the edges if outside.
+    let proj = p - n * (n.dot(&(p - t[0])) / nn);
+    let inside = (0..3).all(|k| (t[(k + 1) % 3] - t[k]).cross(&(proj - t[k])).dot(&n) >= 0.0);
+    if inside {
+        return (proj, n);
+    }
+    let mut best = t[0];
+    let mut bd = Real::INFINITY;
+    for k in 0..3 {
+        let (a, b) = (t[k], t[(k + 1) % 3]);
+        let ab = b - a;
+        let s = ((p - a).dot(&ab) / ab.norm_squared().max(Real::MIN_POSITIVE)).clamp(0.0, 1.0);
+        let q = a + ab * s;
+        let d = (p - q).norm_squared();
+        if d < bd {
+            bd = d;
+            best = q;
+        }
+    }
+    (best, n)
+}
+
+/// Splits wall triangle `w` (oriented out of its piece) by the surface's trace on it
+/// (segments with the surface normal) into parts, each with whether it lies behind
+/// the surface (`None`: no trace beside it).
+fn split_wall(w: &[Vtx; 3], trace: &[Trace]) -> Vec<(Vec<Vtx>, Option<bool>)> {
+    if trace.is_empty() {
+        return vec![(w.to_vec(), None)];
+    }
+    // Chains of segments, joined where they share a vertex.
+    let mut next: HashMap<GeoKey, usize> = HashMap::default();
+    let mut has_prev: HashMap<GeoKey, bool> = HashMap::default();
+    for (i, (a, b, _)) in trace.iter().enumerate() {
+        next.insert(a.key, i);
+        has_prev.insert(b.key, true);
+    }
+    let mut parts: Vec<(Vec<Vtx>, Option<bool>)> = vec![(w.to_vec(), None)];
+    let mut used = vec![false; trace.len()];
+    for start in 0..trace.len() {
+        if used[start] || has_prev.contains_key(&trace[start].0.key) {
+            continue;
+        }
+        // Walk the chain from its open start.
+        let mut chain = vec![trace[start].0];
+        let mut i = start;
+        loop {
+            used[i] = true;
+            chain.push(trace[i].1);
+            match next.get(&trace[i].1.key) {
+                Some(&j) if !used[j] => i = j,
+                _ => break,
+            }
+        }
+        split_by_chain(&mut parts, &chain);
+    }
+    parts
+}
+
+/// Splits the part whose boundary holds both ends of `chain` along it.
+fn split_by_chain(parts: &mut Vec<(Vec<Vtx>, Option<bool>)>, chain: &[Vtx]) {
+    let (first, last) = (chain[0], chain[chain.len() - 1]);
+    for pi in 0..parts.len() {
+        let poly = parts[pi].0.clone();
+        let (Some(poly), Some(ia), Some(ib)) = insert_on_boundary(&poly, &first, &last) else {
+            continue;
+        };
+        // poly[ia] = first, poly[ib] = last. The chain runs first → last; the part on
+        // its left (boundary from last back round to first) and on its right.
+        let n = poly.len();
+        let mut left: Vec<Vtx> = Vec::new();
+        let mut k = ib;
+        loop {
+            left.push(poly[k]);
+            if k == ia {
+                break;
+            }
+            k = (k + 1) % n;
+        }
+        // left: last … first along the boundary; then the chain's inside back to last.
+        left.extend(chain[1..chain.len() - 1].iter().copied());
+        let mut right: Vec<Vtx> = Vec::new();
+        let mut k = ia;
+        loop {
+            right.push(poly[k]);
+            if k == ib {
+                break;
+            }
+            k = (k + 1) % n;
+        }
+        right.extend(chain[1..chain.len() - 1].iter().rev().copied());
+        // The chain runs as the surface's own edge, so the part that runs it backwards
+        // (on its right) is behind the surface, in the material: inside if the part it
+        // came from was; the other is outside.
+        let (lc, rc) = (Some(false), Some(parts[pi].1.unwrap_or(true)));
+        parts.remove(pi);
+        if left.len() >= 3 {
+            parts.push((left, lc));
+        }
+        if right.len() >= 3 {
+            parts.push((right, rc));
+        }
+        return;
+    }
+}
+
+/// Inserts the points `a` and `b` (on the polygon's boundary, or already its
+/// corners) into the polygon's boundary; returns it and their indices.
+fn insert_on_boundary(poly: &[Vtx], a: &Vtx, b: &Vtx) -> (Option<Vec<Vtx>>, Option<usize>, Option<usize>) {
+    let mut p = poly.to_vec();
+    for v in [a, b] {
+        if p.iter().any(|q| q.key == v.key) {
+            continue;
+        }
+        // The boundary edge it is nearest to (it lies on it up to round-off).
+        let mut best: Option<(usize, Real)> = None;
+        for k in 0..p.len() {
+            let (s, t) = (p[k].pos, p[(k + 1) % p.len()].pos);
+            let st = t - s;
+            let u = ((v.pos - s).dot(&st) / st.norm_squared().max(Real::MIN_POSITIVE)).clamp(0.0, 1.0);
+            let d = (v.pos - (s + st * u)).norm();
+            if best.is_none_or(|(_, bd)| d < bd) {
+                best = Some((k, d));
+            }
+        }
+        let scale = p.iter().map(|q| q.pos.norm()).fold(1.0, Real::max);
+        match best {
+            Some((k, d)) if d <= 1e-9 * scale => p.insert(k + 1, *v),
+            _ => return (None, None, None),
+        }
+    }
+    let ia = p.iter().position(|q| q.key == a.key);
+    let ib = p.iter().position(|q| q.key == b.key);
+    (Some(p), ia, ib)
+}

@@ -284,11 +284,27 @@ fn a_crack_through_a_body_with_a_fine_surface_leaves_closed_fragments_clipped_at
         let surface = mesh.surface();
         closed_volume(&surface.positions(mesh.tets(), mesh.nodes()), &surface.triangles).unwrap()
     };
-    let mut total = 0.0;
+    let area = |points: &[Vec3], t: &[u32; 3]| {
+        let [a, b, c] = t.map(|i| points[i as usize]);
+        0.5 * (b - a).cross(&(c - a)).norm()
+    };
+    let sphere_area: f64 = {
+        let surface = mesh.surface();
+        let points = surface.positions(mesh.tets(), mesh.nodes());
+        surface.triangles.iter().map(|t| area(&points, t)).sum()
+    };
+    let (mut total, mut original_area, mut crack_area) = (0.0, 0.0, 0.0);
     for f in 0..2 {
         let (fragment, _) = s.fragment_mesh(f).unwrap();
         let surface = fragment.surface();
         let points = surface.positions(fragment.tets(), fragment.nodes());
+        for (k, t) in surface.triangles.iter().enumerate() {
+            if surface.is_crack(k) {
+                crack_area += area(&points, t);
+            } else {
+                original_area += area(&points, t);
+            }
+        }
         let enclosed = closed_volume(&points, &surface.triangles).unwrap_or_else(|e| panic!("fragment {f}: {e}"));
         let material = fragment.material_volume();
         eprintln!("fragment {f}: encloses {enclosed}, material {material}");
@@ -308,4 +324,17 @@ fn a_crack_through_a_body_with_a_fine_surface_leaves_closed_fragments_clipped_at
     }
     // The two surfaces share the crack exactly: together they enclose the sphere.
     assert!((total - sphere).abs() < 1e-9 * sphere, "{total} vs {sphere}");
+    // Each triangle knows what it is: the original parts tile the sphere's surface, and
+    // the crack faces are the plane's section of it, once per side (π (r² − d²) for a
+    // round sphere; the polygonal one is within 2 %).
+    assert!(
+        (original_area - sphere_area).abs() < 1e-9 * sphere_area,
+        "{original_area} vs {sphere_area}"
+    );
+    let d = 0.0123 / (1.0f64 + 0.01).sqrt();
+    let disk = std::f64::consts::PI * (0.25 - d * d);
+    assert!(
+        (crack_area - 2.0 * disk).abs() < 0.02 * 2.0 * disk,
+        "crack faces {crack_area} vs 2 × {disk}"
+    );
 }

@@ -140,7 +140,8 @@ fn line_plane(c: &Vec3, r: &Vec3, tri: [&Vec3; 3]) -> Vec3 {
 }
 
 /// The parts of the fine surface each replica of a split holds, clipped at the
-/// cracks: `emit(replica, polygon)` for each (outward, as the surface). Elements
+/// cracks, and the crack walls inside it: `emit(replica, polygon, is_crack)` for
+/// each (outward). Elements
 /// without cuts pass their triangles through whole.
 #[allow(clippy::too_many_arguments)]
 pub(crate) fn clip(
@@ -151,7 +152,7 @@ pub(crate) fn clip(
     element_piece: &[u8],
     first_replica: &[u32],
     solid: &dyn Fn(usize) -> bool,
-    emit: &mut dyn FnMut(usize, &[Vtx]),
+    emit: &mut dyn FnMut(usize, &[Vtx], bool),
 ) {
     let mut by_element: Vec<Vec<u32>> = vec![Vec::new(); tets.len()];
     for (i, &e) in fine.element.iter().enumerate() {
@@ -172,11 +173,21 @@ pub(crate) fn clip(
         if !cut_here {
             for &i in &by_element[e] {
                 let poly: Vec<Vtx> = fine.triangles[i as usize].iter().map(|&v| fine_vtx(v, orig)).collect();
-                emit(replicas.start, &poly);
+                emit(replicas.start, &poly, false);
             }
             continue;
         }
-        let centroid: Vec3 = orig.iter().map(|&n| x[n as usize]).sum::<Vec3>() / 4.0;
+        // The cones' apex: the centre of a flat crack's cut points, so its walls lie in
+        // the crack and tile it; else the element's centroid.
+        let centroid: Vec3 = match cuts.crack_ring(x, orig, 0).filter(|_| cuts.is_planar(orig)) {
+            Some(ring) => {
+                ring.iter()
+                    .map(|&(i, j)| corner_pos(x, cuts, &global(&Corner::Cut(i, j), orig, e as u32), &Vec3::zeros()))
+                    .sum::<Vec3>()
+                    / ring.len() as Real
+            }
+            None => orig.iter().map(|&n| x[n as usize]).sum::<Vec3>() / 4.0,
+        };
         // The regions of the element's faces, with their replicas.
         let mut regions: Vec<(u8, Vec<Corner>, usize)> = Vec::new();
         for face in &TET_FACES {
@@ -432,7 +443,7 @@ pub(crate) fn clip(
                     }
                 }
                 let poly: Vec<Vtx> = out.iter().map(|c| c.v).collect();
-                emit(*r, &poly);
+                emit(*r, &poly, false);
             }
         }
         // The walls, behind the surface.
@@ -461,7 +472,7 @@ pub(crate) fn clip(
                         None => point_inside(&fine_points(fine, &by_element[e]), &centroid_of(&part.0)),
                     };
                     if inside {
-                        emit(*r, &part.0);
+                        emit(*r, &part.0, true);
                     }
                 }
             }

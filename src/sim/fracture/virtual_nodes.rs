@@ -86,12 +86,15 @@ impl SplitMesh {
         let s = self.mesh.surface();
         let mut surface = EmbeddedSurface::default();
         let mut vertex_local = vec![u32::MAX; s.vertex_count()];
-        for tri in &s.triangles {
+        for (ti, tri) in s.triangles.iter().enumerate() {
             if tri
                 .iter()
                 .any(|&v| element_local[s.vertex_tet[v as usize] as usize] == u32::MAX)
             {
                 continue;
+            }
+            if !s.crack.is_empty() {
+                surface.crack.push(s.is_crack(ti));
             }
             surface.triangles.push(tri.map(|v| {
                 let slot = &mut vertex_local[v as usize];
@@ -582,9 +585,10 @@ fn fractured_surface(
             (surface.vertex_tet.len() - 1) as u32
         })
     };
-    let fan = |surface: &mut EmbeddedSurface, drawn_by: &mut Vec<u32>, r: usize, v: Vec<u32>| {
+    let fan = |surface: &mut EmbeddedSurface, drawn_by: &mut Vec<u32>, r: usize, v: Vec<u32>, crack: bool| {
         for k in 1..v.len().saturating_sub(1) {
             surface.triangles.push([v[0], v[k], v[k + 1]]);
+            surface.crack.push(crack);
             drawn_by.push(r as u32);
         }
     };
@@ -620,7 +624,7 @@ fn fractured_surface(
                         corners.rotate_left(k);
                     }
                     let v = corners.into_iter().map(|c| vertex(&mut surface, r, &orig, c)).collect();
-                    fan(&mut surface, &mut drawn_by, r, v);
+                    fan(&mut surface, &mut drawn_by, r, v, false);
                 }
             }
         }
@@ -635,12 +639,13 @@ fn fractured_surface(
                     .into_iter()
                     .map(|(i, j)| vertex(&mut surface, r, &orig, Corner::Cut(i, j)))
                     .collect();
-                fan(&mut surface, &mut drawn_by, r, v);
+                fan(&mut surface, &mut drawn_by, r, v, true);
             }
         } else if mask != 0b1111 {
             for wall in cuts.walls(&orig, mask) {
                 let v = wall.map(|c| vertex(&mut surface, r, &orig, c));
                 surface.triangles.push(v);
+                surface.crack.push(true);
                 drawn_by.push(r as u32);
             }
         }
@@ -649,7 +654,7 @@ fn fractured_surface(
         // The fine surface clipped at the cracks; its vertices are shared by what they
         // are and the copies of the nodes they lie on, as the crack corners are.
         let mut fine_vertex: HashMap<(GeoKey, [u32; 4]), u32> = HashMap::default();
-        let mut emit = |r: usize, poly: &[Vtx]| {
+        let mut emit = |r: usize, poly: &[Vtx], crack: bool| {
             let orig = mesh.tets()[element_origin[r] as usize];
             let t = &tets[r];
             let ids: Vec<u32> = poly
@@ -671,6 +676,7 @@ fn fractured_surface(
                 .collect();
             for k in 1..ids.len().saturating_sub(1) {
                 surface.triangles.push([ids[0], ids[k], ids[k + 1]]);
+                surface.crack.push(crack);
                 drawn_by.push(r as u32);
             }
         };
@@ -840,6 +846,11 @@ fn make_manifold(
         triangles.push([m, b, c]);
         triangles[t2] = [b, m, d];
         triangles.push([m, a, d]);
+        if !surface.crack.is_empty() {
+            let (ct, ct2) = (surface.crack[t], surface.crack[t2]);
+            surface.crack.push(ct);
+            surface.crack.push(ct2);
+        }
     }
     surface.triangles = triangles;
 }

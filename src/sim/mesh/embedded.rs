@@ -14,6 +14,9 @@ pub struct EmbeddedSurface {
     pub vertex_tet: Vec<u32>,
     /// Barycentric coordinates of each vertex in its element (they sum to 1).
     pub vertex_bary: Vec<[Real; 4]>,
+    /// Per triangle, whether it is a crack face (to be drawn with the material's
+    /// interior) rather than part of the original surface; empty when none is.
+    pub crack: Vec<bool>,
 }
 
 impl EmbeddedSurface {
@@ -43,6 +46,11 @@ impl EmbeddedSurface {
             }
         }
         surface
+    }
+
+    /// Whether triangle `t` is a crack face (see [`EmbeddedSurface::crack`]).
+    pub fn is_crack(&self, t: usize) -> bool {
+        self.crack.get(t).copied().unwrap_or(false)
     }
 
     /// Number of surface vertices.
@@ -120,6 +128,12 @@ impl EmbeddedSurface {
                     reason: "barycentric coordinates do not sum to 1",
                 });
             }
+        }
+        if !self.crack.is_empty() && self.crack.len() != self.triangles.len() {
+            return Err(MeshError::BadEmbedding {
+                vertex: 0,
+                reason: "crack flags and triangles differ in length",
+            });
         }
         for t in &self.triangles {
             if let Some(&i) = t.iter().find(|&&i| i as usize >= self.vertex_tet.len()) {

@@ -351,6 +351,7 @@ fn tetrahedralize_at(surface: &TriSurface, resolution: Resolution) -> Result<Tet
         triangles: surface.triangles.clone(),
         vertex_tet: Vec::with_capacity(surface.vertices.len()),
         vertex_bary: Vec::with_capacity(surface.vertices.len()),
+        crack: Vec::new(),
     };
     for p in &surface.vertices {
         let (ci, cj, ck) = (to_cell(p.x, 0), to_cell(p.y, 1), to_cell(p.z, 2));

@@ -10,6 +10,44 @@ use bevy_fracture::sim::{Body, BodySettings, ElasticMaterial, ElementModel, Vec3
 
 use crate::boxed;
 
+/// Kicks the nodes `at` with 50 m/s worth of momentum (and 20 sideways), steps
+/// `steps` times by `dt` checking that nothing goes non-finite, and checks the energy
+/// bound: linear elements never gain energy beyond round-off of the kick (1e-9),
+/// corotational ones at most 4 kicks. Returns the energy after the kick and the peak.
+fn kick_and_step(
+    body: &mut Body,
+    at: impl Fn(&Vec3) -> bool,
+    dt: f64,
+    steps: usize,
+    model: ElementModel,
+    label: &str,
+) -> (f64, f64) {
+    let mass = body.total_mass();
+    body.apply_impulse_where(Vec3::new(0.0, 50.0 * mass, 20.0 * mass), at);
+    let e0 = body.total_energy();
+    body.step(dt).unwrap();
+    let e1 = body.total_energy(); // after the impulse: the reference
+    let mut peak = e1;
+    for _ in 0..steps {
+        body.step(dt).unwrap_or_else(|err| panic!("{label}: {err}"));
+        assert!(
+            body.positions_flat()
+                .iter()
+                .chain(body.velocities_flat())
+                .all(|x| x.is_finite()),
+            "{label}: finite"
+        );
+        peak = peak.max(body.total_energy());
+    }
+    let kick = (e1 - e0).abs().max(1.0);
+    let bound = match model {
+        ElementModel::Linear => e1 + 1e-9 * kick,
+        ElementModel::Corotational => e1 + 4.0 * kick,
+    };
+    assert!(peak <= bound, "{label}: energy rose from {e1:e} to {peak:e} J");
+    (e1, peak)
+}
+
 #[test]
 fn extreme_stiffness_incompressibility_and_time_steps_stay_finite_and_bounded() {
     let mut report = Vec::new();
@@ -28,33 +66,8 @@ fn extreme_stiffness_incompressibility_and_time_steps_stay_finite_and_bounded() 
                     )
                     .unwrap();
                     body.pin_where(|p| p.x < 1e-9);
-                    let mass = body.total_mass();
-                    // A large impulse: 50 m/s worth of momentum at the free end.
-                    body.apply_impulse_where(Vec3::new(0.0, 50.0 * mass, 20.0 * mass), |p| p.x > 0.8);
-                    let e0 = body.total_energy();
-                    body.step(dt).unwrap();
-                    let e1 = body.total_energy(); // after the impulse: the reference
-                    let mut peak = e1;
-                    for _ in 0..30 {
-                        body.step(dt)
-                            .unwrap_or_else(|err| panic!("{model:?} E={e} ν={nu} Δt={dt}: {err}"));
-                        assert!(
-                            body.positions_flat()
-                                .iter()
-                                .chain(body.velocities_flat())
-                                .all(|x| x.is_finite())
-                        );
-                        peak = peak.max(body.total_energy());
-                    }
-                    let kick = (e1 - e0).abs().max(1.0);
-                    let bound = match model {
-                        ElementModel::Linear => e1 + 1e-9 * kick,
-                        ElementModel::Corotational => e1 + 4.0 * kick,
-                    };
-                    assert!(
-                        peak <= bound,
-                        "{model:?} E={e} ν={nu} Δt={dt}: energy rose from {e1:e} to {peak:e} J"
-                    );
+                    let label = format!("{model:?} E={e} ν={nu} Δt={dt}");
+                    let (e1, peak) = kick_and_step(&mut body, |p| p.x > 0.8, dt, 30, model, &label);
                     report.push(peak - e1);
                 }
             }
@@ -105,32 +118,8 @@ fn fractured_bodies_stay_finite_and_bounded_at_the_extremes() {
                         let (fragment, _) = s.fragment_mesh(f).unwrap();
                         let mut body = Body::new(fragment, ElasticMaterial::new(e, nu, 1000.0), settings).unwrap();
                         body.pin_where(|p| p.x < 1e-9);
-                        let mass = body.total_mass();
-                        body.apply_impulse_where(Vec3::new(0.0, 50.0 * mass, 20.0 * mass), |p| p.x > 0.8 || p.x < 0.3);
-                        let e0 = body.total_energy();
-                        body.step(dt).unwrap();
-                        let e1 = body.total_energy();
-                        let mut peak = e1;
-                        for _ in 0..20 {
-                            body.step(dt)
-                                .unwrap_or_else(|err| panic!("{model:?} E={e} ν={nu} Δt={dt}: {err}"));
-                            assert!(
-                                body.positions_flat()
-                                    .iter()
-                                    .chain(body.velocities_flat())
-                                    .all(|x| x.is_finite())
-                            );
-                            peak = peak.max(body.total_energy());
-                        }
-                        let kick = (e1 - e0).abs().max(1.0);
-                        let bound = match model {
-                            ElementModel::Linear => e1 + 1e-9 * kick,
-                            ElementModel::Corotational => e1 + 4.0 * kick,
-                        };
-                        assert!(
-                            peak <= bound,
-                            "fragment {f}, {model:?} E={e} ν={nu} Δt={dt}: energy rose from {e1:e} to {peak:e} J"
-                        );
+                        let label = format!("fragment {f}, {model:?} E={e} ν={nu} Δt={dt}");
+                        kick_and_step(&mut body, |p| p.x > 0.8 || p.x < 0.3, dt, 20, model, &label);
                         cases += 1;
                     }
                 }

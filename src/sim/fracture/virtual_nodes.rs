@@ -654,6 +654,7 @@ fn fractured_surface(
         // The fine surface clipped at the cracks; its vertices are shared by what they
         // are and the copies of the nodes they lie on, as the crack corners are.
         let mut fine_vertex: HashMap<(GeoKey, [u32; 4]), u32> = HashMap::default();
+        let mut fine_first: Vec<Option<([u32; 4], u32)>> = vec![None; fine.positions.len()];
         let mut emit = |r: usize, poly: &[Vtx], crack: bool| {
             let orig = mesh.tets()[element_origin[r] as usize];
             let t = &tets[r];
@@ -667,11 +668,25 @@ fn fractured_surface(
                         }
                     }
                     copies.sort_unstable();
-                    *fine_vertex.entry((v.key, copies)).or_insert_with(|| {
+                    // Most vertices are the fine surface's own, met with one set of
+                    // copies: look those up by index before hashing the full key.
+                    if let GeoKey::Fine(f) = v.key
+                        && let Some((c, id)) = fine_first[f as usize]
+                        && c == copies
+                    {
+                        return id;
+                    }
+                    let id = *fine_vertex.entry((v.key, copies)).or_insert_with(|| {
                         surface.vertex_tet.push(r as u32);
                         surface.vertex_bary.push(barycentric(x, &orig, &v.pos, v.support));
                         (surface.vertex_tet.len() - 1) as u32
-                    })
+                    });
+                    if let GeoKey::Fine(f) = v.key
+                        && fine_first[f as usize].is_none()
+                    {
+                        fine_first[f as usize] = Some((copies, id));
+                    }
+                    id
                 })
                 .collect();
             for k in 1..ids.len().saturating_sub(1) {

@@ -338,3 +338,38 @@ fn a_crack_through_a_body_with_a_fine_surface_leaves_closed_fragments_clipped_at
         "crack faces {crack_area} vs 2 × {disk}"
     );
 }
+
+#[test]
+fn every_way_of_cutting_an_element_of_a_fine_surface_body_leaves_its_surface_closed() {
+    // In elements the sphere's fine surface passes through: a corner cut off, a corner
+    // cut off with a crack front ending on the far face (a face cut on all three
+    // edges), a quad, and all six edges cut (four pieces). The neighbours see the cuts
+    // on their edges as crack fronts. The split's whole surface stays closed.
+    let mesh = bevy_fracture::sim::mesh::sphere(0.5, bevy_fracture::sim::mesh::Resolution::TargetTets(600)).unwrap();
+    let patterns: [&[(usize, usize)]; 4] = [
+        &[(0, 1), (0, 2), (0, 3)],
+        &[(0, 1), (0, 2), (0, 3), (1, 2)],
+        &[(0, 1), (0, 2), (1, 3), (2, 3)],
+        &[(0, 1), (0, 2), (0, 3), (1, 2), (1, 3), (2, 3)],
+    ];
+    let mut tried = 0;
+    for pattern in patterns {
+        for e in (0..mesh.tet_count()).step_by(5) {
+            if mesh.material_fraction(e) >= 1.0 {
+                continue; // the surface does not pass through it
+            }
+            let t = mesh.tets()[e];
+            let mut cuts = EdgeCuts::default();
+            for &(i, j) in pattern {
+                cuts.cut_edge(t[i], t[j], 0.37 + 0.05 * i as f64);
+            }
+            let s = split(&mesh, &cuts).unwrap();
+            let surface = s.mesh.surface();
+            let points = surface.positions(s.mesh.tets(), s.mesh.nodes());
+            closed_volume(&points, &surface.triangles)
+                .unwrap_or_else(|err| panic!("{pattern:?} in element {e}: {err}"));
+            tried += 1;
+        }
+    }
+    assert!(tried > 100, "{tried} cases");
+}

@@ -268,10 +268,17 @@ fn run_breaking(
 /// step and where it went, mass and volume conservation.
 fn break_figures(set: &bevy_fracture::sim::fracture::FractureSet, run: &BreakRun, tets: usize) -> Value {
     let steps = run.total_ms.len().max(1) as f64;
-    let watertight = set
+    // Fragments made only of elements the drawn surface misses (the mesher keeps those
+    // with its least material fraction) have no surface: "void", counted apart.
+    let surfaced: Vec<&Body> = set
         .bodies
         .iter()
-        .filter(|(b, _)| {
+        .map(|(b, _)| b)
+        .filter(|b| !b.mesh().surface().triangles.is_empty())
+        .collect();
+    let watertight = surfaced
+        .iter()
+        .filter(|b| {
             let v = b.mesh().surface().enclosed_volume(&b.surface_positions());
             v.is_ok_and(|v| v > 0.0)
         })
@@ -297,7 +304,8 @@ fn break_figures(set: &bevy_fracture::sim::fracture::FractureSet, run: &BreakRun
     json!({
         "tets": tets, "tets_after": set.bodies.iter().map(|(b, _)| b.mesh().tet_count()).sum::<usize>(),
         "cracked_elements": run.cracked.len(), "topology_changes": run.changes.len(),
-        "fragments": set.bodies.len(), "fragments_total": set.bodies.len(), "watertight_fragments": watertight,
+        "fragments": surfaced.len(), "fragments_total": set.bodies.len(), "watertight_fragments": watertight,
+        "void_fragments": set.bodies.len() - surfaced.len(),
         "largest_fragment_tets": set.bodies.iter().map(|(b, _)| b.mesh().tet_count()).max().unwrap_or(0),
         "ms_per_step": median(settled), "ms_per_step_all": median(run.total_ms.clone()),
         "fracture_ms": run.fracture_ms.iter().sum::<f64>() / steps,

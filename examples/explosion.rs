@@ -144,7 +144,7 @@ fn headless() {
     let wall = t.elapsed().as_secs_f64();
     let world = app.world_mut();
     let mut bodies = world.query::<(&SimBody, &FractureMesh, &Transform)>();
-    let (mut total_mass, mut total_volume, mut closed, mut count) = (0.0, 0.0, 0, 0);
+    let (mut total_mass, mut total_volume, mut closed, mut count, mut void) = (0.0, 0.0, 0, 0, 0);
     let mut obj = String::new();
     let mut offset = 0;
     let meshes = world.resource::<Assets<Mesh>>();
@@ -153,7 +153,11 @@ fn headless() {
         total_mass += b.total_mass();
         total_volume += b.mesh().material_volume();
         count += 1;
-        closed += b.mesh().surface().enclosed_volume(&b.surface_positions()).is_ok() as usize;
+        if b.mesh().surface().triangles.is_empty() {
+            void += 1; // only elements the surface misses: nothing to draw
+        } else {
+            closed += b.mesh().surface().enclosed_volume(&b.surface_positions()).is_ok() as usize;
+        }
         if let Some(mesh) = meshes.get(&handle.0) {
             // One OBJ of all fragments: renumber each one's vertices after the last.
             let part = common::to_obj(mesh, t.translation);
@@ -177,7 +181,9 @@ fn headless() {
     }
     eprintln!(
         "after 0.2 s ({wall:.1} s of compute): {count} bodies, {cracked} elements cracked, {area:.3} m² of crack; \
-         {closed} of {count} surfaces closed; mass {:+.1e} and volume {:+.1e} relative to the start",
+         {closed} of {} surfaces closed ({void} void shards without one); mass {:+.1e} and volume {:+.1e} \
+         relative to the start",
+        count - void,
         (total_mass - mass) / mass,
         (total_volume - volume) / volume
     );

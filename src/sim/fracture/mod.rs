@@ -1,7 +1,10 @@
-//! Fracture (paper §1.4–1.5). So far: the criterion — which elements crack this step
-//! and along which plane — and the crack representation as cut points on edges, with
-//! each split element's pieces, crack polygons and piece volumes. The virtual node
-//! algorithm that turns pieces into replica elements and opens the cracks comes next.
+//! Fracture (paper §1.4–1.5): the criterion — which elements crack this step and
+//! along which plane (`criterion`); cracks as cut points on edges, with each element's
+//! pieces, face regions, crack polygons or walls and piece volumes (`cuts`); the
+//! virtual node algorithm over the material a body owns, with the fragments' closed
+//! surfaces (`virtual_nodes`; a fine embedded surface is cut along the element faces
+//! in `fine_surface` and clipped at the cracks in `fine_clip`); and fracture while
+//! stepping, fragments becoming bodies of their own (`fracturing`).
 
 mod criterion;
 mod cuts;

@@ -434,3 +434,34 @@ fn an_explode_message_blasts_a_body_with_the_asked_energy() {
         "kinetic energy {ke} J one 0.1 ms step after a 100 J blast"
     );
 }
+
+#[test]
+fn a_body_made_from_a_surface_keeps_its_material_fractions_when_placed() {
+    // A sphere meshed from its surface: elements the surface cuts hold part of their
+    // volume. Placed by a Transform, the body's mass is still ρ × material volume, not
+    // ρ × the lattice's volume (which is heavier).
+    let mesh = bevy_fracture::sim::mesh::sphere(0.3, bevy_fracture::sim::mesh::Resolution::TargetTets(1_500)).unwrap();
+    let (material_volume, lattice_volume) = (mesh.material_volume(), mesh.volume());
+    assert!(lattice_volume > 1.05 * material_volume);
+    let mut app = app();
+    let e = app
+        .world_mut()
+        .spawn((
+            FracturableBody::new(mesh, ElasticMaterial::new(1e6, 0.3, 1000.0)),
+            Transform::from_xyz(1.0, 2.0, 3.0).with_rotation(Quat::from_rotation_y(0.7)),
+        ))
+        .id();
+    let body = &app.world().get::<SimBody>(e).unwrap().0;
+    let mass = body.total_mass();
+    // To the f32 Transform's rotation (not exactly orthonormal: ~1e-7).
+    assert!(
+        (mass - 1000.0 * material_volume).abs() < 1e-6 * mass,
+        "mass {mass} kg vs ρ × material volume {} kg",
+        1000.0 * material_volume
+    );
+    let c = body.center_of_mass();
+    assert!(
+        (c - SimVec3::new(1.0, 2.0, 3.0)).norm() < 0.01,
+        "placed at the Transform: {c:?}"
+    );
+}

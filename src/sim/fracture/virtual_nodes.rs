@@ -836,6 +836,9 @@ fn make_manifold(
     // every such pair but the first gets a midpoint vertex of its own, so each edge is
     // in exactly two triangles.
     let mut seen: HashMap<(u32, u32), u32> = HashMap::default();
+    // Midpoints per (triangle, local edge); a triangle with several split edges is
+    // re-fanned once, below.
+    let mut mid: HashMap<(u32, u8), u32> = HashMap::default();
     for (h, g) in matched {
         let (t, k) = ((h / 3) as usize, (h % 3) as usize);
         let (a, b) = (triangles[t][k], triangles[t][(k + 1) % 3]);
@@ -854,17 +857,36 @@ fn make_manifold(
         surface.vertex_tet.push(r as u32);
         surface.vertex_bary.push(std::array::from_fn(|i| 0.5 * (wa[i] + wb[i])));
         let m = (surface.vertex_tet.len() - 1) as u32;
-        let (t2, k2) = ((g / 3) as usize, (g % 3) as usize);
-        let c = triangles[t][(k + 2) % 3];
-        let d = triangles[t2][(k2 + 2) % 3];
-        triangles[t] = [a, m, c];
-        triangles.push([m, b, c]);
-        triangles[t2] = [b, m, d];
-        triangles.push([m, a, d]);
-        if !surface.crack.is_empty() {
-            let (ct, ct2) = (surface.crack[t], surface.crack[t2]);
-            surface.crack.push(ct);
-            surface.crack.push(ct2);
+        mid.insert((t as u32, k as u8), m);
+        mid.insert((g / 3, (g % 3) as u8), m);
+    }
+    let mut split: Vec<u32> = mid.keys().map(|&(t, _)| t).collect();
+    split.sort_unstable();
+    split.dedup();
+    for t in split {
+        // The triangle's corners with the midpoints of its split edges, fanned from a
+        // midpoint so no triangle is flat.
+        let tri = triangles[t as usize];
+        let mut poly = Vec::with_capacity(6);
+        for k in 0..3u8 {
+            poly.push(tri[k as usize]);
+            if let Some(&m) = mid.get(&(t, k)) {
+                poly.push(m);
+            }
+        }
+        let start = (0..poly.len()).find(|&i| !tri.contains(&poly[i])).unwrap_or(0);
+        poly.rotate_left(start);
+        let crack = surface.is_crack(t as usize);
+        for i in 1..poly.len() - 1 {
+            let piece = [poly[0], poly[i], poly[i + 1]];
+            if i == 1 {
+                triangles[t as usize] = piece;
+            } else {
+                triangles.push(piece);
+                if !surface.crack.is_empty() {
+                    surface.crack.push(crack);
+                }
+            }
         }
     }
     surface.triangles = triangles;

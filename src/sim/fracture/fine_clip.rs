@@ -595,6 +595,22 @@ fn split_wall(w: &[Vtx; 3], trace: &[Trace]) -> Vec<(Vec<Vtx>, Option<bool>)> {
         }
         split_by_chain(&mut parts, &chain);
     }
+    // Each part is behind the surface if it runs a trace segment backwards (it lies on
+    // the segment's right), in front if forwards: decided by the sheet beside it, so
+    // traces that come and go through one edge of the wall are told apart.
+    for part in parts.iter_mut() {
+        let n = part.0.len();
+        for k in 0..n {
+            let (p, q) = (part.0[k].key, part.0[(k + 1) % n].key);
+            if let Some((a, _, _)) = trace
+                .iter()
+                .find(|(a, b, _)| (a.key == p && b.key == q) || (a.key == q && b.key == p))
+            {
+                part.1 = Some(a.key == q);
+                break;
+            }
+        }
+    }
     parts
 }
 
@@ -631,8 +647,8 @@ fn split_by_chain(parts: &mut Vec<(Vec<Vtx>, Option<bool>)>, chain: &[Vtx]) {
         }
         right.extend(chain[1..chain.len() - 1].iter().rev().copied());
         // The chain runs as the surface's own edge, so the part that runs it backwards
-        // (on its right) is behind the surface, in the material: inside if the part it
-        // came from was; the other is outside.
+        // (on its right) is behind the surface; `split_wall` settles each final part
+        // by the segment beside it.
         let (lc, rc) = (Some(false), Some(parts[pi].1.unwrap_or(true)));
         parts.remove(pi);
         if left.len() >= 3 {

@@ -218,3 +218,41 @@ fn a_wall_under_a_large_load_fails_at_its_base_where_the_bending_stress_is_large
         "the first cracks are at the base, where σ is largest (up to y = {highest})"
     );
 }
+
+#[test]
+fn a_blast_shatters_a_body_with_a_fine_surface_into_closed_fragments() {
+    // A sphere made from its surface, blown apart: every fragment with a surface has
+    // a closed, outward one (the sphere's surface clipped at the cracks plus crack
+    // faces clipped at it), and the fragments hold the sphere's mass.
+    use bevy_fracture::sim::fracture::StrengthSpread;
+    let mesh = bevy_fracture::sim::mesh::sphere(0.5, bevy_fracture::sim::mesh::Resolution::TargetTets(1_500)).unwrap();
+    let material = ElasticMaterial::new(1e8, 0.25, 2000.0).with_fracture_stress(1e5);
+    let mut body = Body::new(mesh, material, BodySettings::default()).unwrap();
+    let mass = body.total_mass();
+    body.apply_explosion(Vec3::zeros(), 20.0 * mass, 0.75);
+    let criterion = CrackCriterion {
+        spread: StrengthSpread::Weibull { modulus: 6.0, seed: 1 },
+        max_cracks_per_step: 256,
+        ..Default::default()
+    };
+    let mut set = FractureSet::new(body, criterion);
+    for _ in 0..15 {
+        set.step(1e-3).unwrap();
+    }
+    let surfaced: Vec<&Body> = set
+        .bodies
+        .iter()
+        .map(|(b, _)| b)
+        .filter(|b| !b.mesh().surface().triangles.is_empty())
+        .collect();
+    assert!(
+        surfaced.len() >= 10,
+        "the blast shatters the sphere ({} fragments)",
+        surfaced.len()
+    );
+    for (k, b) in surfaced.iter().enumerate() {
+        let v = b.mesh().surface().enclosed_volume(&b.surface_positions());
+        assert!(v.is_ok_and(|v| v > 0.0), "fragment {k}: {v:?}");
+    }
+    assert!((set.total_mass() - mass).abs() < 1e-12 * mass);
+}

@@ -270,18 +270,10 @@ fn break_figures(set: &bevy_fracture::sim::fracture::FractureSet, run: &BreakRun
     let steps = run.total_ms.len().max(1) as f64;
     // Fragments made only of elements the drawn surface misses (the mesher keeps those
     // with its least material fraction) have no surface: "void", counted apart.
-    let surfaced: Vec<&Body> = set
-        .bodies
-        .iter()
-        .map(|(b, _)| b)
-        .filter(|b| !b.mesh().surface().triangles.is_empty())
-        .collect();
+    let surfaced: Vec<&Body> = set.drawn_bodies().collect();
     let watertight = surfaced
         .iter()
-        .filter(|b| {
-            let v = b.mesh().surface().enclosed_volume(&b.surface_positions());
-            v.is_ok_and(|v| v > 0.0)
-        })
+        .filter(|b| b.enclosed_volume().is_ok_and(|v| v > 0.0))
         .count();
     // Once the fragments exist: the steps after the last topology change.
     let settled: Vec<f64> = match run.changes.last() {

@@ -156,7 +156,7 @@ fn headless() {
         if b.mesh().surface().triangles.is_empty() {
             void += 1; // only elements the surface misses: nothing to draw
         } else {
-            closed += b.mesh().surface().enclosed_volume(&b.surface_positions()).is_ok() as usize;
+            closed += b.enclosed_volume().is_ok() as usize;
         }
         if let Some(mesh) = meshes.get(&handle.0) {
             // One OBJ of all fragments: renumber each one's vertices after the last.

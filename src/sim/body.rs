@@ -854,6 +854,12 @@ impl Body {
             .collect()
     }
 
+    /// The volume the deformed surface encloses, m³, if it is closed and consistently
+    /// oriented (see [`crate::sim::EmbeddedSurface::enclosed_volume`]).
+    pub fn enclosed_volume(&self) -> Result<Real, crate::sim::mesh::OpenEdge> {
+        self.mesh.surface().enclosed_volume(&self.surface_positions())
+    }
+
     /// The assembled stiffness matrix (the corotated one of the last step for
     /// corotational elements).
     pub fn stiffness(&self) -> &SymMatrix {

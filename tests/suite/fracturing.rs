@@ -133,7 +133,7 @@ fn the_crack_runs_through_the_section_and_the_bar_comes_apart() {
         // Closed and outward, in the deformed shape and at rest, where it encloses
         // exactly the body's material.
         let (mesh, s) = (body.mesh(), body.mesh().surface());
-        let deformed = s.enclosed_volume(&body.surface_positions());
+        let deformed = body.enclosed_volume();
         assert!(
             deformed.is_ok_and(|v| v > 0.0),
             "each body's surface is closed: {deformed:?}"
@@ -239,19 +239,14 @@ fn a_blast_shatters_a_body_with_a_fine_surface_into_closed_fragments() {
     for _ in 0..15 {
         set.step(1e-3).unwrap();
     }
-    let surfaced: Vec<&Body> = set
-        .bodies
-        .iter()
-        .map(|(b, _)| b)
-        .filter(|b| !b.mesh().surface().triangles.is_empty())
-        .collect();
+    let surfaced: Vec<&Body> = set.drawn_bodies().collect();
     assert!(
         surfaced.len() >= 10,
         "the blast shatters the sphere ({} fragments)",
         surfaced.len()
     );
     for (k, b) in surfaced.iter().enumerate() {
-        let v = b.mesh().surface().enclosed_volume(&b.surface_positions());
+        let v = b.enclosed_volume();
         assert!(v.is_ok_and(|v| v > 0.0), "fragment {k}: {v:?}");
     }
     assert!((set.total_mass() - mass).abs() < 1e-12 * mass);

@@ -392,7 +392,7 @@ fn a_breakable_body_cracks_in_the_app_and_the_piece_that_breaks_off_is_an_entity
     let com = b.center_of_mass();
     let t = world.get::<Transform>(split.entity).unwrap().translation;
     assert!((t - Vec3::new(com.x as f32, com.y as f32, com.z as f32)).length() < 1e-4);
-    assert!(b.mesh().surface().enclosed_volume(&b.surface_positions()).is_ok());
+    assert!(b.enclosed_volume().is_ok());
     // And it moved apart from the clamped piece: its centre keeps going along the pull.
     let (xa, xb) = (a.center_of_mass().x, com.x);
     assert!(

@@ -437,7 +437,7 @@ pub(crate) fn clip(
                     let (p, q) = (&out[k], &out[(k + 1) % out.len()]);
                     let on = p.planes & q.planes;
                     for (j, side) in sides.iter().enumerate() {
-                        if on & (1 << j) != 0 && is_wall(cuts, orig, &regions[ri], side.a, &holding) {
+                        if on & (1 << j) != 0 && is_wall(&regions[ri], side.a, &holding) {
                             traces.entry((ri, side.a)).or_default().push((p.v, q.v, normal));
                         }
                     }
@@ -450,7 +450,7 @@ pub(crate) fn clip(
         for (ri, (_, corners, r)) in regions.iter().enumerate() {
             let n = corners.len();
             for side in 0..n {
-                if !is_wall(cuts, orig, &regions[ri], side, &holding) {
+                if !is_wall(&regions[ri], side, &holding) {
                     continue;
                 }
                 let (a, b) = (corners[side], corners[(side + 1) % n]);
@@ -482,13 +482,7 @@ pub(crate) fn clip(
 
 /// Whether side `side` of region `reg` is a crack wall: a segment between cut points
 /// (not along an element edge) with another piece's region across it.
-fn is_wall(
-    cuts: &EdgeCuts,
-    orig: &[u32; 4],
-    reg: &(u8, Vec<Corner>, usize),
-    side: usize,
-    holding: &dyn Fn(u8) -> Option<usize>,
-) -> bool {
+fn is_wall(reg: &(u8, Vec<Corner>, usize), side: usize, holding: &dyn Fn(u8) -> Option<usize>) -> bool {
     let (mask, poly, r) = reg;
     let n = poly.len();
     let (p, q) = (poly[side], poly[(side + 1) % n]);
@@ -501,7 +495,6 @@ fn is_wall(
     }) else {
         return false;
     };
-    let _ = (cuts, orig);
     let across = if mask & (1 << a) != 0 { b } else { a };
     holding(1 << across) != Some(*r)
 }
@@ -646,17 +639,10 @@ fn split_by_chain(parts: &mut Vec<(Vec<Vtx>, Option<bool>)>, chain: &[Vtx]) {
             k = (k + 1) % n;
         }
         right.extend(chain[1..chain.len() - 1].iter().rev().copied());
-        // The chain runs as the surface's own edge, so the part that runs it backwards
-        // (on its right) is behind the surface; `split_wall` settles each final part
-        // by the segment beside it.
-        let (lc, rc) = (Some(false), Some(parts[pi].1.unwrap_or(true)));
+        // Which side is behind the surface `split_wall` settles by the segment
+        // beside each final part.
         parts.remove(pi);
-        if left.len() >= 3 {
-            parts.push((left, lc));
-        }
-        if right.len() >= 3 {
-            parts.push((right, rc));
-        }
+        parts.extend([left, right].into_iter().filter(|p| p.len() >= 3).map(|p| (p, None)));
         return;
     }
 }

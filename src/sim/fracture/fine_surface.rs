@@ -51,14 +51,10 @@ pub(crate) struct FineSurface {
     pub positions: Vec<Vec3>,
     /// What each vertex lies on.
     pub support: Vec<Support>,
-    /// What each vertex is.
-    pub key: Vec<FineKey>,
     /// Triangles, outward as the original surface.
     pub triangles: Vec<[u32; 3]>,
     /// The element (of the mesh it was cut for) each triangle lies in.
     pub element: Vec<u32>,
-    /// The original surface triangle each came from.
-    pub source: Vec<u32>,
 }
 
 /// Signed volume-like distance of `p` from the plane through `s` (in that order).
@@ -238,7 +234,6 @@ impl FineSurface {
                         *index.entry(c.key).or_insert_with(|| {
                             out.positions.push(c.p);
                             out.support.push(support(&c.key, s, tets, e));
-                            out.key.push(c.key);
                             (out.positions.len() - 1) as u32
                         })
                     })
@@ -246,7 +241,6 @@ impl FineSurface {
                 for k in 1..ids.len() - 1 {
                     out.triangles.push([ids[0], ids[k], ids[k + 1]]);
                     out.element.push(e);
-                    out.source.push(ti);
                 }
             }
         }

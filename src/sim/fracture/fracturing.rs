@@ -406,6 +406,16 @@ impl FractureSet {
         Ok(out)
     }
 
+    /// The bodies with a surface to draw: all but the shards made only of elements
+    /// the drawn surface misses (a mesh made from a surface keeps those with a sliver
+    /// of material).
+    pub fn drawn_bodies(&self) -> impl Iterator<Item = &Body> {
+        self.bodies
+            .iter()
+            .map(|(b, _)| b)
+            .filter(|b| !b.mesh().surface().triangles.is_empty())
+    }
+
     /// Total mass, kg.
     pub fn total_mass(&self) -> Real {
         self.bodies.iter().map(|(b, _)| b.total_mass()).sum()

@@ -243,12 +243,6 @@ impl Domain {
     /// costs what the fragment costs, not the whole body.
     pub fn fragments(&self, split: &SplitMesh, cuts: &EdgeCuts) -> Vec<(Domain, EdgeCuts, Vec<u32>)> {
         let n = self.mesh.tet_count();
-        let mut fragment_of = vec![NONE; split.mesh.tet_count()];
-        for (i, f) in split.fragments.iter().enumerate() {
-            for &r in f {
-                fragment_of[r as usize] = i as u32;
-            }
-        }
         // The fine surface's triangles by element.
         let mut fine_by_element: Vec<Vec<u32>> = vec![Vec::new(); if self.fine.is_some() { n } else { 0 }];
         if let Some(fine) = &self.fine {
@@ -300,7 +294,6 @@ impl Domain {
                         let tri = fine.triangles[ti as usize].map(|v| {
                             *local_vertex.entry(v).or_insert_with(|| {
                                 sub.positions.push(fine.positions[v as usize]);
-                                sub.key.push(fine.key[v as usize]);
                                 sub.support.push(match fine.support[v as usize] {
                                     Support::Node(a) => Support::Node(remap(a)),
                                     Support::Edge(ab) => {
@@ -320,7 +313,6 @@ impl Domain {
                         });
                         sub.triangles.push(tri);
                         sub.element.push(local_element[e as usize]);
-                        sub.source.push(fine.source[ti as usize]);
                     }
                 }
                 sub

@@ -38,11 +38,7 @@ pub(crate) fn create_body(
             .collect();
         // A mirroring transform would invert every element: keep the rest shape then.
         if matrix.determinant() > 0.0 {
-            // Placed, with its embedded surface and material fractions kept.
-            let fractions = (0..mesh.tet_count()).map(|e| mesh.material_fraction(e)).collect();
-            match crate::sim::TetMesh::with_surface(nodes, mesh.tets().to_vec(), mesh.surface().clone())
-                .and_then(|m| m.with_material_fractions(fractions))
-            {
+            match mesh.with_nodes(nodes) {
                 Ok(m) => mesh = m,
                 Err(e) => warn!(
                     "bevy_fracture: body {entity} could not be placed by its Transform ({e}); using its rest coordinates"

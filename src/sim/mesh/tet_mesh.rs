@@ -101,6 +101,19 @@ impl TetMesh {
         })
     }
 
+    /// The same mesh — elements, embedded surface, material fractions — with its
+    /// nodes moved to `nodes` (placed in the world, say); fails if that inverts or
+    /// flattens an element (or the count of nodes is not the mesh's).
+    pub fn with_nodes(&self, nodes: Vec<Vec3>) -> Result<Self, MeshError> {
+        validate(&nodes, &self.tets)?;
+        Ok(Self {
+            nodes,
+            tets: self.tets.clone(),
+            surface: self.surface.clone(),
+            fraction: self.fraction.clone(),
+        })
+    }
+
     /// A mesh made by fracture (the virtual node algorithm's replicas) with its drawn
     /// surface: every element-level invariant and the surface are checked, but not
     /// manifoldness — replicas of a cut element overlap in space and their boundary is

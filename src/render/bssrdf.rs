@@ -79,7 +79,8 @@ impl Dipole {
     /// Total diffuse reflectance `∫₀^∞ R_d(r) 2πr dr` in closed form:
     /// `(α′/2)(1 + e^{−(4/3) A √(3(1−α′))}) e^{−√(3(1−α′))}` (1 without absorption).
     pub fn total_reflectance(&self) -> f64 {
-        let s = (3.0 * (1.0 - self.albedo)).sqrt();
+        // √(3(1 − α′)) = σ_tr / σ_t′, without the cancellation of 1 − α′ near α′ = 1.
+        let s = self.sigma_tr * self.z_r;
         0.5 * self.albedo * (1.0 + (-(4.0 / 3.0) * self.a * s).exp()) * (-s).exp()
     }
 
@@ -90,6 +91,38 @@ impl Dipole {
         let ft = |c: f64| 1.0 - fresnel_reflectance(c, 1.0, self.eta);
         ft(cos_i) * self.rd(r) * ft(cos_o) / std::f64::consts::PI
     }
+}
+
+/// The Henyey–Greenstein phase function `p(cos θ) = (1 − g²) / (4π (1 + g² − 2g cos θ)^{3/2})`,
+/// 1/sr, for the cosine of the scattering angle between the propagation directions
+/// before and after scattering; `g` is the mean cosine (0: isotropic).
+pub fn henyey_greenstein(cos_theta: f64, g: f64) -> f64 {
+    let denom = 1.0 + g * g - 2.0 * g * cos_theta;
+    (1.0 - g * g) / (4.0 * std::f64::consts::PI * denom * denom.sqrt())
+}
+
+/// Cosine to the normal of a ray refracted into a medium of relative index `eta` from
+/// one arriving with `cos_outside` (Snell's law).
+pub fn refracted_cosine(cos_outside: f64, eta: f64) -> f64 {
+    let c = cos_outside.clamp(0.0, 1.0);
+    (1.0 - (1.0 - c * c) / (eta * eta)).max(0.0).sqrt()
+}
+
+/// Single scattering below a flat surface lit by a distant source (Jensen et al. 2001,
+/// eq. 4, the term the dipole leaves out): the radiance leaving toward the viewer per
+/// unit irradiance normal to the beam, 1/sr,
+/// `L_o⁽¹⁾ / E = σ_s F_t(η, ω_i) F_t(η, ω_o) p(ω_i′·ω_o′) / σ_tc`, `σ_tc = σ_t (1 + G)`,
+/// `G = |n·ω_o′| / |n·ω_i′|` — the integral `∫₀^∞ e^{−σ_tc s} ds` along the refracted
+/// view ray in closed form. `sigma_s`, `sigma_t` in 1/length (any unit: the result
+/// does not depend on it), `cos_i`, `cos_o` the cosines of the light and view
+/// directions to the outward normal (outside, in (0, 1]), `cos_phase` the cosine of
+/// the scattering angle between the refracted light's and the refracted view ray's
+/// propagation directions, `g` the phase function's mean cosine.
+pub fn single_scattering(sigma_s: f64, sigma_t: f64, eta: f64, cos_i: f64, cos_o: f64, cos_phase: f64, g: f64) -> f64 {
+    let ft = |c: f64| 1.0 - fresnel_reflectance(c, 1.0, eta);
+    let geometry = refracted_cosine(cos_o, eta) / refracted_cosine(cos_i, eta);
+    let sigma_tc = sigma_t * (1.0 + geometry);
+    sigma_s * ft(cos_i) * ft(cos_o) * henyey_greenstein(cos_phase, g) / sigma_tc
 }
 
 #[cfg(test)]

@@ -8,5 +8,9 @@ pub mod scattering;
 pub mod scene;
 pub mod specular;
 
-pub use bssrdf::{Dipole, diffuse_fresnel_reflectance, fresnel_reflectance};
+pub use bssrdf::{
+    Dipole, diffuse_fresnel_reflectance, fresnel_reflectance, henyey_greenstein, refracted_cosine, single_scattering,
+};
 pub use scattering::{ScatteringMaterial, ScatteringModel};
+#[cfg(feature = "render")]
+pub mod gpu;

@@ -80,3 +80,64 @@ fn spectralon_reflects_everything_and_the_table_values_are_reproduced() {
         }
     }
 }
+
+/// Gauss–Legendre (5 points) over `panels` equal panels of [a, b].
+fn gauss(a: f64, b: f64, panels: usize, f: impl Fn(f64) -> f64) -> f64 {
+    const X: [f64; 3] = [0.0, 0.538_469_310_105_683_1, 0.906_179_845_938_664];
+    const W: [f64; 3] = [
+        0.568_888_888_888_888_9,
+        0.478_628_670_499_366_5,
+        0.236_926_885_056_189_1,
+    ];
+    let h = (b - a) / panels as f64;
+    let mut sum = 0.0;
+    for p in 0..panels {
+        let mid = a + (p as f64 + 0.5) * h;
+        sum += W[0] * f(mid);
+        for k in 1..3 {
+            sum += W[k] * (f(mid + 0.5 * h * X[k]) + f(mid - 0.5 * h * X[k]));
+        }
+    }
+    0.5 * h * sum
+}
+
+#[test]
+fn single_scattering_of_a_matched_half_space_reflects_the_classic_albedo_fraction() {
+    // Without an interface (η = 1) and with isotropic scattering, light arriving along
+    // the normal is singly scattered back with reflectance (ω/2)(1 − ln 2) — the
+    // first-order term of Chandrasekhar's half-space solution.
+    for (sigma_s, sigma_a) in [(1.0, 0.0), (2.0, 0.5), (0.3, 3.0)] {
+        let sigma_t = sigma_s + sigma_a;
+        let reflectance = gauss(0.0, 1.0, 64, |mu| {
+            let radiance = bevy_fracture::render::single_scattering(sigma_s, sigma_t, 1.0, 1.0, mu, -mu, 0.0);
+            2.0 * std::f64::consts::PI * mu * radiance
+        });
+        let expected = 0.5 * sigma_s / sigma_t * (1.0 - 2f64.ln());
+        assert!(
+            (reflectance - expected).abs() < 1e-10,
+            "σs {sigma_s}, σa {sigma_a}: {reflectance} vs {expected}"
+        );
+    }
+}
+
+#[test]
+fn single_scattering_without_an_interface_is_reciprocal() {
+    // η = 1: the BRDF L_o / (E cos θ_i) = σ_s p / (σ_t (cos θ_i + cos θ_o)) is
+    // symmetric in the two directions.
+    let brdf = |ci: f64, co: f64| bevy_fracture::render::single_scattering(1.5, 2.0, 1.0, ci, co, 0.3, 0.4) / ci;
+    for (ci, co) in [(0.9, 0.2), (0.5, 0.7), (0.1, 1.0)] {
+        let (a, b) = (brdf(ci, co), brdf(co, ci));
+        assert!((a - b).abs() < 1e-14 * a, "{a} vs {b}");
+    }
+}
+
+#[test]
+fn henyey_greenstein_is_normalised_and_has_its_mean_cosine() {
+    for g in [0.0, 0.3, -0.5, 0.8] {
+        let p = |c: f64| bevy_fracture::render::henyey_greenstein(c, g);
+        let total = gauss(-1.0, 1.0, 400, |c| 2.0 * std::f64::consts::PI * p(c));
+        let mean = gauss(-1.0, 1.0, 400, |c| 2.0 * std::f64::consts::PI * c * p(c));
+        assert!((total - 1.0).abs() < 1e-9, "g {g}: ∫p = {total}");
+        assert!((mean - g).abs() < 1e-9, "g {g}: ⟨cos⟩ = {mean}");
+    }
+}

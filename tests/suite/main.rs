@@ -14,6 +14,8 @@ mod element;
 mod extremes;
 mod fracture_criterion;
 mod fracturing;
+#[cfg(feature = "render")]
+mod gpu_bssrdf;
 mod implicit_euler;
 mod meshing;
 mod plugin_app;

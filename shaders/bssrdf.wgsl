@@ -65,6 +65,16 @@ fn dipole_total_reflectance(d: Dipole) -> f32 {
     return 0.5 * d.albedo * (1.0 + exp(-(4.0 / 3.0) * d.a * s)) * exp(-s);
 }
 
+// Diffuse reflectance within rho of the point of entry, in closed form.
+fn dipole_disk_term(d: Dipole, rho: f32, z: f32) -> f32 {
+    let dist = sqrt(rho * rho + z * z);
+    return z * (exp(-d.sigma_tr * z) / z - exp(-d.sigma_tr * dist) / dist);
+}
+
+fn dipole_disk_reflectance(d: Dipole, rho: f32) -> f32 {
+    return 0.5 * d.albedo * (dipole_disk_term(d, rho, d.z_r) + dipole_disk_term(d, rho, d.z_v));
+}
+
 // S_d = F_t(cos_i) R_d(r) F_t(cos_o) / pi, 1/(length^2 sr).
 fn dipole_sd(d: Dipole, r: f32, cos_i: f32, cos_o: f32) -> f32 {
     let ft_i = 1.0 - fresnel_reflectance(cos_i, 1.0, d.eta);

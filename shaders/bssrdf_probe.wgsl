@@ -5,9 +5,9 @@
 //   (F(cos_i; 1 -> eta), F(cos_i; eta -> 1), F_dr(eta), albedo),
 //   (sigma_tr, z_r, z_v, A),
 //   (R_d(r), total reflectance, S_d(r, cos_i, cos_o), single scattering),
-//   (phase function, refracted cosine of cos_i, 0, 1 = written).
+//   (phase function, refracted cosine of cos_i, reflectance within r, 1 = written).
 #import bevy_fracture::bssrdf::{
-    Dipole, dipole_new, dipole_rd, dipole_sd, dipole_total_reflectance,
+    Dipole, dipole_disk_reflectance, dipole_new, dipole_rd, dipole_sd, dipole_total_reflectance,
     diffuse_fresnel_reflectance, fresnel_reflectance, henyey_greenstein, refracted_cosine,
     single_scattering,
 }
@@ -37,5 +37,5 @@ fn probe(@builtin(global_invocation_id) id: vec3<u32>) {
         dipole_sd(d, a.w, b.x, b.y),
         single_scattering(a.x, a.x + a.y, a.z, b.x, b.y, b.z, b.w),
     );
-    outputs[4u * i + 3u] = vec4(henyey_greenstein(b.z, b.w), refracted_cosine(b.x, a.z), 0.0, 1.0);
+    outputs[4u * i + 3u] = vec4(henyey_greenstein(b.z, b.w), refracted_cosine(b.x, a.z), dipole_disk_reflectance(d, a.w), 1.0);
 }

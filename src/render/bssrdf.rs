@@ -84,6 +84,21 @@ impl Dipole {
         0.5 * self.albedo * (1.0 + (-(4.0 / 3.0) * self.a * s).exp()) * (-s).exp()
     }
 
+    /// Diffuse reflectance within distance `rho` of the point of entry,
+    /// `∫₀^ρ R_d(r) 2πr dr` in closed form:
+    /// `(α′/2) Σ_{z ∈ {z_r, z_v}} z (e^{−σ_tr z}/z − e^{−σ_tr d}/d)`, `d = √(ρ² + z²)`
+    /// (each term of `R_d · 2πr` is the derivative of `−α′ z e^{−σ_tr d} / (2d)` in r).
+    /// Tends to [`Dipole::total_reflectance`] as ρ → ∞. The renderer takes the light
+    /// that enters within ρ of a shaded point from this, so irradiance samples sparser
+    /// than the mean free path do not show as spots.
+    pub fn disk_reflectance(&self, rho: f64) -> f64 {
+        let term = |z: f64| {
+            let d = (rho * rho + z * z).sqrt();
+            z * ((-self.sigma_tr * z).exp() / z - (-self.sigma_tr * d).exp() / d)
+        };
+        0.5 * self.albedo * (term(self.z_r) + term(self.z_v))
+    }
+
     /// The diffusion term `S_d = (1/π) F_t(η, ω_i) R_d(r) F_t(η, ω_o)` for light
     /// entering at `cos_i` and leaving at `cos_o` (cosines to the normal, outside),
     /// distance `r` apart, 1/(length² sr).

@@ -15,25 +15,29 @@ use bevy::render::gpu_readback::{Readback, ReadbackComplete};
 use bevy::render::render_asset::RenderAssets;
 use bevy::render::render_resource::binding_types::{storage_buffer_read_only_sized, storage_buffer_sized};
 use bevy::render::render_resource::{
-    BindGroup, BindGroupEntries, BindGroupLayoutDescriptor, BindGroupLayoutEntries, BufferUsages,
-    CachedComputePipelineId, CachedPipelineState, ComputePassDescriptor, ComputePipelineDescriptor, PipelineCache,
-    PollType, ShaderStages,
+    BindGroup, BindGroupEntry, BindGroupLayoutDescriptor, BufferUsages, CachedComputePipelineId, CachedPipelineState,
+    ComputePassDescriptor, ComputePipelineDescriptor, PipelineCache, PollType, ShaderStages,
 };
 use bevy::render::renderer::{RenderContext, RenderDevice, RenderGraph, initialize_renderer};
 use bevy::render::settings::{RenderCreation, WgpuSettings};
 use bevy::render::storage::{GpuShaderBuffer, ShaderBuffer};
-use bevy::render::{Render, RenderApp, RenderPlugin, RenderStartup, RenderSystems};
+use bevy::render::{Render, RenderApp, RenderPlugin, RenderSystems};
 use bevy::shader::Shader;
 
 use super::bssrdf::{
     Dipole, diffuse_fresnel_reflectance, fresnel_reflectance, henyey_greenstein, refracted_cosine, single_scattering,
 };
+use super::tracer::packed_params;
+use super::{Camera, RenderScene, RenderedImage, TraceSettings};
 
 /// `shaders/bssrdf.wgsl`, import path `bevy_fracture::bssrdf`: the BSSRDF of paper
 /// §2.1, a function-for-function port of [`super::bssrdf`].
 pub const BSSRDF_SHADER: Handle<Shader> = uuid_handle!("5b0c3f4e-3c53-4a1e-9a55-7f3e0d2b6a01");
 /// `shaders/bssrdf_probe.wgsl`: evaluates every BSSRDF function over a list of inputs.
 pub const BSSRDF_PROBE_SHADER: Handle<Shader> = uuid_handle!("5b0c3f4e-3c53-4a1e-9a55-7f3e0d2b6a02");
+
+/// `shaders/trace.wgsl`: the ray tracer (irradiance samples, then pixels).
+pub const TRACE_SHADER: Handle<Shader> = uuid_handle!("5b0c3f4e-3c53-4a1e-9a55-7f3e0d2b6a03");
 
 /// Registers the crate's shaders (embedded with `include_str!`, never read from the
 /// game's asset folder) with [`Assets<Shader>`]. Needs Bevy's `RenderPlugin` (or at
@@ -51,6 +55,11 @@ impl Plugin for FractureShadersPlugin {
                 &BSSRDF_SHADER,
                 include_str!("../../shaders/bssrdf.wgsl"),
                 "bevy_fracture/shaders/bssrdf.wgsl",
+            ),
+            (
+                &TRACE_SHADER,
+                include_str!("../../shaders/trace.wgsl"),
+                "bevy_fracture/shaders/trace.wgsl",
             ),
             (
                 &BSSRDF_PROBE_SHADER,
@@ -133,11 +142,13 @@ pub struct BssrdfValues {
     pub phase: f64,
     /// Cosine of `cos_i`'s refracted ray.
     pub refracted_cos: f64,
+    /// Diffuse reflectance within `r` of the point of entry.
+    pub disk_reflectance: f64,
 }
 
 impl BssrdfValues {
     /// The names of the fields, in the order of [`BssrdfValues::to_array`].
-    pub const NAMES: [&'static str; 14] = [
+    pub const NAMES: [&'static str; 15] = [
         "fresnel_in",
         "fresnel_out",
         "fdr",
@@ -152,6 +163,7 @@ impl BssrdfValues {
         "single_scattering",
         "phase",
         "refracted_cos",
+        "disk_reflectance",
     ];
 
     /// The Rust (f64) functions of [`super::bssrdf`] at `s`.
@@ -182,11 +194,12 @@ impl BssrdfValues {
             ),
             phase: henyey_greenstein(f(s.cos_phase), f(s.g)),
             refracted_cos: refracted_cosine(cos_i, eta),
+            disk_reflectance: d.disk_reflectance(f(s.r)),
         }
     }
 
     /// The values in the order of [`BssrdfValues::NAMES`].
-    pub fn to_array(&self) -> [f64; 14] {
+    pub fn to_array(&self) -> [f64; 15] {
         [
             self.fresnel_in,
             self.fresnel_out,
@@ -202,6 +215,7 @@ impl BssrdfValues {
             self.single_scattering,
             self.phase,
             self.refracted_cos,
+            self.disk_reflectance,
         ]
     }
 
@@ -222,6 +236,7 @@ impl BssrdfValues {
             single_scattering: f(11),
             phase: f(12),
             refracted_cos: f(13),
+            disk_reflectance: f(14),
         }
     }
 }
@@ -290,45 +305,129 @@ pub fn evaluate_bssrdf_on_device(samples: &[BssrdfSample]) -> Result<Vec<BssrdfV
             ]
         })
         .collect();
-    let result = ProbeResult::default();
+    let job = ComputeJob {
+        shader: BSSRDF_PROBE_SHADER,
+        buffers: vec![
+            (inputs.iter().flat_map(|x| x.to_le_bytes()).collect(), false),
+            (vec![0u8; 64 * samples.len()], true),
+        ],
+        passes: vec![("probe", [(samples.len() as u32).div_ceil(64), 1, 1])],
+        readback: 1,
+        // The shader sets each sample's last value to 1.
+        done: |f| f.chunks_exact(16).all(|v| v[15] == 1.0),
+    };
+    let (floats, _) = run_compute(job)?;
+    Ok((0..samples.len())
+        .map(|i| BssrdfValues::from_device(&floats[16 * i..16 * i + 16]))
+        .collect())
+}
+
+/// Renders `scene` through `camera` on the render device with `shaders/trace.wgsl`:
+/// the same packed data, sampling and math as [`super::render_cpu`], in f32. Returns
+/// the image and the seconds from encoding the dispatch to the image's arrival on the
+/// CPU (on a software device, a regression figure only).
+pub fn render_on_device(
+    scene: &RenderScene,
+    camera: &Camera,
+    settings: &TraceSettings,
+) -> Result<(RenderedImage, f64), DeviceError> {
+    let packed = scene.packed();
+    let samples = (packed.samples.len() / 2) as u32;
+    let params = packed_params(scene, camera, settings, samples);
+    let bytes = |v: &[[u32; 4]]| -> Vec<u8> { v.iter().flatten().flat_map(|w| w.to_le_bytes()).collect() };
+    let pixels = (camera.width * camera.height) as usize;
+    let job = ComputeJob {
+        shader: TRACE_SHADER,
+        buffers: vec![
+            (bytes(&params), false),
+            (bytes(&packed.nodes), false),
+            (bytes(&packed.triangles), false),
+            (bytes(&packed.materials), false),
+            (bytes(&packed.bodies), false),
+            (bytes(&packed.samples), false),
+            (vec![0u8; 16 * samples.max(1) as usize], true),
+            (vec![0u8; 16 * pixels.max(1)], true),
+        ],
+        passes: vec![
+            ("irradiance_samples", [samples.div_ceil(64).max(1), 1, 1]),
+            ("render", [camera.width.div_ceil(8), camera.height.div_ceil(8), 1]),
+        ],
+        readback: 7,
+        // The shader writes 1 into every pixel's alpha.
+        done: |f| f.chunks_exact(4).all(|p| p[3] == 1.0),
+    };
+    let (floats, seconds) = run_compute(job)?;
+    let image = RenderedImage {
+        width: camera.width,
+        height: camera.height,
+        pixels: floats
+            .chunks_exact(4)
+            .take(pixels)
+            .map(|p| [p[0], p[1], p[2], p[3]])
+            .collect(),
+    };
+    Ok((image, seconds))
+}
+
+/// Work for the device: storage buffers (bytes, and whether the shader writes them)
+/// bound in order at group 0, compute entry points dispatched once in order, the
+/// buffer read back, and how to tell its contents are the results (a readback mapped
+/// before the dispatch carries the initial contents).
+struct ComputeJob {
+    shader: Handle<Shader>,
+    buffers: Vec<(Vec<u8>, bool)>,
+    passes: Vec<(&'static str, [u32; 3])>,
+    readback: usize,
+    done: fn(&[f32]) -> bool,
+}
+
+/// Runs `job` in a headless render app and returns the read-back buffer as f32 values
+/// and the seconds from encoding the dispatch to the data's arrival on the CPU.
+fn run_compute(job: ComputeJob) -> Result<(Vec<f32>, f64), DeviceError> {
+    let result = JobResult::default();
     let shared = result.clone();
+    let done = job.done;
     let mut app = headless_render_app(move |app| {
-        app.insert_resource(ProbeInput(inputs))
+        app.insert_resource(JobInput(job))
             .insert_resource(shared)
-            .add_plugins(ExtractResourcePlugin::<ProbeBuffers>::default())
-            .add_systems(Startup, probe_setup);
+            .add_plugins(ExtractResourcePlugin::<JobBuffers>::default())
+            .add_systems(Startup, job_setup);
         if let Some(render_app) = app.get_sub_app_mut(RenderApp) {
             render_app
-                .add_systems(RenderStartup, probe_pipeline)
-                .add_systems(Render, probe_bind_group.in_set(RenderSystems::PrepareBindGroups))
-                .add_systems(RenderGraph, probe_dispatch);
+                .add_systems(
+                    Render,
+                    (
+                        job_pipelines.in_set(RenderSystems::PrepareResources),
+                        job_bind_group.in_set(RenderSystems::PrepareBindGroups),
+                    ),
+                )
+                .add_systems(RenderGraph, job_dispatch);
         }
     })?;
     const FRAMES: usize = 600;
     for _ in 0..FRAMES {
         app.update();
         if let Some(render_app) = app.get_sub_app(RenderApp) {
-            let _ = render_app.world().resource::<RenderDevice>().poll(PollType::Poll);
             let world = render_app.world();
-            if let Some(p) = world.get_resource::<ProbePipeline>()
-                && let CachedPipelineState::Err(e) =
-                    world.resource::<PipelineCache>().get_compute_pipeline_state(p.pipeline)
-            {
-                return Err(DeviceError::Pipeline(e.to_string()));
+            let _ = world.resource::<RenderDevice>().poll(PollType::Poll);
+            if let Some(p) = world.get_resource::<JobPipelines>() {
+                for &id in &p.pipelines {
+                    if let CachedPipelineState::Err(e) =
+                        world.resource::<PipelineCache>().get_compute_pipeline_state(id)
+                    {
+                        return Err(DeviceError::Pipeline(e.to_string()));
+                    }
+                }
             }
         }
-        let data = result.0.lock().map(|d| d.clone()).unwrap_or_default();
-        if let Some(data) = data {
+        let latest = result.0.lock().map(|d| d.clone()).unwrap_or_default();
+        if let Some((data, seconds)) = latest {
             let floats: Vec<f32> = data
                 .chunks_exact(4)
                 .map(|b| f32::from_le_bytes([b[0], b[1], b[2], b[3]]))
                 .collect();
-            // The shader sets each sample's last value to 1; earlier readbacks may
-            // precede the dispatch.
-            if floats.len() >= 16 * samples.len() && (0..samples.len()).all(|i| floats[16 * i + 15] == 1.0) {
-                return Ok((0..samples.len())
-                    .map(|i| BssrdfValues::from_device(&floats[16 * i..16 * i + 16]))
-                    .collect());
+            if done(&floats) {
+                return Ok((floats, seconds));
             }
         }
     }
@@ -336,117 +435,184 @@ pub fn evaluate_bssrdf_on_device(samples: &[BssrdfSample]) -> Result<Vec<BssrdfV
 }
 
 #[derive(Resource)]
-struct ProbeInput(Vec<f32>);
+struct JobInput(ComputeJob);
 
+/// Read-back bytes and the seconds since the dispatch was encoded.
+type Delivered = (Vec<u8>, f64);
+
+/// The latest readback after the dispatch.
 #[derive(Resource, Clone, Default)]
-struct ProbeResult(Arc<Mutex<Option<Vec<u8>>>>);
+struct JobResult(Arc<Mutex<Option<Delivered>>>);
+
+/// When the dispatch was encoded (shared by the two worlds).
+#[derive(Clone, Default)]
+struct Dispatched(Arc<Mutex<Option<std::time::Instant>>>);
 
 #[derive(Resource, Clone, ExtractResource)]
-struct ProbeBuffers {
-    input: Handle<ShaderBuffer>,
-    output: Handle<ShaderBuffer>,
-    samples: u32,
+struct JobBuffers {
+    shader: Handle<Shader>,
+    buffers: Vec<(Handle<ShaderBuffer>, bool)>,
+    passes: Vec<(&'static str, [u32; 3])>,
+    dispatched: Dispatched,
 }
 
 #[derive(Resource)]
-struct ProbePipeline {
+struct JobPipelines {
     layout: BindGroupLayoutDescriptor,
-    pipeline: CachedComputePipelineId,
+    pipelines: Vec<CachedComputePipelineId>,
 }
 
 #[derive(Resource)]
-struct ProbeBindGroup(BindGroup);
+struct JobBindGroup(BindGroup);
 
-fn probe_setup(
+fn job_setup(
     mut commands: Commands,
-    input: Res<ProbeInput>,
-    result: Res<ProbeResult>,
-    mut buffers: ResMut<Assets<ShaderBuffer>>,
+    mut input: ResMut<JobInput>,
+    result: Res<JobResult>,
+    mut assets: ResMut<Assets<ShaderBuffer>>,
 ) {
-    let bytes: Vec<u8> = input.0.iter().flat_map(|x| x.to_le_bytes()).collect();
-    let samples = (input.0.len() / 8) as u32;
-    let input = buffers.add(ShaderBuffer::new(&bytes, RenderAssetUsages::RENDER_WORLD));
-    let mut output = ShaderBuffer::new(&vec![0u8; 64 * samples as usize], RenderAssetUsages::RENDER_WORLD);
-    output.buffer_description.usage |= BufferUsages::COPY_SRC;
-    let output = buffers.add(output);
-    let sink = result.0.clone();
-    commands
-        .spawn(Readback::buffer(output.clone()))
-        .observe(move |event: On<ReadbackComplete>| {
-            if let Ok(mut slot) = sink.lock() {
-                *slot = Some(event.data.clone());
-            }
-        });
-    commands.insert_resource(ProbeBuffers { input, output, samples });
-}
-
-fn probe_pipeline(mut commands: Commands, pipeline_cache: Res<PipelineCache>) {
-    let layout = BindGroupLayoutDescriptor::new(
-        "bevy_fracture_bssrdf_probe",
-        &BindGroupLayoutEntries::sequential(
-            ShaderStages::COMPUTE,
-            (
-                storage_buffer_read_only_sized(false, None),
-                storage_buffer_sized(false, None),
-            ),
-        ),
-    );
-    let pipeline = pipeline_cache.queue_compute_pipeline(ComputePipelineDescriptor {
-        label: Some("bevy_fracture_bssrdf_probe".into()),
-        layout: vec![layout.clone()],
-        shader: BSSRDF_PROBE_SHADER,
-        entry_point: Some("probe".into()),
-        ..Default::default()
+    let job = &mut input.0;
+    let dispatched = Dispatched::default();
+    let mut buffers = Vec::new();
+    for (k, (bytes, writable)) in job.buffers.iter_mut().enumerate() {
+        // A binding needs at least one element.
+        if bytes.len() < 16 {
+            bytes.resize(16, 0);
+        }
+        let mut buffer = ShaderBuffer::new(bytes, RenderAssetUsages::RENDER_WORLD);
+        if k == job.readback {
+            buffer.buffer_description.usage |= BufferUsages::COPY_SRC;
+        }
+        let handle = assets.add(buffer);
+        if k == job.readback {
+            let (sink, since) = (result.0.clone(), dispatched.clone());
+            commands
+                .spawn(Readback::buffer(handle.clone()))
+                .observe(move |event: On<ReadbackComplete>| {
+                    // Readbacks before the dispatch carry the initial contents.
+                    let Some(t) = since.0.lock().ok().and_then(|t| *t) else {
+                        return;
+                    };
+                    if let Ok(mut slot) = sink.lock() {
+                        *slot = Some((event.data.clone(), t.elapsed().as_secs_f64()));
+                    }
+                });
+        }
+        buffers.push((handle, *writable));
+    }
+    commands.insert_resource(JobBuffers {
+        shader: job.shader.clone(),
+        buffers,
+        passes: job.passes.clone(),
+        dispatched,
     });
-    commands.insert_resource(ProbePipeline { layout, pipeline });
 }
 
-fn probe_bind_group(
+/// Queues the job's pipelines once its buffers have reached the render world.
+fn job_pipelines(
     mut commands: Commands,
-    pipeline: Option<Res<ProbePipeline>>,
-    buffers: Option<Res<ProbeBuffers>>,
-    existing: Option<Res<ProbeBindGroup>>,
+    pipeline_cache: Res<PipelineCache>,
+    job: Option<Res<JobBuffers>>,
+    existing: Option<Res<JobPipelines>>,
+) {
+    let (Some(job), None) = (job, existing) else {
+        return;
+    };
+    let entries: Vec<_> = job
+        .buffers
+        .iter()
+        .map(|&(_, writable)| {
+            if writable {
+                storage_buffer_sized(false, None)
+            } else {
+                storage_buffer_read_only_sized(false, None)
+            }
+        })
+        .enumerate()
+        .map(|(i, entry)| entry.build(i as u32, ShaderStages::COMPUTE))
+        .collect();
+    let layout = BindGroupLayoutDescriptor::new("bevy_fracture_compute", &entries);
+    let pipelines = job
+        .passes
+        .iter()
+        .map(|&(entry, _)| {
+            pipeline_cache.queue_compute_pipeline(ComputePipelineDescriptor {
+                label: Some(format!("bevy_fracture_{entry}").into()),
+                layout: vec![layout.clone()],
+                shader: job.shader.clone(),
+                entry_point: Some(entry.into()),
+                ..Default::default()
+            })
+        })
+        .collect();
+    commands.insert_resource(JobPipelines { layout, pipelines });
+}
+
+fn job_bind_group(
+    mut commands: Commands,
+    pipelines: Option<Res<JobPipelines>>,
+    job: Option<Res<JobBuffers>>,
+    existing: Option<Res<JobBindGroup>>,
     gpu_buffers: Res<RenderAssets<GpuShaderBuffer>>,
     render_device: Res<RenderDevice>,
     pipeline_cache: Res<PipelineCache>,
 ) {
-    let (Some(pipeline), Some(buffers), None) = (pipeline, buffers, existing) else {
+    let (Some(pipelines), Some(job), None) = (pipelines, job, existing) else {
         return;
     };
-    let (Some(input), Some(output)) = (gpu_buffers.get(&buffers.input), gpu_buffers.get(&buffers.output)) else {
+    let Some(gpu): Option<Vec<_>> = job.buffers.iter().map(|(h, _)| gpu_buffers.get(h)).collect() else {
         return;
     };
+    let entries: Vec<BindGroupEntry> = gpu
+        .iter()
+        .enumerate()
+        .map(|(i, b)| BindGroupEntry {
+            binding: i as u32,
+            resource: b.buffer.as_entire_binding(),
+        })
+        .collect();
     let bind_group = render_device.create_bind_group(
-        "bevy_fracture_bssrdf_probe",
-        &pipeline_cache.get_bind_group_layout(&pipeline.layout),
-        &BindGroupEntries::sequential((
-            input.buffer.as_entire_buffer_binding(),
-            output.buffer.as_entire_buffer_binding(),
-        )),
+        "bevy_fracture_compute",
+        &pipeline_cache.get_bind_group_layout(&pipelines.layout),
+        &entries,
     );
-    commands.insert_resource(ProbeBindGroup(bind_group));
+    commands.insert_resource(JobBindGroup(bind_group));
 }
 
-fn probe_dispatch(
+fn job_dispatch(
     mut render_context: RenderContext,
     pipeline_cache: Res<PipelineCache>,
-    pipeline: Option<Res<ProbePipeline>>,
-    bind_group: Option<Res<ProbeBindGroup>>,
-    buffers: Option<Res<ProbeBuffers>>,
+    pipelines: Option<Res<JobPipelines>>,
+    bind_group: Option<Res<JobBindGroup>>,
+    job: Option<Res<JobBuffers>>,
 ) {
-    let (Some(pipeline), Some(bind_group), Some(buffers)) = (pipeline, bind_group, buffers) else {
+    let (Some(pipelines), Some(bind_group), Some(job)) = (pipelines, bind_group, job) else {
         return;
     };
-    let Some(compute) = pipeline_cache.get_compute_pipeline(pipeline.pipeline) else {
+    let Ok(mut dispatched) = job.dispatched.0.lock() else {
+        return;
+    };
+    if dispatched.is_some() {
+        return;
+    }
+    let Some(compute): Option<Vec<_>> = pipelines
+        .pipelines
+        .iter()
+        .map(|&id| pipeline_cache.get_compute_pipeline(id))
+        .collect()
+    else {
         return;
     };
     let mut pass = render_context
         .command_encoder()
         .begin_compute_pass(&ComputePassDescriptor {
-            label: Some("bevy_fracture_bssrdf_probe"),
+            label: Some("bevy_fracture_compute"),
             ..Default::default()
         });
-    pass.set_pipeline(compute);
     pass.set_bind_group(0, &bind_group.0, &[]);
-    pass.dispatch_workgroups(buffers.samples.div_ceil(64), 1, 1);
+    for (pipeline, &(_, groups)) in compute.into_iter().zip(&job.passes) {
+        pass.set_pipeline(pipeline);
+        pass.dispatch_workgroups(groups[0], groups[1], groups[2]);
+    }
+    *dispatched = Some(std::time::Instant::now());
 }

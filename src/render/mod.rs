@@ -7,6 +7,7 @@ pub mod bssrdf;
 pub mod scattering;
 pub mod scene;
 pub mod specular;
+pub mod tracer;
 
 pub use bssrdf::{
     Dipole, diffuse_fresnel_reflectance, fresnel_reflectance, henyey_greenstein, refracted_cosine, single_scattering,
@@ -14,3 +15,4 @@ pub use bssrdf::{
 pub use scattering::{ScatteringMaterial, ScatteringModel};
 #[cfg(feature = "render")]
 pub mod gpu;
+pub use tracer::{Camera, DirectionalLight, RenderScene, RenderedImage, SurfaceMaterial, TraceSettings, render_cpu};

@@ -141,3 +141,26 @@ fn henyey_greenstein_is_normalised_and_has_its_mean_cosine() {
         assert!((mean - g).abs() < 1e-9, "g {g}: ⟨cos⟩ = {mean}");
     }
 }
+
+#[test]
+fn the_dipoles_disk_reflectance_is_the_integral_of_rd_and_tends_to_the_total() {
+    for (name, m) in ScatteringMaterial::presets() {
+        for c in 0..3 {
+            let d = m.dipole(c);
+            for rho in [0.5 * d.z_r, 3.0 * d.z_r, 20.0 * d.z_r] {
+                let numeric = gauss(0.0, rho, 400, |r| d.rd(r) * 2.0 * std::f64::consts::PI * r);
+                let closed = d.disk_reflectance(rho);
+                assert!(
+                    (numeric - closed).abs() < 1e-9 * (1.0 + closed),
+                    "{name}[{c}] ρ = {rho}: ∫ = {numeric}, closed {closed}"
+                );
+            }
+            let far = d.disk_reflectance(1e9 * d.z_r);
+            assert!(
+                (far - d.total_reflectance()).abs() < 1e-6,
+                "{name}[{c}]: {far} vs {}",
+                d.total_reflectance()
+            );
+        }
+    }
+}

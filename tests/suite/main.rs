@@ -16,9 +16,12 @@ mod fracture_criterion;
 mod fracturing;
 #[cfg(feature = "render")]
 mod gpu_bssrdf;
+#[cfg(feature = "render")]
+mod gpu_render;
 mod implicit_euler;
 mod meshing;
 mod plugin_app;
+mod render_scenes;
 mod specular;
 mod vibration;
 mod virtual_nodes;

@@ -1,0 +1,783 @@
+//! The ray tracer of paper §2, on the CPU: the reference the GPU pass
+//! (`shaders/trace.wgsl`) is checked against, and a ground truth for users.
+//!
+//! One scene format serves both: every number the GPU reads is packed here
+//! ([`RenderScene::packed`]) and the CPU tracer reads the same f32 values (computing in
+//! f64), walks the same flattened BVH in the same order and draws the same random
+//! numbers, so the two images differ only by f32 round-off (and, rarely, a branch
+//! choice that round-off flips).
+//!
+//! What it computes, per pixel and sample (a jittered pinhole ray):
+//! - **Glass** ([`SurfaceMaterial::Glass`]): specular reflection and refraction with
+//!   Fresnel weights. Both branches are traced up to depth `d_t`; deeper, one is chosen
+//!   with probability ∝ its weight and divided by it; past `d_max`, Russian roulette
+//!   ends a path with probability `P_s` and weights survivors by 1/(1 − P_s) (§2.2).
+//! - **Subsurface scattering** ([`SurfaceMaterial::Scattering`]): the dipole's `S_d`
+//!   integrated over the body's surface, crack faces included. The far field is a sum
+//!   over irradiance samples (one per triangle, at its centroid, weighted by its area,
+//!   lit by the light through a shadow ray and by the environment); the light entering
+//!   within the near-field radius (twice the samples' mean radius) of the shaded point
+//!   is the irradiance there times the dipole's closed-form reflectance of that disk
+//!   ([`Dipole::disk_reflectance`]) — so a material whose mean free path is far below
+//!   the sample spacing (marble at metre scale: 0.46 mm) is not drawn as spots, and
+//!   tends to the flat-surface answer `R_d,total · E`. Plus single scattering of the
+//!   light at the shaded point and the Fresnel-reflected environment. The far-field sum
+//!   is direct (every sample of the body for every shaded point, O(samples)); the
+//!   hierarchical gather of Jensen & Buhler 2002 is not done yet.
+//! - **Diffuse** ([`SurfaceMaterial::Diffuse`]): Lambertian, lit the same way.
+//!
+//! Limits: shadow rays treat glass as opaque; the environment lights diffuse and
+//! scattering surfaces unoccluded; the dipole assumes a flat semi-infinite medium, so
+//! it overestimates the light returned by fragments thinner than a few mean free paths
+//! (`1/σ_t′`, 0.4 mm for marble) — light that would leave through the far side is
+//! re-emitted at the near one.
+
+use bvh::aabb::{Aabb, Bounded};
+use bvh::bounding_hierarchy::BHShape;
+use bvh::bvh::Bvh;
+use nalgebra::{Point3, Vector3};
+
+use super::ScatteringMaterial;
+use super::bssrdf::{Dipole, fresnel_reflectance, single_scattering};
+use super::specular::SpecularSettings;
+use super::specular::{reflect, refract};
+
+type V3 = Vector3<f64>;
+
+/// How a surface is drawn.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum SurfaceMaterial {
+    /// Lambertian with reflectance `albedo` per channel (linear RGB, in [0, 1]).
+    Diffuse {
+        /// Reflectance per channel.
+        albedo: [f64; 3],
+    },
+    /// A clear dielectric (glass, ice): specular reflection and refraction only.
+    Glass {
+        /// Index of refraction (inside / outside). Glass 1.5, ice 1.31.
+        eta: f64,
+    },
+    /// A translucent material drawn with the dipole BSSRDF and single scattering.
+    Scattering(ScatteringMaterial),
+}
+
+/// A distant light.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DirectionalLight {
+    /// Unit direction toward the light.
+    pub direction: [f64; 3],
+    /// Irradiance on a surface facing the light, per channel (W/m², or any unit the
+    /// image is read in).
+    pub irradiance: [f64; 3],
+}
+
+/// A pinhole camera.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Camera {
+    /// Eye position.
+    pub eye: [f64; 3],
+    /// Point looked at.
+    pub target: [f64; 3],
+    /// Up direction (need not be orthogonal to the view).
+    pub up: [f64; 3],
+    /// Vertical field of view, degrees. Default 40.
+    pub vertical_fov_deg: f64,
+    /// Image width, pixels.
+    pub width: u32,
+    /// Image height, pixels.
+    pub height: u32,
+}
+
+/// The sampling knobs.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TraceSettings {
+    /// Samples (jittered primary rays) per pixel. Default 4.
+    pub samples_per_pixel: u32,
+    /// Seed of the random numbers; frames with different seeds are independent.
+    pub seed: u32,
+    /// Branch splitting depth `d_t`, roulette depth `d_max`, termination `P_s`, and the
+    /// hard depth limit (see [`SpecularSettings`]); `d_t` is capped at 14 (the GPU's
+    /// ray stack holds 16).
+    pub specular: SpecularSettings,
+}
+
+impl Default for TraceSettings {
+    fn default() -> Self {
+        Self {
+            samples_per_pixel: 4,
+            seed: 0,
+            specular: SpecularSettings::default(),
+        }
+    }
+}
+
+/// An RGBA image, row-major from the top-left, linear radiance.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RenderedImage {
+    /// Width, pixels.
+    pub width: u32,
+    /// Height, pixels.
+    pub height: u32,
+    /// Per pixel: mean radiance per channel, and 1 in alpha where the pixel was
+    /// written.
+    pub pixels: Vec<[f32; 4]>,
+}
+
+impl RenderedImage {
+    /// Root-mean-square difference of the RGB channels against `other`.
+    pub fn rmse(&self, other: &RenderedImage) -> f64 {
+        let n = self.pixels.len().max(1) * 3;
+        let sum: f64 = self
+            .pixels
+            .iter()
+            .zip(&other.pixels)
+            .flat_map(|(a, b)| (0..3).map(move |c| (a[c] as f64 - b[c] as f64).powi(2)))
+            .sum();
+        (sum / n as f64).sqrt()
+    }
+
+    /// 8-bit sRGB pixels (RGB): radiance times `exposure`, clamped to [0, 1], sRGB
+    /// transfer curve.
+    pub fn to_srgb8(&self, exposure: f64) -> Vec<u8> {
+        let encode = |x: f64| {
+            let x = (x * exposure).clamp(0.0, 1.0);
+            let s = if x <= 0.003_130_8 {
+                12.92 * x
+            } else {
+                1.055 * x.powf(1.0 / 2.4) - 0.055
+            };
+            (s * 255.0 + 0.5) as u8
+        };
+        self.pixels
+            .iter()
+            .flat_map(|p| [encode(p[0] as f64), encode(p[1] as f64), encode(p[2] as f64)])
+            .collect()
+    }
+
+    /// Writes the image as an 8-bit sRGB PNG (see [`RenderedImage::to_srgb8`]).
+    pub fn write_png(&self, path: impl AsRef<std::path::Path>, exposure: f64) -> std::io::Result<()> {
+        let file = std::io::BufWriter::new(std::fs::File::create(path)?);
+        let mut encoder = png::Encoder::new(file, self.width, self.height);
+        encoder.set_color(png::ColorType::Rgb);
+        encoder.set_depth(png::BitDepth::Eight);
+        let mut writer = encoder.write_header().map_err(std::io::Error::other)?;
+        writer
+            .write_image_data(&self.to_srgb8(exposure))
+            .map_err(std::io::Error::other)?;
+        writer.finish().map_err(std::io::Error::other)
+    }
+
+    /// Mean of the RGB channels over all pixels.
+    pub fn mean(&self) -> f64 {
+        let n = self.pixels.len().max(1) * 3;
+        self.pixels
+            .iter()
+            .map(|p| p[0] as f64 + p[1] as f64 + p[2] as f64)
+            .sum::<f64>()
+            / n as f64
+    }
+}
+
+/// Material kinds as the shader numbers them.
+const KIND_DIFFUSE: u32 = 0;
+const KIND_GLASS: u32 = 1;
+const KIND_SCATTERING: u32 = 2;
+/// Marks a BVH node as a leaf (the `bvh` crate's convention).
+const LEAF: u32 = u32::MAX;
+/// Depth cap of `d_t` (the GPU's ray stack holds 16 entries).
+pub const MAX_SPLIT_DEPTH: u32 = 14;
+
+#[derive(Debug, Clone)]
+struct Tri {
+    v: [V3; 3],
+    node: usize,
+}
+
+impl Bounded<f64, 3> for Tri {
+    fn aabb(&self) -> Aabb<f64, 3> {
+        let lo = self.v[0].inf(&self.v[1]).inf(&self.v[2]);
+        let hi = self.v[0].sup(&self.v[1]).sup(&self.v[2]);
+        Aabb::with_bounds(Point3::from(lo), Point3::from(hi))
+    }
+}
+
+impl BHShape<f64, 3> for Tri {
+    fn set_bh_node_index(&mut self, index: usize) {
+        self.node = index;
+    }
+    fn bh_node_index(&self) -> usize {
+        self.node
+    }
+}
+
+/// The scene's data as the GPU reads it: arrays of 16-byte vectors (f32, or u32 bits
+/// where noted in `shaders/trace.wgsl`).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct PackedScene {
+    /// BVH nodes, two vectors each: (min, entry), (max, exit); a leaf holds its
+    /// triangle in the first vector's x.
+    pub nodes: Vec<[u32; 4]>,
+    /// Triangles, three vectors each: (a, material), (b, body), (c, 0).
+    pub triangles: Vec<[u32; 4]>,
+    /// Materials, four vectors each: (kind, η, environment transmission, 0),
+    /// (albedo or σ_s′ per channel, 1/scene unit), (σ_a per channel, 1/scene unit),
+    /// (specular environment reflectance at normal incidence, unused...).
+    pub materials: Vec<[u32; 4]>,
+    /// Bodies, one vector each: (first irradiance sample, sample count, near-field
+    /// radius, 0).
+    pub bodies: Vec<[u32; 4]>,
+    /// Irradiance samples, two vectors each: (position, area), (normal, material).
+    pub samples: Vec<[u32; 4]>,
+}
+
+/// Fracture surfaces to draw: triangles with materials, grouped in bodies, under one
+/// SAH BVH (the `bvh` crate), lit by one distant light and a uniform environment.
+#[derive(Debug, Clone)]
+pub struct RenderScene {
+    vertices: Vec<[f32; 3]>,
+    triangles: Vec<([u32; 3], u32, u32)>,
+    materials: Vec<SurfaceMaterial>,
+    bodies: u32,
+    /// The light.
+    pub light: DirectionalLight,
+    /// Radiance of the environment in every direction, per channel.
+    pub environment: [f64; 3],
+}
+
+impl RenderScene {
+    /// An empty scene.
+    pub fn new(light: DirectionalLight, environment: [f64; 3]) -> Self {
+        Self {
+            vertices: Vec::new(),
+            triangles: Vec::new(),
+            materials: Vec::new(),
+            bodies: 0,
+            light,
+            environment,
+        }
+    }
+
+    /// Adds a closed surface (counter-clockwise seen from outside) as one body: the
+    /// triangles flagged in `crack` (crack faces; may be empty) get `interior`, the rest
+    /// `surface`. Returns the body's index.
+    pub fn add_body(
+        &mut self,
+        vertices: &[[f64; 3]],
+        triangles: &[[u32; 3]],
+        crack: &[bool],
+        surface: SurfaceMaterial,
+        interior: SurfaceMaterial,
+    ) -> u32 {
+        let base = self.vertices.len() as u32;
+        self.vertices
+            .extend(vertices.iter().map(|v| [v[0] as f32, v[1] as f32, v[2] as f32]));
+        let outer = self.material(surface);
+        let inner = self.material(interior);
+        let body = self.bodies;
+        self.bodies += 1;
+        for (k, t) in triangles.iter().enumerate() {
+            let m = if crack.get(k).copied().unwrap_or(false) {
+                inner
+            } else {
+                outer
+            };
+            self.triangles.push((t.map(|i| i + base), m, body));
+        }
+        body
+    }
+
+    fn material(&mut self, m: SurfaceMaterial) -> u32 {
+        match self.materials.iter().position(|x| *x == m) {
+            Some(i) => i as u32,
+            None => {
+                self.materials.push(m);
+                (self.materials.len() - 1) as u32
+            }
+        }
+    }
+
+    /// Number of triangles.
+    pub fn triangle_count(&self) -> usize {
+        self.triangles.len()
+    }
+
+    /// Builds the BVH and the irradiance samples and packs everything for the GPU.
+    pub fn packed(&self) -> PackedScene {
+        let f = |x: f32| x.to_bits();
+        let pos = |i: u32| {
+            let v = self.vertices[i as usize];
+            V3::new(v[0] as f64, v[1] as f64, v[2] as f64)
+        };
+        let mut out = PackedScene::default();
+        let mut tris: Vec<Tri> = self
+            .triangles
+            .iter()
+            .map(|(t, _, _)| Tri { v: t.map(pos), node: 0 })
+            .collect();
+        if !tris.is_empty() {
+            let bvh = Bvh::build(&mut tris);
+            for n in bvh.flatten() {
+                let (lo, hi) = (n.aabb.min, n.aabb.max);
+                if n.entry_index == LEAF {
+                    out.nodes.push([n.shape_index, 0, 0, LEAF]);
+                    out.nodes.push([0, 0, 0, n.exit_index]);
+                } else {
+                    // Widen by an f32 ulp or two so the f32 box test never misses a
+                    // triangle the box holds.
+                    let grow = |x: f64, s: f64| (x as f32 + (s * (x.abs() * 1e-6 + 1e-7)) as f32).to_bits();
+                    out.nodes
+                        .push([grow(lo.x, -1.0), grow(lo.y, -1.0), grow(lo.z, -1.0), n.entry_index]);
+                    out.nodes
+                        .push([grow(hi.x, 1.0), grow(hi.y, 1.0), grow(hi.z, 1.0), n.exit_index]);
+                }
+            }
+        }
+        for &(t, m, b) in &self.triangles {
+            for (k, &i) in t.iter().enumerate() {
+                let v = self.vertices[i as usize];
+                let w = [m, b, 0][k];
+                out.triangles.push([f(v[0]), f(v[1]), f(v[2]), w]);
+            }
+        }
+        for m in &self.materials {
+            let (kind, eta, a, b) = match *m {
+                SurfaceMaterial::Diffuse { albedo } => (KIND_DIFFUSE, 1.0, albedo, [0.0; 3]),
+                SurfaceMaterial::Glass { eta } => (KIND_GLASS, eta, [0.0; 3], [0.0; 3]),
+                SurfaceMaterial::Scattering(s) => (
+                    KIND_SCATTERING,
+                    s.eta,
+                    s.sigma_s_prime.map(|x| x * s.mm_per_unit),
+                    s.sigma_a.map(|x| x * s.mm_per_unit),
+                ),
+            };
+            let ft = 1.0 - hemispherical_fresnel(eta);
+            out.materials.push([kind, f(eta as f32), f(ft as f32), 0]);
+            out.materials.push([f(a[0] as f32), f(a[1] as f32), f(a[2] as f32), 0]);
+            out.materials.push([f(b[0] as f32), f(b[1] as f32), f(b[2] as f32), 0]);
+            out.materials.push([0, 0, 0, 0]);
+        }
+        // Irradiance samples: one per triangle of a scattering material, grouped by body.
+        for body in 0..self.bodies {
+            let first = (out.samples.len() / 2) as u32;
+            for &(t, m, b) in &self.triangles {
+                if b != body || !matches!(self.materials[m as usize], SurfaceMaterial::Scattering(_)) {
+                    continue;
+                }
+                let [p0, p1, p2] = t.map(pos);
+                let cross = (p1 - p0).cross(&(p2 - p0));
+                let area = 0.5 * cross.norm();
+                if area <= 0.0 {
+                    continue;
+                }
+                let c = (p0 + p1 + p2) / 3.0;
+                let n = cross / (2.0 * area);
+                let g = |x: f64| f(x as f32);
+                out.samples.push([g(c.x), g(c.y), g(c.z), g(area)]);
+                out.samples.push([g(n.x), g(n.y), g(n.z), m]);
+            }
+            let count = (out.samples.len() / 2) as u32 - first;
+            // Light entering within twice the samples' mean radius of a shaded point is
+            // taken from the dipole's closed form with the irradiance there (the near
+            // field); the samples give the rest (the far field).
+            let area: f64 = (first..first + count)
+                .map(|j| f32::from_bits(out.samples[2 * j as usize][3]) as f64)
+                .sum();
+            let near = if count > 0 {
+                2.0 * (area / count as f64 / std::f64::consts::PI).sqrt()
+            } else {
+                0.0
+            };
+            out.bodies.push([first, count, f(near as f32), 0]);
+        }
+        out
+    }
+}
+
+/// Hemispherical average of the Fresnel reflectance entering a medium of relative
+/// index `eta` from outside, `2 ∫₀¹ F_r(μ) μ dμ` (the environment's loss at the
+/// surface), by 64-point midpoint quadrature.
+fn hemispherical_fresnel(eta: f64) -> f64 {
+    let n = 256;
+    (0..n)
+        .map(|k| {
+            let mu = (k as f64 + 0.5) / n as f64;
+            2.0 * fresnel_reflectance(mu, 1.0, eta) * mu / n as f64
+        })
+        .sum()
+}
+
+/// The packed camera, light and settings the shader reads first.
+pub(crate) fn packed_params(
+    scene: &RenderScene,
+    camera: &Camera,
+    settings: &TraceSettings,
+    samples: u32,
+) -> Vec<[u32; 4]> {
+    let f = |x: f64| (x as f32).to_bits();
+    let frame = CameraFrame::new(camera);
+    let s = &settings.specular;
+    let v = |a: [f64; 3], w: f64| [f(a[0]), f(a[1]), f(a[2]), f(w)];
+    vec![
+        [
+            camera.width,
+            camera.height,
+            settings.samples_per_pixel.max(1),
+            settings.seed,
+        ],
+        [
+            s.split_depth.min(MAX_SPLIT_DEPTH),
+            s.roulette_depth,
+            s.max_depth,
+            samples,
+        ],
+        [f(s.termination), 0, 0, 0],
+        v(to3(&frame.eye), frame.tan_half),
+        v(to3(&frame.forward), 0.0),
+        v(to3(&frame.right), 0.0),
+        v(to3(&frame.up), 0.0),
+        v(scene.light.direction, 0.0),
+        v(scene.light.irradiance, 0.0),
+        v(scene.environment, 0.0),
+    ]
+}
+
+fn to3(v: &V3) -> [f64; 3] {
+    [v.x, v.y, v.z]
+}
+
+struct CameraFrame {
+    eye: V3,
+    forward: V3,
+    right: V3,
+    up: V3,
+    tan_half: f64,
+}
+
+impl CameraFrame {
+    fn new(c: &Camera) -> Self {
+        let eye = V3::from(c.eye);
+        let forward = (V3::from(c.target) - eye).normalize();
+        let right = forward.cross(&V3::from(c.up)).normalize();
+        let up = right.cross(&forward);
+        Self {
+            eye,
+            forward,
+            right,
+            up,
+            tan_half: (c.vertical_fov_deg.to_radians() * 0.5).tan(),
+        }
+    }
+}
+
+/// PCG hash (O'Neill; Jarzynski & Olano 2020), the GPU's random numbers, bit for bit.
+fn pcg(v: u32) -> u32 {
+    let state = v.wrapping_mul(747_796_405).wrapping_add(2_891_336_453);
+    let word = ((state >> ((state >> 28) + 4)) ^ state).wrapping_mul(277_803_737);
+    (word >> 22) ^ word
+}
+
+struct Rng(u32);
+
+impl Rng {
+    fn new(pixel: u32, sample: u32, seed: u32) -> Self {
+        Self(pcg(pixel ^ pcg(sample.wrapping_add(pcg(seed)))))
+    }
+    /// Uniform in [0, 1) with 24 bits: exact in f32 and f64 alike.
+    fn next(&mut self) -> f64 {
+        self.0 = pcg(self.0);
+        (self.0 >> 8) as f64 / 16_777_216.0
+    }
+}
+
+/// The CPU tracer's view of a packed scene (f32 data, f64 arithmetic).
+struct Unpacked<'a> {
+    p: &'a PackedScene,
+    params: &'a [[u32; 4]],
+    irradiance: Vec<[f64; 3]>,
+}
+
+fn fl(x: u32) -> f64 {
+    f32::from_bits(x) as f64
+}
+
+fn vec3(w: &[u32; 4]) -> V3 {
+    V3::new(fl(w[0]), fl(w[1]), fl(w[2]))
+}
+
+struct Hit {
+    t: f64,
+    tri: usize,
+    normal: V3,
+}
+
+impl Unpacked<'_> {
+    fn eps(&self) -> f64 {
+        1e-4
+    }
+
+    /// Nearest hit with t in (t_min, t_max), walking the flattened BVH in order.
+    fn intersect(&self, o: &V3, d: &V3, t_max: f64) -> Option<Hit> {
+        let nodes = &self.p.nodes;
+        let count = (nodes.len() / 2) as u32;
+        let inv = V3::new(1.0 / d.x, 1.0 / d.y, 1.0 / d.z);
+        let mut best: Option<Hit> = None;
+        let mut index = 0u32;
+        while index < count {
+            let (a, b) = (&nodes[2 * index as usize], &nodes[2 * index as usize + 1]);
+            if a[3] == LEAF {
+                let tri = a[0] as usize;
+                let limit = best.as_ref().map_or(t_max, |h| h.t);
+                if let Some((t, n)) = self.hit_triangle(tri, o, d, limit) {
+                    best = Some(Hit { t, tri, normal: n });
+                }
+                index = b[3];
+            } else {
+                let limit = best.as_ref().map_or(t_max, |h| h.t);
+                if slab(&vec3(a), &vec3(b), o, &inv, limit) {
+                    index = a[3];
+                } else {
+                    index = b[3];
+                }
+            }
+        }
+        best
+    }
+
+    fn hit_triangle(&self, tri: usize, o: &V3, d: &V3, t_max: f64) -> Option<(f64, V3)> {
+        let t = &self.p.triangles[3 * tri..3 * tri + 3];
+        let (a, b, c) = (vec3(&t[0]), vec3(&t[1]), vec3(&t[2]));
+        let (e1, e2) = (b - a, c - a);
+        let pv = d.cross(&e2);
+        let det = e1.dot(&pv);
+        if det.abs() < 1e-20 {
+            return None;
+        }
+        let inv = 1.0 / det;
+        let s = o - a;
+        let u = s.dot(&pv) * inv;
+        if !(0.0..=1.0).contains(&u) {
+            return None;
+        }
+        let q = s.cross(&e1);
+        let v = d.dot(&q) * inv;
+        if v < 0.0 || u + v > 1.0 {
+            return None;
+        }
+        let dist = e2.dot(&q) * inv;
+        (dist > self.eps() && dist < t_max).then(|| (dist, e1.cross(&e2).normalize()))
+    }
+
+    fn visible(&self, p: &V3, l: &V3) -> bool {
+        self.intersect(p, l, f64::INFINITY).is_none()
+    }
+
+    fn material(&self, m: usize) -> (u32, f64, f64, V3, V3) {
+        let w = &self.p.materials[4 * m..4 * m + 4];
+        (w[0][0], fl(w[0][1]), fl(w[0][2]), vec3(&w[1]), vec3(&w[2]))
+    }
+
+    fn light(&self) -> (V3, V3, V3) {
+        (vec3(&self.params[7]), vec3(&self.params[8]), vec3(&self.params[9]))
+    }
+
+    /// Irradiance entering at each sample: the light through a shadow ray and the
+    /// environment, each times its Fresnel transmission.
+    fn compute_irradiance(&mut self) {
+        let (l, e_light, env) = self.light();
+        let n_samples = self.p.samples.len() / 2;
+        self.irradiance = (0..n_samples)
+            .map(|j| {
+                let (pw, nw) = (&self.p.samples[2 * j], &self.p.samples[2 * j + 1]);
+                let (p, n) = (vec3(pw), vec3(nw));
+                let (_, eta, ft_env, _, _) = self.material(nw[3] as usize);
+                let cos = n.dot(&l);
+                let mut e = env * (std::f64::consts::PI * ft_env);
+                if cos > 0.0 && self.visible(&(p + n * self.eps()), &l) {
+                    e += e_light * (cos * (1.0 - fresnel_reflectance(cos, 1.0, eta)));
+                }
+                [e.x, e.y, e.z]
+            })
+            .collect();
+    }
+
+    /// Radiance leaving a diffuse or scattering surface at `p` toward `-d`.
+    fn shade(&self, hit: &Hit, p: &V3, d: &V3) -> V3 {
+        let tw = &self.p.triangles[3 * hit.tri..3 * hit.tri + 3];
+        let (m, body) = (tw[0][3] as usize, tw[1][3] as usize);
+        let (kind, eta, ft_env, a, sa) = self.material(m);
+        let (l, e_light, env) = self.light();
+        let n = if hit.normal.dot(d) > 0.0 {
+            -hit.normal
+        } else {
+            hit.normal
+        };
+        let cos_l = n.dot(&l);
+        let lit = cos_l > 0.0 && self.visible(&(p + n * self.eps()), &l);
+        if kind == KIND_DIFFUSE {
+            let e = env * std::f64::consts::PI + if lit { e_light * cos_l } else { V3::zeros() };
+            return a.component_mul(&e) / std::f64::consts::PI;
+        }
+        // Scattering: dipole over the body's irradiance samples, single scattering of
+        // the light, and the reflected environment.
+        let cos_o = (-d.dot(&n)).clamp(0.0, 1.0);
+        let ft_o = 1.0 - fresnel_reflectance(cos_o, 1.0, eta);
+        let bw = &self.p.bodies[body];
+        let near = fl(bw[2]);
+        // The irradiance entering here, for the near field.
+        let mut e_here = env * (std::f64::consts::PI * ft_env);
+        if lit {
+            e_here += e_light * (cos_l * (1.0 - fresnel_reflectance(cos_l, 1.0, eta)));
+        }
+        let mut out = V3::zeros();
+        for c in 0..3 {
+            let dipole = Dipole::new(a[c], sa[c], eta);
+            let mut sum = e_here[c] * dipole.disk_reflectance(near);
+            for j in bw[0]..bw[0] + bw[1] {
+                let sw = &self.p.samples[2 * j as usize];
+                let r = (vec3(sw) - p).norm();
+                if r >= near {
+                    sum += dipole.rd(r) * fl(sw[3]) * self.irradiance[j as usize][c];
+                }
+            }
+            out[c] = ft_o * sum / std::f64::consts::PI;
+            if lit {
+                let ti = refract(&(-l), &n, 1.0 / eta).unwrap_or(-n);
+                let tv = refract(d, &n, 1.0 / eta).unwrap_or(-n);
+                let cos_phase = ti.dot(&(-tv));
+                out[c] += e_light[c] * single_scattering(a[c], a[c] + sa[c], eta, cos_l, cos_o, cos_phase, 0.0);
+            }
+        }
+        out + env * fresnel_reflectance(cos_o, 1.0, eta)
+    }
+
+    /// Radiance along one primary ray: the ray stack of §2.2.
+    fn radiance(&self, origin: V3, dir: V3, rng: &mut Rng) -> V3 {
+        let d_t = self.params[1][0];
+        let d_max = self.params[1][1];
+        let max_depth = self.params[1][2];
+        let p_s = fl(self.params[2][0]);
+        let env = self.light().2;
+        let mut stack: Vec<(V3, V3, V3, u32)> = vec![(origin, dir, V3::repeat(1.0), 0)];
+        let mut total = V3::zeros();
+        while let Some((o, d, mut w, depth)) = stack.pop() {
+            let Some(hit) = self.intersect(&o, &d, f64::INFINITY) else {
+                total += w.component_mul(&env);
+                continue;
+            };
+            let p = o + d * hit.t;
+            let m = self.p.triangles[3 * hit.tri][3] as usize;
+            let (kind, eta, ..) = self.material(m);
+            if kind != KIND_GLASS {
+                total += w.component_mul(&self.shade(&hit, &p, &d));
+                continue;
+            }
+            if depth >= max_depth {
+                continue;
+            }
+            if depth >= d_max {
+                if rng.next() < p_s {
+                    continue;
+                }
+                w /= 1.0 - p_s;
+            }
+            let entering = d.dot(&hit.normal) < 0.0;
+            let (n, from, to) = if entering {
+                (hit.normal, 1.0, eta)
+            } else {
+                (-hit.normal, eta, 1.0)
+            };
+            let r = fresnel_reflectance(-d.dot(&n), from, to);
+            let reflected = (p + n * self.eps(), reflect(&d, &n));
+            match refract(&d, &n, from / to) {
+                None => stack.push((reflected.0, reflected.1, w, depth + 1)),
+                Some(t_dir) => {
+                    let refracted = (p - n * self.eps(), t_dir);
+                    if depth < d_t {
+                        stack.push((refracted.0, refracted.1, w * (1.0 - r), depth + 1));
+                        stack.push((reflected.0, reflected.1, w * r, depth + 1));
+                    } else if rng.next() < r {
+                        // Probability R for reflection, 1 − R for refraction: the
+                        // weights R/R and T/T are 1 (a lossless interface).
+                        stack.push((reflected.0, reflected.1, w, depth + 1));
+                    } else {
+                        stack.push((refracted.0, refracted.1, w, depth + 1));
+                    }
+                }
+            }
+        }
+        total
+    }
+}
+
+fn slab(lo: &V3, hi: &V3, o: &V3, inv: &V3, t_max: f64) -> bool {
+    let mut t0: f64 = 0.0;
+    let mut t1 = t_max;
+    for k in 0..3 {
+        let a = (lo[k] - o[k]) * inv[k];
+        let b = (hi[k] - o[k]) * inv[k];
+        let (near, far) = if a < b { (a, b) } else { (b, a) };
+        // NaN (0 · ∞ on a slab face) leaves the interval as it was, as WGSL's min/max.
+        if near > t0 {
+            t0 = near;
+        }
+        if far < t1 {
+            t1 = far;
+        }
+    }
+    t0 <= t1
+}
+
+/// The primary ray through pixel (x, y) at jitter (u, v) ∈ [0, 1)².
+fn primary(frame: &CameraFrame, w: u32, h: u32, x: u32, y: u32, u: f64, v: f64) -> V3 {
+    let aspect = w as f64 / h as f64;
+    let sx = (2.0 * (x as f64 + u) / w as f64 - 1.0) * frame.tan_half * aspect;
+    let sy = (1.0 - 2.0 * (y as f64 + v) / h as f64) * frame.tan_half;
+    (frame.forward + frame.right * sx + frame.up * sy).normalize()
+}
+
+/// Renders `scene` through `camera` on the CPU: the reference for the GPU pass.
+pub fn render_cpu(scene: &RenderScene, camera: &Camera, settings: &TraceSettings) -> RenderedImage {
+    let packed = scene.packed();
+    render_packed_cpu(
+        &packed,
+        &packed_params(scene, camera, settings, (packed.samples.len() / 2) as u32),
+    )
+}
+
+/// Renders already packed data (what the GPU is given) on the CPU.
+pub(crate) fn render_packed_cpu(packed: &PackedScene, params: &[[u32; 4]]) -> RenderedImage {
+    let mut u = Unpacked {
+        p: packed,
+        params,
+        irradiance: Vec::new(),
+    };
+    u.compute_irradiance();
+    let [w, h, spp, seed] = params[0];
+    let frame = CameraFrame {
+        eye: vec3(&params[3]),
+        forward: vec3(&params[4]),
+        right: vec3(&params[5]),
+        up: vec3(&params[6]),
+        tan_half: fl(params[3][3]),
+    };
+    let mut pixels = Vec::with_capacity((w * h) as usize);
+    for y in 0..h {
+        for x in 0..w {
+            let pixel = y * w + x;
+            let mut sum = V3::zeros();
+            for s in 0..spp {
+                let mut rng = Rng::new(pixel, s, seed);
+                let (ju, jv) = (rng.next(), rng.next());
+                let d = primary(&frame, w, h, x, y, ju, jv);
+                sum += u.radiance(frame.eye, d, &mut rng);
+            }
+            let m = sum / spp as f64;
+            pixels.push([m.x as f32, m.y as f32, m.z as f32, 1.0]);
+        }
+    }
+    RenderedImage {
+        width: w,
+        height: h,
+        pixels,
+    }
+}

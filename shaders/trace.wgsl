@@ -39,17 +39,26 @@ fn v3(w: vec4<u32>) -> vec3<f32> {
     return bitcast<vec3<f32>>(w.xyz);
 }
 
-fn pcg(v: u32) -> u32 {
-    let state = v * 747796405u + 2891336453u;
+// PCG-RXS-M-XS 32: the output permutation of the LCG state.
+fn permute(state: u32) -> u32 {
     let word = ((state >> ((state >> 28u) + 4u)) ^ state) * 277803737u;
     return (word >> 22u) ^ word;
+}
+
+fn advance(state: u32) -> u32 {
+    return state * 747796405u + 2891336453u;
+}
+
+// The PCG hash, for seeding a stream per pixel and sample.
+fn pcg(v: u32) -> u32 {
+    return permute(advance(v));
 }
 
 var<private> rng_state: u32;
 
 fn rng_next() -> f32 {
-    rng_state = pcg(rng_state);
-    return f32(rng_state >> 8u) / 16777216.0;
+    rng_state = advance(rng_state);
+    return f32(permute(rng_state) >> 8u) / 16777216.0;
 }
 
 struct Hit {

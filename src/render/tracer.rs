@@ -469,13 +469,23 @@ impl CameraFrame {
     }
 }
 
-/// PCG hash (O'Neill; Jarzynski & Olano 2020), the GPU's random numbers, bit for bit.
-fn pcg(v: u32) -> u32 {
-    let state = v.wrapping_mul(747_796_405).wrapping_add(2_891_336_453);
+/// PCG-RXS-M-XS 32 (O'Neill 2014): the output permutation of the LCG state.
+fn permute(state: u32) -> u32 {
     let word = ((state >> ((state >> 28) + 4)) ^ state).wrapping_mul(277_803_737);
     (word >> 22) ^ word
 }
 
+/// One step of PCG's 32-bit LCG.
+fn advance(state: u32) -> u32 {
+    state.wrapping_mul(747_796_405).wrapping_add(2_891_336_453)
+}
+
+/// The PCG hash (Jarzynski & Olano 2020), for seeding a stream per pixel and sample.
+fn pcg(v: u32) -> u32 {
+    permute(advance(v))
+}
+
+/// The GPU's random numbers, bit for bit: a PCG32 stream per pixel and sample.
 struct Rng(u32);
 
 impl Rng {
@@ -484,8 +494,8 @@ impl Rng {
     }
     /// Uniform in [0, 1) with 24 bits: exact in f32 and f64 alike.
     fn next(&mut self) -> f64 {
-        self.0 = pcg(self.0);
-        (self.0 >> 8) as f64 / 16_777_216.0
+        self.0 = advance(self.0);
+        (permute(self.0) >> 8) as f64 / 16_777_216.0
     }
 }
 

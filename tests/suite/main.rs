@@ -23,6 +23,7 @@ mod meshing;
 mod plugin_app;
 mod render_scenes;
 mod specular;
+mod tracer;
 mod vibration;
 mod virtual_nodes;
 

@@ -1,0 +1,212 @@
+//! The CPU reference tracer (which the WGSL tracer matches, see `gpu_render`): its
+//! specular estimator with branch choice and Russian roulette is unbiased, and its
+//! subsurface scattering returns the dipole's reflectance on a flat lit surface.
+
+use bevy_fracture::render::specular::SpecularSettings;
+use bevy_fracture::render::{
+    Camera, DirectionalLight, RenderScene, RenderedImage, ScatteringMaterial, SurfaceMaterial, TraceSettings,
+    render_cpu,
+};
+
+use crate::render_scenes::{add_glass_ball, add_ground};
+
+fn settings(split: u32, roulette: u32, p_s: f64, max_depth: u32, spp: u32, seed: u32) -> TraceSettings {
+    TraceSettings {
+        samples_per_pixel: spp,
+        seed,
+        specular: SpecularSettings {
+            split_depth: split,
+            roulette_depth: roulette,
+            termination: p_s,
+            max_depth,
+        },
+    }
+}
+
+fn looking_at_the_ball(size: u32) -> Camera {
+    Camera {
+        eye: [0.0, 0.05, 0.3],
+        target: [0.0, 0.05, 0.0],
+        up: [0.0, 1.0, 0.0],
+        vertical_fov_deg: 22.0,
+        width: size,
+        height: size,
+    }
+}
+
+/// Mean of the pixels' first channel and its standard error (pixels as samples).
+fn mean_and_error(image: &RenderedImage) -> (f64, f64) {
+    let v: Vec<f64> = image.pixels.iter().map(|p| p[0] as f64).collect();
+    let n = v.len() as f64;
+    let mean = v.iter().sum::<f64>() / n;
+    let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0);
+    (mean, (var / n).sqrt())
+}
+
+fn white_furnace() -> RenderScene {
+    let dark = DirectionalLight {
+        direction: [0.0, 1.0, 0.0],
+        irradiance: [0.0; 3],
+    };
+    let mut scene = RenderScene::new(dark, [1.0; 3]);
+    add_glass_ball(&mut scene, [0.0, 0.05, 0.0], 0.04, 4, 1.5);
+    scene
+}
+
+#[test]
+fn a_lossless_glass_ball_in_a_white_furnace_averages_one_with_branch_choice_and_roulette() {
+    // Every path ends in the white environment (radiance 1) or is ended by roulette,
+    // whose survivors carry 1/(1 − P_s): each pixel's expectation is 1. One branch is
+    // chosen from the first hit, roulette from depth 2. The ball is finely faceted
+    // (5,120 faces): facets trap some rays by total internal reflection for many
+    // bounces, and roulette at every such bounce gives those paths weights 2^k with
+    // probability 2^−k — a heavy tail whose sample mean sits below 1 more often than
+    // not (the coarser 320-face ball misses by 4–6 standard errors at 16K samples,
+    // though 180K samples bring it back within one). 262K samples here.
+    let image = render_cpu(
+        &white_furnace(),
+        &looking_at_the_ball(64),
+        &settings(0, 2, 0.5, 400, 64, 1),
+    );
+    let (mean, se) = mean_and_error(&image);
+    assert!(se > 0.0, "roulette makes noise");
+    assert!((mean - 1.0).abs() < 3.0 * se, "mean {mean} ± {se}");
+}
+
+#[test]
+fn capping_the_depth_without_roulette_is_biased_low_and_the_furnace_sees_it() {
+    // Ending every path at depth 3 drops the light of paths reflected inside the ball.
+    let image = render_cpu(
+        &white_furnace(),
+        &looking_at_the_ball(24),
+        &settings(3, 64, 0.5, 3, 2, 11),
+    );
+    let (mean, se) = mean_and_error(&image);
+    assert!(mean < 1.0 - 3.0 * se.max(1e-6), "mean {mean} ± {se}");
+}
+
+/// Per 3×3-pixel region of a 12×12 image: the mean over `k` frames and its standard
+/// error.
+fn region_means(scene: &RenderScene, k: u32, s: impl Fn(u32) -> TraceSettings) -> Vec<(f64, f64)> {
+    let frames: Vec<RenderedImage> = (0..k)
+        .map(|i| render_cpu(scene, &looking_at_the_ball(12), &s(i)))
+        .collect();
+    let mut out = Vec::new();
+    for ry in 0..4 {
+        for rx in 0..4 {
+            let value = |f: &RenderedImage| {
+                let mut sum = 0.0;
+                for y in 3 * ry..3 * ry + 3 {
+                    for x in 3 * rx..3 * rx + 3 {
+                        let p = f.pixels[y * 12 + x];
+                        sum += (p[0] + p[1] + p[2]) as f64;
+                    }
+                }
+                sum / 27.0
+            };
+            let v: Vec<f64> = frames.iter().map(value).collect();
+            let mean = v.iter().sum::<f64>() / k as f64;
+            let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (k as f64 - 1.0);
+            out.push((mean, (var / k as f64).sqrt()));
+        }
+    }
+    out
+}
+
+#[test]
+fn low_sample_frames_average_to_the_all_branches_reference_in_every_region() {
+    // A glass ball on a lit ground: the cheap estimator (one branch from the first hit,
+    // roulette from depth 2) against tracing every branch to the same depth limit.
+    let mut scene = crate::render_scenes::lit_scene();
+    add_ground(&mut scene, 0.3);
+    add_glass_ball(&mut scene, [0.0, 0.045, 0.0], 0.045, 4, 1.5);
+    let cheap = region_means(&scene, 32, |i| settings(0, 2, 0.5, 8, 4, 100 + i));
+    let reference = region_means(&scene, 8, |i| settings(8, 8, 0.5, 8, 4, 900 + i));
+    let mut worst: f64 = 0.0;
+    for (r, ((m, e), (mr, er))) in cheap.iter().zip(&reference).enumerate() {
+        let se = (e * e + er * er).sqrt();
+        worst = worst.max((m - mr).abs() / se.max(1e-12));
+        assert!(
+            (m - mr).abs() <= 3.0 * se + 1e-9,
+            "region {r}: {m:.5} ± {e:.5} vs reference {mr:.5} ± {er:.5}"
+        );
+    }
+    eprintln!("largest difference: {worst:.2} standard errors over 16 regions");
+}
+
+#[test]
+fn a_flat_lit_scattering_surface_returns_the_dipoles_total_reflectance() {
+    // A wide marble slab lit straight down, seen straight down: far from the edges the
+    // multiple scattering is R_d,total · F_t-weighted irradiance / π, plus single
+    // scattering and the reflected (black) environment.
+    let m = ScatteringMaterial::marble();
+    let light = DirectionalLight {
+        direction: [0.0, 1.0, 0.0],
+        irradiance: [1.0; 3],
+    };
+    let mut scene = RenderScene::new(light, [0.0; 3]);
+    let h = 0.5;
+    let (mut v, mut t) = (Vec::new(), Vec::new());
+    // A 0.05 m thick slab, 1 m wide, in 16 × 16 quads on top (the samples), one quad
+    // for each other face.
+    let n = 16;
+    for j in 0..=n {
+        for i in 0..=n {
+            v.push([-h + i as f64 / n as f64, 0.0, -h + j as f64 / n as f64]);
+        }
+    }
+    for j in 0..n {
+        for i in 0..n {
+            let a = (j * (n + 1) + i) as u32;
+            let (b, c, d) = (a + 1, a + n as u32 + 2, a + n as u32 + 1);
+            t.push([a, c, b]);
+            t.push([a, d, c]);
+        }
+    }
+    let corner = |k: usize| [0, n, (n + 1) * (n + 1) - 1, n * (n + 1)][k] as u32;
+    let base = v.len() as u32;
+    for p in [[-h, -0.05, -h], [h, -0.05, -h], [h, -0.05, h], [-h, -0.05, h]] {
+        v.push(p);
+    }
+    let top = [corner(0), corner(1), corner(2), corner(3)];
+    let bottom = [base, base + 1, base + 2, base + 3];
+    t.push([bottom[0], bottom[1], bottom[2]]);
+    t.push([bottom[0], bottom[2], bottom[3]]);
+    for k in 0..4 {
+        let (a, b) = (k, (k + 1) % 4);
+        t.push([top[a], bottom[a], bottom[b]]);
+        t.push([top[a], bottom[b], top[b]]);
+    }
+    let marble = SurfaceMaterial::Scattering(m);
+    scene.add_body(&v, &t, &[], marble, marble);
+    let camera = Camera {
+        eye: [0.0, 1.0, 0.0],
+        target: [0.0, 0.0, 0.0],
+        up: [0.0, 0.0, -1.0],
+        vertical_fov_deg: 5.0,
+        width: 4,
+        height: 4,
+    };
+    let image = render_cpu(&scene, &camera, &settings(2, 8, 0.5, 16, 1, 0));
+    for c in 0..3 {
+        let d = m.dipole(c);
+        let ft = 1.0 - bevy_fracture::render::fresnel_reflectance(1.0, 1.0, m.eta);
+        let single = bevy_fracture::render::single_scattering(
+            m.sigma_s_prime[c],
+            m.sigma_s_prime[c] + m.sigma_a[c],
+            m.eta,
+            1.0,
+            1.0,
+            -1.0,
+            0.0,
+        );
+        let expected = ft * d.total_reflectance() * ft / std::f64::consts::PI + single;
+        for p in &image.pixels {
+            let got = p[c] as f64;
+            assert!(
+                (got - expected).abs() < 2e-3 * expected,
+                "channel {c}: {got} vs {expected}"
+            );
+        }
+    }
+}

@@ -9,6 +9,9 @@
 //! - `notched_bar --res N --load F`, `wall --res N --load P`, `explode --shape S | --surface
 //!   FILE --tets N --impulse J`: fracture (cracked elements, fragments, watertight
 //!   fragments, time per step and where it went, mass and volume error)
+//! - `render --scene shattered|balls --width W --height H --spp N --dt D --dmax M --ps P
+//!   --gather θ --device cpu|gpu [--sweep]`: the ray tracer (frame time, rays per
+//!   second, BVH build, RMSE against the all-branches, every-sample reference)
 //! - `table`: the README's performance table (every variant above, in one run).
 
 use std::collections::HashMap;
@@ -18,6 +21,8 @@ use bevy_fracture::sim::fem::FillOrdering;
 use bevy_fracture::sim::mesh::{self, Resolution, TriSurface};
 use bevy_fracture::sim::{Body, BodySettings, ElasticMaterial, ElementModel, LinearSolver, MassModel, TetMesh, Vec3};
 use serde_json::{Value, json};
+
+mod common;
 
 type Args = HashMap<String, String>;
 
@@ -309,6 +314,12 @@ fn break_figures(set: &bevy_fracture::sim::fracture::FractureSet, run: &BreakRun
     })
 }
 
+fn merge_into(a: &mut Value, b: Value) {
+    if let (Some(a), Value::Object(b)) = (a.as_object_mut(), b) {
+        a.extend(b);
+    }
+}
+
 fn merge(mut a: Value, b: Value) -> Value {
     if let (Some(a), Value::Object(b)) = (a.as_object_mut(), b) {
         a.extend(b);
@@ -489,102 +500,91 @@ fn explode(a: &Args) -> Value {
     )
 }
 
-/// The CPU reference's specular transport (§2.2) on a glass icosphere in a sky with
-/// structure: per setting, frame time, rays per second and the RMSE against an
-/// all-branches reference (same pixel centres, so the RMSE is the estimator's noise).
-/// `--sweep` runs d_t ∈ {0…4} × P_s ∈ {0.3, 0.5, 0.7} in one run.
+/// The ray tracer (paper §2) on the bursting marble and glass balls of
+/// `shatter_render` (`--scene shattered`, 8 ms after the blasts; `--scene balls`,
+/// before): per setting, the frame time, rays per second, BVH build time, triangles
+/// and the RMSE against an all-branches reference (d_t = the depth limit, no roulette;
+/// same pixels, jitter and depth limit, so the RMSE is the estimator's noise).
+/// `--device gpu` renders with the WGSL tracer on the render device and reports its
+/// time (dispatch to readback) and its RMSE against the CPU on the same setting; the
+/// rays are the CPU's count for that setting (the GPU samples identically). `--sweep`
+/// runs d_t ∈ {0…4} × P_s ∈ {0.3, 0.5, 0.7} (d_max = d_t + 2), then the subsurface
+/// gather's θ ∈ {0, 0.1, 0.3, 0.6, 1} with every branch traced, in one run.
 fn render(a: &Args) -> Vec<Value> {
-    use std::cell::Cell;
-
-    use bevy_fracture::render::scene::TriangleScene;
-    use bevy_fracture::render::specular::{BranchCounts, SpecularHit, SpecularScene, SpecularSettings, Uniform, trace};
-    struct Sky<'a> {
-        glass: &'a TriangleScene,
-        rays: Cell<u64>,
-    }
-    impl SpecularScene for Sky<'_> {
-        fn intersect(&self, o: &Vec3, d: &Vec3) -> Option<SpecularHit> {
-            self.rays.set(self.rays.get() + 1);
-            self.glass.intersect(o, d)
-        }
-        fn environment(&self, d: &Vec3) -> f64 {
-            0.2 + 0.8 * d.y.max(0.0) + if d.x > 0.3 { 0.5 } else { 0.0 }
-        }
-    }
-    struct SplitMix(u64);
-    impl Uniform for SplitMix {
-        fn next_f64(&mut self) -> f64 {
-            self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
-            let mut z = self.0;
-            z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-            z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-            ((z ^ (z >> 31)) >> 11) as f64 / (1u64 << 53) as f64
+    use bevy_fracture::render::gpu::render_on_device;
+    use bevy_fracture::render::specular::SpecularSettings;
+    use bevy_fracture::render::{TraceSettings, render_cpu_with_stats};
+    let (w, h): (u32, u32) = (num(a, "width", 160), num(a, "height", 100));
+    let spp: u32 = num(a, "spp", 4);
+    let max_depth: u32 = num(a, "max-depth", 12);
+    let scene_name = get(a, "scene", "shattered").to_string();
+    let device = get(a, "device", "cpu").to_string();
+    let mut sets = common::bursting::bursting_balls(num(a, "tets", 3000));
+    if scene_name == "shattered" {
+        for _ in 0..8 {
+            for set in &mut sets {
+                set.step(1e-3).expect("the bodies step");
+            }
         }
     }
-    let (w, h): (usize, usize) = (num(a, "width", 96), num(a, "height", 96));
-    let spp: usize = num(a, "spp", 4);
-    let s = mesh::sphere_surface(1.0, num(a, "levels", 3));
-    let glass = TriangleScene::new(&s.vertices, &s.triangles, 1.5, 1.0);
-    let sky = Sky {
-        glass: &glass,
-        rays: Cell::new(0),
+    let (scene, pieces) = common::bursting::scene_of(&sets);
+    let camera = common::bursting::camera(w, h);
+    let at = |dt: u32, dmax: u32, ps: f64, theta: f64| TraceSettings {
+        samples_per_pixel: spp,
+        seed: 1,
+        gather_accuracy: theta,
+        specular: SpecularSettings {
+            split_depth: dt,
+            roulette_depth: dmax,
+            termination: ps,
+            max_depth,
+        },
     };
-    let t_bvh = Instant::now();
-    let _ = TriangleScene::new(&s.vertices, &s.triangles, 1.5, 1.0);
-    let bvh_ms = t_bvh.elapsed().as_secs_f64() * 1e3;
-    let eye = Vec3::new(0.0, 0.0, 3.2);
-    let ray = |px: usize, py: usize| {
-        let (u, v) = (
-            (px as f64 + 0.5) / w as f64 * 2.0 - 1.0,
-            1.0 - (py as f64 + 0.5) / h as f64 * 2.0,
-        );
-        (Vec3::new(u * 1.2, v * 1.2, 0.0) - eye).normalize()
-    };
-    let frame = |settings: &SpecularSettings, spp: usize, rng: &mut SplitMix| -> Vec<f64> {
-        let mut counts = BranchCounts::default();
-        (0..w * h)
-            .map(|i| {
-                (0..spp)
-                    .map(|_| trace(&sky, &eye, &ray(i % w, i / w), settings, rng, &mut counts))
-                    .sum::<f64>()
-                    / spp as f64
-            })
-            .collect()
-    };
-    let all = SpecularSettings {
-        split_depth: 64,
-        roulette_depth: 1000,
-        termination: 0.0,
-        max_depth: 64,
-    };
-    let reference = frame(&all, 1, &mut SplitMix(0));
-    let configs: Vec<(u32, u32, f64)> = if a.contains_key("sweep") {
-        (0..=4)
-            .flat_map(|dt| [0.3, 0.5, 0.7].map(|ps| (dt, dt + 2, ps)))
-            .collect()
+    // The reference traces every branch and sums every irradiance sample.
+    let (reference, _) = render_cpu_with_stats(&scene, &camera, &at(max_depth, max_depth, 0.0, 0.0));
+    let theta: f64 = num(a, "gather", 0.3);
+    let configs: Vec<(u32, u32, f64, f64)> = if a.contains_key("sweep") {
+        let branches = (0..=4).flat_map(|dt| [0.3, 0.5, 0.7].map(|ps| (dt, dt + 2, ps, theta)));
+        let gathers = [0.0, 0.1, 0.3, 0.6, 1.0].map(|t| (max_depth, max_depth, 0.0, t));
+        branches.chain(gathers).collect()
     } else {
-        vec![(num(a, "dt", 2), num(a, "dmax", 8), num(a, "ps", 0.5))]
+        vec![(num(a, "dt", 2), num(a, "dmax", 8), num(a, "ps", 0.5), theta)]
     };
     configs
         .into_iter()
-        .map(|(dt, dmax, ps)| {
-            let settings = SpecularSettings {
-                split_depth: dt,
-                roulette_depth: dmax,
-                termination: ps,
-                max_depth: 200,
-            };
-            sky.rays.set(0);
+        .map(|(dt, dmax, ps, theta)| {
+            let settings = at(dt, dmax, ps, theta);
             let t = Instant::now();
-            let img = frame(&settings, spp, &mut SplitMix(7));
-            let secs = t.elapsed().as_secs_f64();
-            let rmse =
-                (img.iter().zip(&reference).map(|(x, r)| (x - r).powi(2)).sum::<f64>() / img.len() as f64).sqrt();
-            json!({
-                "scenario": "render", "device": "cpu", "width": w, "height": h, "spp": spp, "dt": dt, "dmax": dmax,
-                "ps": ps, "triangles": glass.len(), "bvh_build_ms": bvh_ms, "ms_per_frame": secs * 1e3,
-                "rays_per_s": sky.rays.get() as f64 / secs, "rmse_vs_reference": rmse,
-            })
+            let (cpu, stats) = render_cpu_with_stats(&scene, &camera, &settings);
+            let cpu_secs = t.elapsed().as_secs_f64();
+            let mut row = json!({
+                "scenario": "render", "scene": scene_name, "device": device, "width": w, "height": h, "spp": spp,
+                "dt": dt, "dmax": dmax, "ps": ps, "gather": theta, "max_depth": max_depth, "fragments": pieces,
+                "triangles": scene.triangle_count(), "bvh_build_ms": stats.bvh_seconds * 1e3,
+                "rays": stats.rays, "mean_radiance": cpu.mean(),
+            });
+            if device == "gpu" {
+                match render_on_device(&scene, &camera, &settings) {
+                    Ok((gpu, secs)) => merge_into(
+                        &mut row,
+                        json!({
+                            "ms_per_frame": secs * 1e3, "rays_per_s": stats.rays as f64 / secs,
+                            "rmse_vs_reference": gpu.rmse(&reference), "rmse_vs_cpu": gpu.rmse(&cpu),
+                            "cpu_ms_per_frame": cpu_secs * 1e3,
+                        }),
+                    ),
+                    Err(e) => merge_into(&mut row, json!({ "error": e.to_string() })),
+                }
+            } else {
+                merge_into(
+                    &mut row,
+                    json!({
+                        "ms_per_frame": cpu_secs * 1e3, "rays_per_s": stats.rays as f64 / cpu_secs,
+                        "rmse_vs_reference": cpu.rmse(&reference),
+                    }),
+                );
+            }
+            row
         })
         .collect()
 }

@@ -2,7 +2,7 @@
 // documents the method and the data layout. Two entry points, dispatched in order:
 // `irradiance` (one invocation per irradiance sample) and `render` (one per pixel).
 #import bevy_fracture::bssrdf::{
-    dipole_disk_reflectance, dipole_new, dipole_rd, fresnel_reflectance, single_scattering,
+    Dipole, dipole_disk_reflectance, dipole_new, dipole_rd, fresnel_reflectance, single_scattering,
 }
 
 const PI: f32 = 3.14159265358979323846;
@@ -16,7 +16,7 @@ const STACK: u32 = 16u;
 struct Params {
     image: vec4<u32>,       // width, height, samples per pixel, seed
     depth: vec4<u32>,       // d_t, d_max, hard limit, irradiance samples
-    roulette: vec4<f32>,    // P_s
+    roulette: vec4<u32>,    // P_s (f32 bits), first tree node in `samples`, gather θ (f32 bits), tree nodes
     eye: vec4<f32>,         // position, tan(fov / 2)
     forward: vec4<f32>,
     right: vec4<f32>,
@@ -31,7 +31,9 @@ struct Params {
 @group(0) @binding(2) var<storage, read> triangles: array<vec4<u32>>;
 @group(0) @binding(3) var<storage, read> materials: array<vec4<u32>>;
 @group(0) @binding(4) var<storage, read> bodies: array<vec4<u32>>;
+// Irradiance samples (two vectors each), then their trees (two vectors a node).
 @group(0) @binding(5) var<storage, read> samples: array<vec4<u32>>;
+// Irradiance per sample, then per tree node the sum of area x irradiance below it.
 @group(0) @binding(6) var<storage, read_write> irradiance: array<vec4<f32>>;
 @group(0) @binding(7) var<storage, read_write> image: array<vec4<f32>>;
 
@@ -176,6 +178,37 @@ fn irradiance_samples(@builtin(global_invocation_id) id: vec3<u32>) {
     irradiance[j] = vec4(e, 1.0);
 }
 
+fn tree_node(i: u32) -> vec4<u32> {
+    return samples[params.roulette.y + 2u * i];
+}
+
+fn tree_node_b(i: u32) -> vec4<u32> {
+    return samples[params.roulette.y + 2u * i + 1u];
+}
+
+// Per tree node, the sum of area x irradiance of the samples below it (the leaves in
+// [i, exit), depth-first).
+@compute @workgroup_size(64)
+fn clusters(@builtin(global_invocation_id) id: vec3<u32>) {
+    let i = id.x;
+    if i >= params.roulette.w {
+        return;
+    }
+    var sum = vec3(0.0);
+    let exit = tree_node_b(i).y;
+    for (var k = i; k < exit; k++) {
+        if tree_node(k).w == LEAF {
+            let j = tree_node_b(k).z;
+            sum += irradiance[j].xyz * bitcast<f32>(samples[2u * j].w);
+        }
+    }
+    irradiance[params.depth.w + i] = vec4(sum, 1.0);
+}
+
+fn rd3(d0: Dipole, d1: Dipole, d2: Dipole, r: f32) -> vec3<f32> {
+    return vec3(dipole_rd(d0, r), dipole_rd(d1, r), dipole_rd(d2, r));
+}
+
 fn shade(hit: Hit, p: vec3<f32>, d: vec3<f32>) -> vec3<f32> {
     let m = triangles[3u * hit.tri].w;
     let body = triangles[3u * hit.tri + 1u].w;
@@ -211,16 +244,41 @@ fn shade(hit: Hit, p: vec3<f32>, d: vec3<f32>) -> vec3<f32> {
     if lit {
         e_here += e_light * (cos_l * (1.0 - fresnel_reflectance(cos_l, 1.0, eta)));
     }
-    for (var c = 0u; c < 3u; c++) {
-        let dipole = dipole_new(a[c], sa[c], eta);
-        var sum = e_here[c] * dipole_disk_reflectance(dipole, near);
-        for (var j = bw.x; j < bw.x + bw.y; j++) {
-            let sw = samples[2u * j];
-            let r = length(v3(sw) - p);
-            if r >= near {
-                sum += dipole_rd(dipole, r) * bitcast<f32>(sw.w) * irradiance[j][c];
+    let d0 = dipole_new(a.x, sa.x, eta);
+    let d1 = dipole_new(a.y, sa.y, eta);
+    let d2 = dipole_new(a.z, sa.z, eta);
+    // The far field: walk the body's sample tree, taking a cluster whole when it is
+    // small as seen from here and clear of the near field.
+    let theta = bitcast<f32>(params.roulette.z);
+    var far = vec3(0.0);
+    if bw.y > 0u {
+        var index = bw.w;
+        let end = tree_node_b(index).y;
+        while index < end {
+            let n0 = tree_node(index);
+            let n1 = tree_node_b(index);
+            if n0.w == LEAF {
+                let j = n1.z;
+                let r = length(v3(n0) - p);
+                if r >= near {
+                    far += rd3(d0, d1, d2, r) * irradiance[j].xyz * bitcast<f32>(samples[2u * j].w);
+                }
+                index = n1.y;
+                continue;
+            }
+            let dist = length(v3(n0) - p);
+            let radius = bitcast<f32>(n1.x);
+            if radius < theta * dist && dist - radius >= near {
+                far += rd3(d0, d1, d2, dist) * irradiance[params.depth.w + index].xyz;
+                index = n1.y;
+            } else {
+                index = n0.w;
             }
         }
+    }
+    var dipoles = array<Dipole, 3>(d0, d1, d2);
+    for (var c = 0u; c < 3u; c++) {
+        let sum = e_here[c] * dipole_disk_reflectance(dipoles[c], near) + far[c];
         out[c] = ft_o * sum / PI;
         if lit {
             out[c] += e_light[c] * single_scattering(a[c], a[c] + sa[c], eta, cos_l, cos_o, cos_phase, 0.0);
@@ -240,7 +298,7 @@ fn radiance(origin: vec3<f32>, dir: vec3<f32>) -> vec3<f32> {
     let d_t = params.depth.x;
     let d_max = params.depth.y;
     let max_depth = params.depth.z;
-    let p_s = params.roulette.x;
+    let p_s = bitcast<f32>(params.roulette.x);
     let env = params.environment.xyz;
     var stack: array<Ray, STACK>;
     var top = 1u;

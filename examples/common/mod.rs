@@ -3,6 +3,8 @@
 
 #![allow(dead_code)] // each example uses part of it
 
+pub mod bursting;
+
 use std::fmt::Write as _;
 use std::time::Duration;
 

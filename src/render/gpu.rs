@@ -333,9 +333,14 @@ pub fn render_on_device(
 ) -> Result<(RenderedImage, f64), DeviceError> {
     let packed = scene.packed();
     let samples = (packed.samples.len() / 2) as u32;
-    let params = packed_params(scene, camera, settings, samples);
+    let nodes = (packed.sss_nodes.len() / 2) as u32;
+    let params = packed_params(scene, camera, settings, samples, nodes);
     let bytes = |v: &[[u32; 4]]| -> Vec<u8> { v.iter().flatten().flat_map(|w| w.to_le_bytes()).collect() };
     let pixels = (camera.width * camera.height) as usize;
+    // Samples and their trees share a buffer (so do their irradiance and the trees'
+    // clusters): eight storage buffers is the portable limit per stage.
+    let mut geometry = bytes(&packed.samples);
+    geometry.extend(bytes(&packed.sss_nodes));
     let job = ComputeJob {
         shader: TRACE_SHADER,
         buffers: vec![
@@ -344,12 +349,13 @@ pub fn render_on_device(
             (bytes(&packed.triangles), false),
             (bytes(&packed.materials), false),
             (bytes(&packed.bodies), false),
-            (bytes(&packed.samples), false),
-            (vec![0u8; 16 * samples.max(1) as usize], true),
+            (geometry, false),
+            (vec![0u8; 16 * (samples + nodes).max(1) as usize], true),
             (vec![0u8; 16 * pixels.max(1)], true),
         ],
         passes: vec![
             ("irradiance_samples", [samples.div_ceil(64).max(1), 1, 1]),
+            ("clusters", [nodes.div_ceil(64).max(1), 1, 1]),
             ("render", [camera.width.div_ceil(8), camera.height.div_ceil(8), 1]),
         ],
         readback: 7,

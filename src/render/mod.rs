@@ -15,4 +15,7 @@ pub use bssrdf::{
 pub use scattering::{ScatteringMaterial, ScatteringModel};
 #[cfg(feature = "render")]
 pub mod gpu;
-pub use tracer::{Camera, DirectionalLight, RenderScene, RenderedImage, SurfaceMaterial, TraceSettings, render_cpu};
+pub use tracer::{
+    Camera, DirectionalLight, RenderScene, RenderedImage, SurfaceMaterial, TraceSettings, TraceStats, render_cpu,
+    render_cpu_with_stats,
+};

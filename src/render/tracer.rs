@@ -99,6 +99,11 @@ pub struct TraceSettings {
     /// hard depth limit (see [`SpecularSettings`]); `d_t` is capped at 14 (the GPU's
     /// ray stack holds 16).
     pub specular: SpecularSettings,
+    /// Opening angle of the hierarchical subsurface gather: a cluster of irradiance
+    /// samples of radius ρ at distance d is taken as one when ρ < θ d. 0 sums every
+    /// sample (exact, O(samples) per shaded point); default 0.3. `bench render`
+    /// measures its cost and error.
+    pub gather_accuracy: f64,
 }
 
 impl Default for TraceSettings {
@@ -107,6 +112,7 @@ impl Default for TraceSettings {
             samples_per_pixel: 4,
             seed: 0,
             specular: SpecularSettings::default(),
+            gather_accuracy: 0.3,
         }
     }
 }
@@ -224,10 +230,17 @@ pub struct PackedScene {
     /// (specular environment reflectance at normal incidence, unused...).
     pub materials: Vec<[u32; 4]>,
     /// Bodies, one vector each: (first irradiance sample, sample count, near-field
-    /// radius, 0).
+    /// radius, first node of its sample tree in `sss_nodes`).
     pub bodies: Vec<[u32; 4]>,
     /// Irradiance samples, two vectors each: (position, area), (normal, material).
     pub samples: Vec<[u32; 4]>,
+    /// Per body, a BVH over its irradiance samples for the hierarchical gather
+    /// (Jensen & Buhler 2002), flattened, two vectors a node: (area-weighted centre of
+    /// its samples, entry or [`LEAF`]), (radius about that centre, exit, sample, 0);
+    /// entry and exit are indices into this array's nodes.
+    pub sss_nodes: Vec<[u32; 4]>,
+    /// Seconds spent building and flattening the BVH.
+    pub bvh_seconds: f64,
 }
 
 /// Fracture surfaces to draw: triangles with materials, grouped in bodies, under one
@@ -315,8 +328,11 @@ impl RenderScene {
             .map(|(t, _, _)| Tri { v: t.map(pos), node: 0 })
             .collect();
         if !tris.is_empty() {
+            let t = std::time::Instant::now();
             let bvh = Bvh::build(&mut tris);
-            for n in bvh.flatten() {
+            let flat = bvh.flatten();
+            out.bvh_seconds = t.elapsed().as_secs_f64();
+            for n in flat {
                 let (lo, hi) = (n.aabb.min, n.aabb.max);
                 if n.entry_index == LEAF {
                     out.nodes.push([n.shape_index, 0, 0, LEAF]);
@@ -387,10 +403,79 @@ impl RenderScene {
             } else {
                 0.0
             };
-            out.bodies.push([first, count, f(near as f32), 0]);
+            let root = (out.sss_nodes.len() / 2) as u32;
+            sample_tree(&mut out, first, count);
+            out.bodies.push([first, count, f(near as f32), root]);
         }
         out
     }
+}
+
+#[derive(Debug, Clone)]
+struct SamplePoint {
+    p: V3,
+    node: usize,
+}
+
+impl Bounded<f64, 3> for SamplePoint {
+    fn aabb(&self) -> Aabb<f64, 3> {
+        Aabb::with_bounds(Point3::from(self.p), Point3::from(self.p))
+    }
+}
+
+impl BHShape<f64, 3> for SamplePoint {
+    fn set_bh_node_index(&mut self, index: usize) {
+        self.node = index;
+    }
+    fn bh_node_index(&self) -> usize {
+        self.node
+    }
+}
+
+/// Appends the flattened BVH over samples `first..first + count` to `out.sss_nodes`,
+/// each internal node with its samples' area-weighted centre and radius about it.
+fn sample_tree(out: &mut PackedScene, first: u32, count: u32) {
+    if count == 0 {
+        return;
+    }
+    let base = (out.sss_nodes.len() / 2) as u32;
+    let sample = |j: u32| {
+        let w = &out.samples[2 * j as usize];
+        (vec3(w), fl(w[3]))
+    };
+    let mut points: Vec<SamplePoint> = (first..first + count)
+        .map(|j| SamplePoint {
+            p: sample(j).0,
+            node: 0,
+        })
+        .collect();
+    let flat = Bvh::build(&mut points).flatten();
+    // Leaves below node i are the leaf nodes in [i, exit) (depth-first order).
+    let leaf_sample: Vec<Option<u32>> = flat
+        .iter()
+        .map(|n| (n.entry_index == LEAF).then_some(first + n.shape_index))
+        .collect();
+    let f = |x: f64| (x as f32).to_bits();
+    let mut nodes = Vec::with_capacity(2 * flat.len());
+    for (i, n) in flat.iter().enumerate() {
+        let exit = base + n.exit_index;
+        match leaf_sample[i] {
+            Some(j) => {
+                let (p, _) = sample(j);
+                nodes.push([f(p.x), f(p.y), f(p.z), LEAF]);
+                nodes.push([0, exit, j, 0]);
+            }
+            None => {
+                let below = || (i..n.exit_index as usize).filter_map(|k| leaf_sample[k]).map(sample);
+                let area: f64 = below().map(|(_, a)| a).sum();
+                let c = below().fold(V3::zeros(), |acc, (p, a)| acc + p * a) / area.max(f64::MIN_POSITIVE);
+                let radius = below().map(|(p, _)| (p - c).norm()).fold(0.0, f64::max);
+                nodes.push([f(c.x), f(c.y), f(c.z), base + n.entry_index]);
+                nodes.push([f(radius), exit, 0, 0]);
+            }
+        }
+    }
+    out.sss_nodes.extend(nodes);
 }
 
 /// Hemispherical average of the Fresnel reflectance entering a medium of relative
@@ -412,6 +497,7 @@ pub(crate) fn packed_params(
     camera: &Camera,
     settings: &TraceSettings,
     samples: u32,
+    nodes: u32,
 ) -> Vec<[u32; 4]> {
     let f = |x: f64| (x as f32).to_bits();
     let frame = CameraFrame::new(camera);
@@ -430,7 +516,7 @@ pub(crate) fn packed_params(
             s.max_depth,
             samples,
         ],
-        [f(s.termination), 0, 0, 0],
+        [f(s.termination), 2 * samples, f(settings.gather_accuracy), nodes],
         v(to3(&frame.eye), frame.tan_half),
         v(to3(&frame.forward), 0.0),
         v(to3(&frame.right), 0.0),
@@ -504,6 +590,9 @@ struct Unpacked<'a> {
     p: &'a PackedScene,
     params: &'a [[u32; 4]],
     irradiance: Vec<[f64; 3]>,
+    /// Per sample-tree node, Σ area × irradiance of its samples.
+    clusters: Vec<V3>,
+    rays: std::cell::Cell<u64>,
 }
 
 fn fl(x: u32) -> f64 {
@@ -527,6 +616,7 @@ impl Unpacked<'_> {
 
     /// Nearest hit with t in (t_min, t_max), walking the flattened BVH in order.
     fn intersect(&self, o: &V3, d: &V3, t_max: f64) -> Option<Hit> {
+        self.rays.set(self.rays.get() + 1);
         let nodes = &self.p.nodes;
         let count = (nodes.len() / 2) as u32;
         let inv = V3::new(1.0 / d.x, 1.0 / d.y, 1.0 / d.z);
@@ -608,6 +698,21 @@ impl Unpacked<'_> {
                 [e.x, e.y, e.z]
             })
             .collect();
+        // Each node's Σ A E over the leaves below it, as the GPU's `clusters` pass.
+        let nodes = &self.p.sss_nodes;
+        self.clusters = (0..nodes.len() / 2)
+            .map(|i| {
+                let mut sum = V3::zeros();
+                for k in i..nodes[2 * i + 1][1] as usize {
+                    if nodes[2 * k][3] == LEAF {
+                        let j = nodes[2 * k + 1][2] as usize;
+                        let e = self.irradiance[j];
+                        sum += V3::new(e[0], e[1], e[2]) * fl(self.p.samples[2 * j][3]);
+                    }
+                }
+                sum
+            })
+            .collect();
     }
 
     /// Radiance leaving a diffuse or scattering surface at `p` toward `-d`.
@@ -638,17 +743,42 @@ impl Unpacked<'_> {
         if lit {
             e_here += e_light * (cos_l * (1.0 - fresnel_reflectance(cos_l, 1.0, eta)));
         }
-        let mut out = V3::zeros();
-        for c in 0..3 {
-            let dipole = Dipole::new(a[c], sa[c], eta);
-            let mut sum = e_here[c] * dipole.disk_reflectance(near);
-            for j in bw[0]..bw[0] + bw[1] {
-                let sw = &self.p.samples[2 * j as usize];
-                let r = (vec3(sw) - p).norm();
-                if r >= near {
-                    sum += dipole.rd(r) * fl(sw[3]) * self.irradiance[j as usize][c];
+        let dipoles = [0, 1, 2].map(|c| Dipole::new(a[c], sa[c], eta));
+        let rd = |r: f64| V3::new(dipoles[0].rd(r), dipoles[1].rd(r), dipoles[2].rd(r));
+        // The far field: walk the body's sample tree, taking a cluster whole when it is
+        // small as seen from here and clear of the near field.
+        let theta = fl(self.params[2][2]);
+        let nodes = &self.p.sss_nodes;
+        let mut far = V3::zeros();
+        if bw[1] > 0 {
+            let mut index = bw[3] as usize;
+            let end = nodes[2 * index + 1][1] as usize;
+            while index < end {
+                let (n0, n1) = (&nodes[2 * index], &nodes[2 * index + 1]);
+                if n0[3] == LEAF {
+                    let j = n1[2] as usize;
+                    let r = (vec3(n0) - p).norm();
+                    if r >= near {
+                        let e = self.irradiance[j];
+                        far += rd(r).component_mul(&V3::new(e[0], e[1], e[2])) * fl(self.p.samples[2 * j][3]);
+                    }
+                    index = n1[1] as usize;
+                    continue;
+                }
+                let d = (vec3(n0) - p).norm();
+                let radius = fl(n1[0]);
+                if radius < theta * d && d - radius >= near {
+                    far += rd(d).component_mul(&self.clusters[index]);
+                    index = n1[1] as usize;
+                } else {
+                    index = n0[3] as usize;
                 }
             }
+        }
+        let mut out = V3::zeros();
+        for c in 0..3 {
+            let dipole = dipoles[c];
+            let sum = e_here[c] * dipole.disk_reflectance(near) + far[c];
             out[c] = ft_o * sum / std::f64::consts::PI;
             if lit {
                 let ti = refract(&(-l), &n, 1.0 / eta).unwrap_or(-n);
@@ -745,21 +875,52 @@ fn primary(frame: &CameraFrame, w: u32, h: u32, x: u32, y: u32, u: f64, v: f64) 
     (frame.forward + frame.right * sx + frame.up * sy).normalize()
 }
 
-/// Renders `scene` through `camera` on the CPU: the reference for the GPU pass.
-pub fn render_cpu(scene: &RenderScene, camera: &Camera, settings: &TraceSettings) -> RenderedImage {
-    let packed = scene.packed();
-    render_packed_cpu(
-        &packed,
-        &packed_params(scene, camera, settings, (packed.samples.len() / 2) as u32),
-    )
+/// What a CPU render counted.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct TraceStats {
+    /// Rays cast (camera, specular, shadow and irradiance-sample rays): the GPU casts
+    /// the same ones, since it samples the same way.
+    pub rays: u64,
+    /// Seconds spent building the BVH.
+    pub bvh_seconds: f64,
 }
 
-/// Renders already packed data (what the GPU is given) on the CPU.
-pub(crate) fn render_packed_cpu(packed: &PackedScene, params: &[[u32; 4]]) -> RenderedImage {
+/// Renders `scene` through `camera` on the CPU: the reference for the GPU pass.
+pub fn render_cpu(scene: &RenderScene, camera: &Camera, settings: &TraceSettings) -> RenderedImage {
+    render_cpu_with_stats(scene, camera, settings).0
+}
+
+/// As [`render_cpu`], with the rays cast and the BVH build time.
+pub fn render_cpu_with_stats(
+    scene: &RenderScene,
+    camera: &Camera,
+    settings: &TraceSettings,
+) -> (RenderedImage, TraceStats) {
+    let packed = scene.packed();
+    let params = packed_params(
+        scene,
+        camera,
+        settings,
+        (packed.samples.len() / 2) as u32,
+        (packed.sss_nodes.len() / 2) as u32,
+    );
+    let (image, rays) = render_packed_cpu(&packed, &params);
+    let stats = TraceStats {
+        rays,
+        bvh_seconds: packed.bvh_seconds,
+    };
+    (image, stats)
+}
+
+/// Renders already packed data (what the GPU is given) on the CPU; returns the image
+/// and the rays cast.
+fn render_packed_cpu(packed: &PackedScene, params: &[[u32; 4]]) -> (RenderedImage, u64) {
     let mut u = Unpacked {
         p: packed,
         params,
         irradiance: Vec::new(),
+        clusters: Vec::new(),
+        rays: std::cell::Cell::new(0),
     };
     u.compute_irradiance();
     let [w, h, spp, seed] = params[0];
@@ -785,9 +946,10 @@ pub(crate) fn render_packed_cpu(packed: &PackedScene, params: &[[u32; 4]]) -> Re
             pixels.push([m.x as f32, m.y as f32, m.z as f32, 1.0]);
         }
     }
-    RenderedImage {
+    let image = RenderedImage {
         width: w,
         height: h,
         pixels,
-    }
+    };
+    (image, u.rays.get())
 }

@@ -20,6 +20,7 @@ fn a_fractured_marble_block_and_a_glass_ball_render_on_the_device_as_on_the_cpu(
             termination: 0.5,
             max_depth: 16,
         },
+        ..Default::default()
     };
     let cpu = render_cpu(&scene, &cam, &settings);
     let (gpu, _) = render_on_device(&scene, &cam, &settings).expect("a render device (install mesa-vulkan-drivers)");

@@ -22,6 +22,19 @@ pub fn add_glass_ball(scene: &mut RenderScene, c: [f64; 3], r: f64, levels: u32,
 /// A 0.1 m marble block cracked through by a tilted plane, the two fragments moved
 /// 8 mm apart along the plane's normal; crack faces marked (drawn with the interior).
 pub fn add_cracked_marble_block(scene: &mut RenderScene, interior: SurfaceMaterial) -> usize {
+    add_cracked_block(
+        scene,
+        SurfaceMaterial::Scattering(ScatteringMaterial::marble()),
+        interior,
+    )
+}
+
+/// As [`add_cracked_marble_block`], all of `material`.
+pub fn add_cracked_marble_block_of(scene: &mut RenderScene, material: SurfaceMaterial) -> usize {
+    add_cracked_block(scene, material, material)
+}
+
+fn add_cracked_block(scene: &mut RenderScene, surface_material: SurfaceMaterial, interior: SurfaceMaterial) -> usize {
     let mesh = crate::boxed([0.1, 0.1, 0.1], [3, 3, 3]);
     let x = mesh.nodes();
     let n = Vec3::new(1.0, 0.3, -0.2).normalize();
@@ -68,8 +81,7 @@ pub fn add_cracked_marble_block(scene: &mut RenderScene, interior: SurfaceMateri
         .iter()
         .map(|p| [p.x, p.y, p.z])
         .collect();
-    let marble = SurfaceMaterial::Scattering(ScatteringMaterial::marble());
-    scene.add_body(&v, &surface.triangles, &surface.crack, marble, interior);
+    scene.add_body(&v, &surface.triangles, &surface.crack, surface_material, interior);
     surface.crack.iter().filter(|&&c| c).count()
 }
 

@@ -20,6 +20,7 @@ fn settings(split: u32, roulette: u32, p_s: f64, max_depth: u32, spp: u32, seed:
             termination: p_s,
             max_depth,
         },
+        ..Default::default()
     }
 }
 
@@ -209,4 +210,33 @@ fn a_flat_lit_scattering_surface_returns_the_dipoles_total_reflectance() {
             );
         }
     }
+}
+
+#[test]
+fn the_hierarchical_subsurface_gather_converges_to_the_direct_sum() {
+    // The cracked block lit from above, in marble scaled to be translucent (a mean
+    // free path of 2.3 cm in the 10 cm block, as if it were 5 mm across), so light
+    // entering far from a point matters: clusters are taken whole when ρ < θ d. The
+    // image at θ = 0 sums every sample; coarser θ must stay close and get closer as θ
+    // shrinks.
+    let mut scene = crate::render_scenes::lit_scene();
+    let translucent = ScatteringMaterial {
+        mm_per_unit: 20.0,
+        ..ScatteringMaterial::marble()
+    };
+    crate::render_scenes::add_cracked_marble_block_of(&mut scene, SurfaceMaterial::Scattering(translucent));
+    let camera = crate::render_scenes::camera(32, 24);
+    let at = |theta: f64| TraceSettings {
+        gather_accuracy: theta,
+        ..settings(1, 4, 0.5, 8, 1, 3)
+    };
+    let exact = render_cpu(&scene, &camera, &at(0.0));
+    let mean = exact.mean();
+    let errors: Vec<f64> = [0.6, 0.3, 0.1]
+        .iter()
+        .map(|&t| render_cpu(&scene, &camera, &at(t)).rmse(&exact) / mean)
+        .collect();
+    eprintln!("relative RMSE at θ = 0.6, 0.3, 0.1: {errors:?}");
+    assert!(errors[1] < 1e-2, "θ = 0.3: {}", errors[1]);
+    assert!(errors[2] <= errors[1] && errors[1] <= errors[0], "{errors:?}");
 }

@@ -1,0 +1,86 @@
+//! The bursting marble and glass balls of `shatter_render`, shared with the benchmark's
+//! `render` scenario.
+
+use bevy_fracture::render::{Camera, DirectionalLight, RenderScene, ScatteringMaterial, SurfaceMaterial};
+use bevy_fracture::sim::fracture::{CrackCriterion, FractureSet, StrengthSpread};
+use bevy_fracture::sim::mesh::{Resolution, sphere_surface, tetrahedralize_surface};
+use bevy_fracture::sim::{Body, BodySettings, ElasticMaterial, Vec3};
+
+/// A ball of radius 5 cm at `center`, made from an icosphere surface, with a blast at
+/// its centre (4 m/s × its mass over 8 cm).
+fn ball(center: Vec3, tets: usize, material: ElasticMaterial) -> FractureSet {
+    let mut surface = sphere_surface(0.05, 3);
+    for v in &mut surface.vertices {
+        *v += center;
+    }
+    let mesh = tetrahedralize_surface(&surface, Resolution::TargetTets(tets)).expect("an icosphere meshes");
+    let mut body = Body::new(mesh, material, BodySettings::default()).expect("a valid body");
+    let impulse = 4.0 * body.total_mass();
+    body.apply_explosion(center, impulse, 0.08);
+    let criterion = CrackCriterion {
+        spread: StrengthSpread::Weibull { modulus: 6.0, seed: 3 },
+        max_cracks_per_step: 256,
+        ..Default::default()
+    };
+    FractureSet::new(body, criterion)
+}
+
+/// The marble ball (left) and the glass ball (right), `tets` tetrahedra each, about to
+/// burst. Brittle enough to break under the blast: E and strength scaled down (marble
+/// 50 MPa, glass 70 MPa, both 50 kPa mean strength, Weibull modulus 6).
+pub fn bursting_balls(tets: usize) -> [FractureSet; 2] {
+    let marble = ElasticMaterial::new(5e7, 0.25, 2700.0).with_fracture_stress(5e4);
+    let glass = ElasticMaterial::new(7e7, 0.22, 2500.0).with_fracture_stress(5e4);
+    [
+        ball(Vec3::new(-0.065, 0.08, 0.0), tets, marble),
+        ball(Vec3::new(0.065, 0.08, 0.0), tets, glass),
+    ]
+}
+
+fn add(scene: &mut RenderScene, set: &FractureSet, surface: SurfaceMaterial) -> usize {
+    let mut bodies = 0;
+    for body in set.drawn_bodies() {
+        let s = body.mesh().surface();
+        let v: Vec<[f64; 3]> = body.surface_positions().iter().map(|p| [p.x, p.y, p.z]).collect();
+        scene.add_body(&v, &s.triangles, &s.crack, surface, surface);
+        bodies += 1;
+    }
+    bodies
+}
+
+/// The balls' fragments on a grey ground, lit from the upper left under a dim sky:
+/// marble (Jensen et al.'s measured coefficients, a metre per scene unit, crack faces
+/// too) and glass (η = 1.5). Returns the scene and its number of fragments.
+pub fn scene_of(sets: &[FractureSet; 2]) -> (RenderScene, usize) {
+    let l = Vec3::new(-0.5, 1.0, 0.6).normalize();
+    let mut scene = RenderScene::new(
+        DirectionalLight {
+            direction: [l.x, l.y, l.z],
+            irradiance: [3.0, 2.9, 2.7],
+        },
+        [0.12, 0.14, 0.18],
+    );
+    let ground = SurfaceMaterial::Diffuse {
+        albedo: [0.45, 0.45, 0.42],
+    };
+    let g = [[-1.0, 0.0, -1.0], [1.0, 0.0, -1.0], [1.0, 0.0, 1.0], [-1.0, 0.0, 1.0]];
+    scene.add_body(&g, &[[0, 2, 1], [0, 3, 2]], &[], ground, ground);
+    let pieces = add(
+        &mut scene,
+        &sets[0],
+        SurfaceMaterial::Scattering(ScatteringMaterial::marble()),
+    ) + add(&mut scene, &sets[1], SurfaceMaterial::Glass { eta: 1.5 });
+    (scene, pieces)
+}
+
+/// Looking at both balls from the front, slightly above.
+pub fn camera(width: u32, height: u32) -> Camera {
+    Camera {
+        eye: [0.0, 0.14, 0.36],
+        target: [0.0, 0.07, 0.0],
+        up: [0.0, 1.0, 0.0],
+        vertical_fov_deg: 40.0,
+        width,
+        height,
+    }
+}

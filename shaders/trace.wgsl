@@ -24,6 +24,8 @@ struct Params {
     light_dir: vec4<f32>,   // toward the light
     light: vec4<f32>,       // irradiance
     environment: vec4<f32>, // radiance
+    depth_out: vec4<u32>,   // 1: write 1 + NDC depth of the first hit into alpha
+    clip_from_world: mat4x4<f32>,
 }
 
 @group(0) @binding(0) var<storage, read> params: Params;
@@ -57,6 +59,8 @@ fn pcg(v: u32) -> u32 {
 }
 
 var<private> rng_state: u32;
+// Distance to the surface the last primary ray hit (INF if none).
+var<private> primary_t: f32;
 
 fn rng_next() -> f32 {
     rng_state = advance(rng_state);
@@ -312,6 +316,9 @@ fn radiance(origin: vec3<f32>, dir: vec3<f32>) -> vec3<f32> {
         var w = ray.w;
         let depth = ray.depth;
         let hit = intersect(o, d, INF);
+        if depth == 0u {
+            primary_t = select(hit.t, INF, hit.tri == LEAF);
+        }
         if hit.tri == LEAF {
             total += w * env;
             continue;
@@ -373,6 +380,10 @@ fn render(@builtin(global_invocation_id) id: vec3<u32>) {
     let aspect = f32(width) / f32(height);
     let tan_half = params.eye.w;
     var sum = vec3(0.0);
+    // The nearest surface any sample's primary ray hit, for the depth the pass
+    // composites by.
+    var nearest = INF;
+    var nearest_dir = params.forward.xyz;
     for (var s = 0u; s < spp; s++) {
         rng_state = pcg(pixel ^ pcg(s + pcg(params.image.w)));
         let u = rng_next();
@@ -381,6 +392,16 @@ fn render(@builtin(global_invocation_id) id: vec3<u32>) {
         let sy = (1.0 - 2.0 * (f32(id.y) + v) / f32(height)) * tan_half;
         let d = normalize(params.forward.xyz + params.right.xyz * sx + params.up.xyz * sy);
         sum += radiance(params.eye.xyz, d);
+        if primary_t < nearest {
+            nearest = primary_t;
+            nearest_dir = d;
+        }
     }
-    image[pixel] = vec4(sum / f32(spp), 1.0);
+    // Alpha: 1, or (when asked) 1 + the NDC depth (reverse Z) of that surface.
+    var alpha = 1.0;
+    if params.depth_out.x == 1u && nearest < INF {
+        let clip = params.clip_from_world * vec4(params.eye.xyz + nearest_dir * nearest, 1.0);
+        alpha = 1.0 + clamp(clip.z / clip.w, 0.0, 1.0);
+    }
+    image[pixel] = vec4(sum / f32(spp), alpha);
 }

@@ -39,6 +39,9 @@ pub const BSSRDF_PROBE_SHADER: Handle<Shader> = uuid_handle!("5b0c3f4e-3c53-4a1e
 /// `shaders/trace.wgsl`: the ray tracer (irradiance samples, then pixels).
 pub const TRACE_SHADER: Handle<Shader> = uuid_handle!("5b0c3f4e-3c53-4a1e-9a55-7f3e0d2b6a03");
 
+/// `shaders/composite.wgsl`: the traced pixels over the rasterised scene, by depth.
+pub const COMPOSITE_SHADER: Handle<Shader> = uuid_handle!("5b0c3f4e-3c53-4a1e-9a55-7f3e0d2b6a04");
+
 /// Registers the crate's shaders (embedded with `include_str!`, never read from the
 /// game's asset folder) with [`Assets<Shader>`]. Needs Bevy's `RenderPlugin` (or at
 /// least the shader assets) first.
@@ -60,6 +63,11 @@ impl Plugin for FractureShadersPlugin {
                 &TRACE_SHADER,
                 include_str!("../../shaders/trace.wgsl"),
                 "bevy_fracture/shaders/trace.wgsl",
+            ),
+            (
+                &COMPOSITE_SHADER,
+                include_str!("../../shaders/composite.wgsl"),
+                "bevy_fracture/shaders/composite.wgsl",
             ),
             (
                 &BSSRDF_PROBE_SHADER,
@@ -253,8 +261,11 @@ fn render_creation() -> Result<RenderCreation, DeviceError> {
 }
 
 /// A headless app with Bevy's renderer on the machine's GPU (or software Vulkan) and
-/// the crate's shaders, no window; `extra` adds the plugins of the work to run.
-fn headless_render_app(extra: impl FnOnce(&mut App)) -> Result<App, DeviceError> {
+/// the crate's shaders, no window (`DefaultPlugins` without logging or the Ctrl-C
+/// handler); `extra` adds the plugins of the work to run before the app is finished.
+/// For rendering into an `Image` from tests and tools; a machine without an adapter
+/// gets [`DeviceError::NoAdapter`], not Bevy's start-up panic.
+pub fn headless_render_app(extra: impl FnOnce(&mut App)) -> Result<App, DeviceError> {
     let creation = render_creation()?;
     let mut app = App::new();
     app.add_plugins((

@@ -15,6 +15,8 @@ pub use bssrdf::{
 pub use scattering::{ScatteringMaterial, ScatteringModel};
 #[cfg(feature = "render")]
 pub mod gpu;
+#[cfg(feature = "render")]
+pub mod pass;
 pub use tracer::{
     Camera, DirectionalLight, RenderScene, RenderedImage, SurfaceMaterial, TraceSettings, TraceStats, render_cpu,
     render_cpu_with_stats,

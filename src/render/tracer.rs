@@ -524,6 +524,12 @@ pub(crate) fn packed_params(
         v(scene.light.direction, 0.0),
         v(scene.light.irradiance, 0.0),
         v(scene.environment, 0.0),
+        // No depth output (the pass asks for it, see `render::pass`).
+        [0, 0, 0, 0],
+        [0; 4],
+        [0; 4],
+        [0; 4],
+        [0; 4],
     ]
 }
 

@@ -17,6 +17,8 @@ mod fracturing;
 #[cfg(feature = "render")]
 mod gpu_bssrdf;
 #[cfg(feature = "render")]
+mod gpu_pass;
+#[cfg(feature = "render")]
 mod gpu_render;
 mod implicit_euler;
 mod meshing;

@@ -4,37 +4,54 @@
 use bevy_fracture::render::{Camera, DirectionalLight, RenderScene, ScatteringMaterial, SurfaceMaterial};
 use bevy_fracture::sim::fracture::{CrackCriterion, FractureSet, StrengthSpread};
 use bevy_fracture::sim::mesh::{Resolution, sphere_surface, tetrahedralize_surface};
-use bevy_fracture::sim::{Body, BodySettings, ElasticMaterial, Vec3};
+use bevy_fracture::sim::{Body, BodySettings, ElasticMaterial, TetMesh, Vec3};
 
-/// A ball of radius 5 cm at `center`, made from an icosphere surface, with a blast at
-/// its centre (4 m/s × its mass over 8 cm).
-fn ball(center: Vec3, tets: usize, material: ElasticMaterial) -> FractureSet {
+/// Centres of the marble ball (left) and the glass ball (right), m.
+pub const CENTERS: [[f64; 3]; 2] = [[-0.065, 0.08, 0.0], [0.065, 0.08, 0.0]];
+
+/// A ball of radius 5 cm at `center`, made from an icosphere surface.
+pub fn ball_mesh(center: Vec3, tets: usize) -> TetMesh {
     let mut surface = sphere_surface(0.05, 3);
     for v in &mut surface.vertices {
         *v += center;
     }
-    let mesh = tetrahedralize_surface(&surface, Resolution::TargetTets(tets)).expect("an icosphere meshes");
-    let mut body = Body::new(mesh, material, BodySettings::default()).expect("a valid body");
-    let impulse = 4.0 * body.total_mass();
-    body.apply_explosion(center, impulse, 0.08);
-    let criterion = CrackCriterion {
+    tetrahedralize_surface(&surface, Resolution::TargetTets(tets)).expect("an icosphere meshes")
+}
+
+/// Brittle enough to break under the blast: E and strength scaled down (marble
+/// 50 MPa, glass 70 MPa, both 50 kPa mean strength).
+pub fn materials() -> [ElasticMaterial; 2] {
+    [
+        ElasticMaterial::new(5e7, 0.25, 2700.0).with_fracture_stress(5e4),
+        ElasticMaterial::new(7e7, 0.22, 2500.0).with_fracture_stress(5e4),
+    ]
+}
+
+/// Weibull strengths (modulus 6), up to 256 elements cracking per step.
+pub fn criterion() -> CrackCriterion {
+    CrackCriterion {
         spread: StrengthSpread::Weibull { modulus: 6.0, seed: 3 },
         max_cracks_per_step: 256,
         ..Default::default()
-    };
-    FractureSet::new(body, criterion)
+    }
 }
 
-/// The marble ball (left) and the glass ball (right), `tets` tetrahedra each, about to
-/// burst. Brittle enough to break under the blast: E and strength scaled down (marble
-/// 50 MPa, glass 70 MPa, both 50 kPa mean strength, Weibull modulus 6).
+/// The blast: 4 m/s × the body's mass (N·s), over 8 cm.
+pub const BLAST_SPEED: f64 = 4.0;
+/// Reach of the blast, m.
+pub const BLAST_RADIUS: f64 = 0.08;
+
+/// The marble ball (left) and the glass ball (right), `tets` tetrahedra each, with
+/// the blasts at their centres just set off.
 pub fn bursting_balls(tets: usize) -> [FractureSet; 2] {
-    let marble = ElasticMaterial::new(5e7, 0.25, 2700.0).with_fracture_stress(5e4);
-    let glass = ElasticMaterial::new(7e7, 0.22, 2500.0).with_fracture_stress(5e4);
-    [
-        ball(Vec3::new(-0.065, 0.08, 0.0), tets, marble),
-        ball(Vec3::new(0.065, 0.08, 0.0), tets, glass),
-    ]
+    let [marble, glass] = materials();
+    [(CENTERS[0], marble), (CENTERS[1], glass)].map(|(c, material)| {
+        let center = Vec3::from(c);
+        let mut body = Body::new(ball_mesh(center, tets), material, BodySettings::default()).expect("a valid body");
+        let impulse = BLAST_SPEED * body.total_mass();
+        body.apply_explosion(center, impulse, BLAST_RADIUS);
+        FractureSet::new(body, criterion())
+    })
 }
 
 fn add(scene: &mut RenderScene, set: &FractureSet, surface: SurfaceMaterial) -> usize {

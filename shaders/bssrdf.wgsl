@@ -75,6 +75,34 @@ fn dipole_disk_reflectance(d: Dipole, rho: f32) -> f32 {
     return 0.5 * d.albedo * (dipole_disk_term(d, rho, d.z_r) + dipole_disk_term(d, rho, d.z_v));
 }
 
+// Weight of an irradiance sample at distance r in the far field: a smoothstep from 0
+// at r1 to 1 at r2.
+fn far_weight(r: f32, r1: f32, r2: f32) -> f32 {
+    let t = clamp((r - r1) / (r2 - r1), 0.0, 1.0);
+    return t * t * (3.0 - 2.0 * t);
+}
+
+const GAUSS_X: array<f32, 8> = array<f32, 8>(
+    -0.9602898564975363, -0.7966664774136267, -0.5255324099163290, -0.1834346424956498,
+    0.1834346424956498, 0.5255324099163290, 0.7966664774136267, 0.9602898564975363,
+);
+const GAUSS_W: array<f32, 8> = array<f32, 8>(
+    0.10122853629037626, 0.22238103445337447, 0.3137066458778873, 0.362683783378362,
+    0.362683783378362, 0.3137066458778873, 0.22238103445337447, 0.10122853629037626,
+);
+
+// Reflectance of the ring r1 < r < r2 weighted by 1 - far_weight (8-point Gauss).
+fn dipole_ring_reflectance(d: Dipole, r1: f32, r2: f32) -> f32 {
+    let mid = 0.5 * (r1 + r2);
+    let half = 0.5 * (r2 - r1);
+    var sum = 0.0;
+    for (var k = 0u; k < 8u; k++) {
+        let r = mid + half * GAUSS_X[k];
+        sum += GAUSS_W[k] * dipole_rd(d, r) * (1.0 - far_weight(r, r1, r2)) * 2.0 * PI * r;
+    }
+    return sum * half;
+}
+
 // S_d = F_t(cos_i) R_d(r) F_t(cos_o) / pi, 1/(length^2 sr).
 fn dipole_sd(d: Dipole, r: f32, cos_i: f32, cos_o: f32) -> f32 {
     let ft_i = 1.0 - fresnel_reflectance(cos_i, 1.0, d.eta);

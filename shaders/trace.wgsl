@@ -2,7 +2,8 @@
 // documents the method and the data layout. Two entry points, dispatched in order:
 // `irradiance` (one invocation per irradiance sample) and `render` (one per pixel).
 #import bevy_fracture::bssrdf::{
-    Dipole, dipole_disk_reflectance, dipole_new, dipole_rd, fresnel_reflectance, single_scattering,
+    Dipole, dipole_disk_reflectance, dipole_new, dipole_rd, dipole_ring_reflectance, far_weight,
+    fresnel_reflectance, single_scattering,
 }
 
 const PI: f32 = 3.14159265358979323846;
@@ -24,7 +25,7 @@ struct Params {
     light_dir: vec4<f32>,   // toward the light
     light: vec4<f32>,       // irradiance
     environment: vec4<f32>, // radiance
-    depth_out: vec4<u32>,   // 1: write 1 + NDC depth of the first hit into alpha
+    depth_out: vec4<u32>,   // x = 1: write 1 + NDC depth of the first hit into alpha; y: top-level BVH nodes
     clip_from_world: mat4x4<f32>,
 }
 
@@ -121,22 +122,35 @@ fn slab(lo: vec3<f32>, hi: vec3<f32>, o: vec3<f32>, inv: vec3<f32>, t_max: f32) 
     return t0 <= t1;
 }
 
-// Nearest hit closer than t_max, walking the flattened BVH in order; tri = LEAF if none.
+// Nearest hit closer than t_max (tri = LEAF if none): the top level over the bodies,
+// then each hit body's own BVH, both depth-first with skip pointers.
 fn intersect(o: vec3<f32>, d: vec3<f32>, t_max: f32) -> Hit {
     var best = Hit(t_max, LEAF, vec3(0.0));
-    let count = arrayLength(&nodes) / 2u;
     let inv = 1.0 / d;
-    var index = 0u;
-    while index < count {
-        let a = nodes[2u * index];
-        let b = nodes[2u * index + 1u];
-        if a.w == LEAF {
-            hit_triangle(a.x, o, d, best.t, &best);
-            index = b.w;
-        } else if slab(v3(a), v3(b), o, inv, best.t) {
-            index = a.w;
+    var top = 0u;
+    while top < params.depth_out.y {
+        let ta = nodes[2u * top];
+        let tb = nodes[2u * top + 1u];
+        if ta.w == LEAF {
+            let range = bodies[2u * ta.x + 1u];
+            var index = range.x;
+            while index < range.y {
+                let a = nodes[2u * index];
+                let b = nodes[2u * index + 1u];
+                if a.w == LEAF {
+                    hit_triangle(a.x, o, d, best.t, &best);
+                    index = b.w;
+                } else if slab(v3(a), v3(b), o, inv, best.t) {
+                    index = a.w;
+                } else {
+                    index = b.w;
+                }
+            }
+            top = tb.w;
+        } else if slab(v3(ta), v3(tb), o, inv, best.t) {
+            top = ta.w;
         } else {
-            index = b.w;
+            top = tb.w;
         }
     }
     return best;
@@ -236,7 +250,7 @@ fn shade(hit: Hit, p: vec3<f32>, d: vec3<f32>) -> vec3<f32> {
     }
     let cos_o = clamp(-dot(d, n), 0.0, 1.0);
     let ft_o = 1.0 - fresnel_reflectance(cos_o, 1.0, eta);
-    let bw = bodies[body];
+    let bw = bodies[2u * body];
     var out = vec3(0.0);
     let ti = refract_dir(-l, n, 1.0 / eta);
     let tv = refract_dir(d, n, 1.0 / eta);
@@ -257,22 +271,23 @@ fn shade(hit: Hit, p: vec3<f32>, d: vec3<f32>) -> vec3<f32> {
     var far = vec3(0.0);
     if bw.y > 0u {
         var index = bw.w;
-        let end = tree_node_b(index).y;
+        let end = bodies[2u * body + 1u].z;
         while index < end {
             let n0 = tree_node(index);
             let n1 = tree_node_b(index);
             if n0.w == LEAF {
                 let j = n1.z;
                 let r = length(v3(n0) - p);
-                if r >= near {
-                    far += rd3(d0, d1, d2, r) * irradiance[j].xyz * bitcast<f32>(samples[2u * j].w);
+                if r > near {
+                    let weight = far_weight(r, near, 2.0 * near) * bitcast<f32>(samples[2u * j].w);
+                    far += rd3(d0, d1, d2, r) * irradiance[j].xyz * weight;
                 }
                 index = n1.y;
                 continue;
             }
             let dist = length(v3(n0) - p);
             let radius = bitcast<f32>(n1.x);
-            if radius < theta * dist && dist - radius >= near {
+            if radius < theta * dist && dist - radius >= 2.0 * near {
                 far += rd3(d0, d1, d2, dist) * irradiance[params.depth.w + index].xyz;
                 index = n1.y;
             } else {
@@ -282,7 +297,9 @@ fn shade(hit: Hit, p: vec3<f32>, d: vec3<f32>) -> vec3<f32> {
     }
     var dipoles = array<Dipole, 3>(d0, d1, d2);
     for (var c = 0u; c < 3u; c++) {
-        let sum = e_here[c] * dipole_disk_reflectance(dipoles[c], near) + far[c];
+        let near_field = dipole_disk_reflectance(dipoles[c], near)
+            + dipole_ring_reflectance(dipoles[c], near, 2.0 * near);
+        let sum = e_here[c] * near_field + far[c];
         out[c] = ft_o * sum / PI;
         if lit {
             out[c] += e_light[c] * single_scattering(a[c], a[c] + sa[c], eta, cos_l, cos_o, cos_phase, 0.0);

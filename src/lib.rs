@@ -6,6 +6,9 @@
 //!
 //! - [`sim`]: the simulation core, free of Bevy: meshes, materials, FEM, bodies.
 //! - [`plugin`]: the ECS glue — [`FracturePlugins`], [`FracturableBody`], system sets.
+//! - [`render`]: the ray tracer of the paper's §2 (subsurface scattering, glass), on
+//!   the CPU and, with the `render` feature (default), on the GPU as a pass in Bevy's
+//!   renderer (`render::pass::FractureRayTracingPlugin`).
 
 // Numerical kernels index several parallel per-node arrays in one loop; iterator
 // chains there would hide the formulas.

@@ -99,6 +99,23 @@ impl Dipole {
         0.5 * self.albedo * (term(self.z_r) + term(self.z_v))
     }
 
+    /// Diffuse reflectance of the ring `r1 < r < r2` about the point of entry weighted
+    /// by the falling smoothstep `1 − w(r)`, `w = t²(3 − 2t)`, `t = (r − r1)/(r2 − r1)`:
+    /// the part of the ring the renderer's near field covers (its irradiance samples
+    /// cover the rest, weighted by `w`, so the two blend without a seam). Eight-point
+    /// Gauss–Legendre.
+    pub fn ring_reflectance(&self, r1: f64, r2: f64) -> f64 {
+        let (mid, half) = (0.5 * (r1 + r2), 0.5 * (r2 - r1));
+        GAUSS_8
+            .iter()
+            .map(|&(x, w)| {
+                let r = mid + half * x;
+                w * self.rd(r) * (1.0 - far_weight(r, r1, r2)) * 2.0 * std::f64::consts::PI * r
+            })
+            .sum::<f64>()
+            * half
+    }
+
     /// The diffusion term `S_d = (1/π) F_t(η, ω_i) R_d(r) F_t(η, ω_o)` for light
     /// entering at `cos_i` and leaving at `cos_o` (cosines to the normal, outside),
     /// distance `r` apart, 1/(length² sr).
@@ -106,6 +123,25 @@ impl Dipole {
         let ft = |c: f64| 1.0 - fresnel_reflectance(c, 1.0, self.eta);
         ft(cos_i) * self.rd(r) * ft(cos_o) / std::f64::consts::PI
     }
+}
+
+/// Eight-point Gauss–Legendre nodes and weights on [−1, 1].
+const GAUSS_8: [(f64, f64); 8] = [
+    (-0.960_289_856_497_536_3, 0.101_228_536_290_376_26),
+    (-0.796_666_477_413_626_7, 0.222_381_034_453_374_47),
+    (-0.525_532_409_916_329, 0.313_706_645_877_887_3),
+    (-0.183_434_642_495_649_8, 0.362_683_783_378_362),
+    (0.183_434_642_495_649_8, 0.362_683_783_378_362),
+    (0.525_532_409_916_329, 0.313_706_645_877_887_3),
+    (0.796_666_477_413_626_7, 0.222_381_034_453_374_47),
+    (0.960_289_856_497_536_3, 0.101_228_536_290_376_26),
+];
+
+/// Weight of an irradiance sample at distance `r` in the far field: 0 inside `r1`, 1
+/// past `r2`, a smoothstep between.
+pub fn far_weight(r: f64, r1: f64, r2: f64) -> f64 {
+    let t = ((r - r1) / (r2 - r1)).clamp(0.0, 1.0);
+    t * t * (3.0 - 2.0 * t)
 }
 
 /// The Henyey–Greenstein phase function `p(cos θ) = (1 − g²) / (4π (1 + g² − 2g cos θ)^{3/2})`,

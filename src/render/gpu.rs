@@ -345,7 +345,7 @@ pub fn render_on_device(
     let packed = scene.packed();
     let samples = (packed.samples.len() / 2) as u32;
     let nodes = (packed.sss_nodes.len() / 2) as u32;
-    let params = packed_params(scene, camera, settings, samples, nodes);
+    let params = packed_params(scene, camera, settings, &packed);
     let bytes = |v: &[[u32; 4]]| -> Vec<u8> { v.iter().flatten().flat_map(|w| w.to_le_bytes()).collect() };
     let pixels = (camera.width * camera.height) as usize;
     // Samples and their trees share a buffer (so do their irradiance and the trees'

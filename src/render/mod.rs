@@ -1,7 +1,12 @@
-//! Rendering (paper §2). So far, what the GPU pass and the CPU reference tracer will
-//! share: the dipole BSSRDF with its closed-form checks, the measured scattering
-//! materials, and the specular estimator with branch choice and Russian roulette. Pure Rust, no Bevy: the WGSL port mirrors these
-//! functions one for one.
+//! Rendering (paper §2): the dipole BSSRDF with single scattering ([`bssrdf`]), the
+//! measured scattering materials ([`scattering`]), and the ray tracer ([`tracer`]):
+//! glass by specular transport with the paper's branch choice and Russian roulette,
+//! translucent materials by subsurface scattering gathered hierarchically over the
+//! fractured surface. The tracer runs on the CPU as the reference and, with the
+//! `render` feature, on the GPU ([`gpu`]: the WGSL port in `shaders/`, reading the
+//! same packed scene) inside Bevy's renderer ([`pass`]). [`specular`] and [`scene`]
+//! hold the recursive form of the specular estimator, with an analytic glass ball, that
+//! its unbiasedness tests use.
 
 pub mod bssrdf;
 pub mod scattering;
@@ -18,6 +23,6 @@ pub mod gpu;
 #[cfg(feature = "render")]
 pub mod pass;
 pub use tracer::{
-    Camera, DirectionalLight, RenderScene, RenderedImage, SurfaceMaterial, TraceSettings, TraceStats, render_cpu,
-    render_cpu_with_stats,
+    BvhCache, Camera, DirectionalLight, RenderScene, RenderedImage, SurfaceMaterial, TraceSettings, TraceStats,
+    render_cpu, render_cpu_cached, render_cpu_with_stats,
 };

@@ -5,9 +5,10 @@
 //!
 //! Per frame: the bodies' deformed surfaces are extracted ([`SimBody`] positions, with
 //! each triangle's crack flag choosing between the [`FractureAppearance`]'s surface
-//! and interior materials); in `Render`'s prepare step the scene is packed (the BVH is
-//! rebuilt each frame for now: per-fragment BVHs under a top level, rebuilt only when a
-//! fragment's topology changes, are still to do) and uploaded; in `Core3d` the three
+//! and interior materials); in `Render`'s prepare step the scene is packed — one BVH
+//! per body, kept while its triangles stay the same and refitted as it deforms (a new
+//! fragment or a topology change builds a new one), under a top level over the bodies
+//! rebuilt each frame — and uploaded; in `Core3d` the three
 //! compute passes run (irradiance samples, their clusters, pixels) and a fullscreen
 //! pass writes the traced pixels that are nearer than the rasterised ones.
 //!
@@ -40,7 +41,7 @@ use bevy::render::{Extract, ExtractSchedule, Render, RenderApp, RenderStartup, R
 
 use super::gpu::{COMPOSITE_SHADER, FractureShadersPlugin, TRACE_SHADER};
 use super::tracer::packed_params;
-use super::{Camera, DirectionalLight, RenderScene, SurfaceMaterial, TraceSettings};
+use super::{BvhCache, Camera, DirectionalLight, RenderScene, SurfaceMaterial, TraceSettings};
 use crate::plugin::{Fragment, SimBody};
 use crate::sim::Body;
 
@@ -186,6 +187,7 @@ fn inherit_appearance(
 
 /// One body's deformed surface, extracted.
 struct ExtractedBody {
+    key: u64,
     vertices: Vec<[f64; 3]>,
     triangles: Vec<[u32; 3]>,
     crack: Vec<bool>,
@@ -198,19 +200,20 @@ struct ExtractedBodies(Vec<ExtractedBody>);
 
 fn extract_bodies(
     mut extracted: ResMut<ExtractedBodies>,
-    bodies: Extract<Query<(&SimBody, Option<&FractureAppearance>)>>,
+    bodies: Extract<Query<(Entity, &SimBody, Option<&FractureAppearance>)>>,
     cameras: Extract<Query<(), With<FractureRayTracing>>>,
 ) {
     extracted.0.clear();
     if cameras.is_empty() {
         return;
     }
-    for (sim, look) in &bodies {
+    for (entity, sim, look) in &bodies {
         let s = sim.0.mesh().surface();
         if s.triangles.is_empty() {
             continue;
         }
         extracted.0.push(ExtractedBody {
+            key: entity.to_bits(),
             vertices: sim.0.surface_positions().iter().map(|p| [p.x, p.y, p.z]).collect(),
             triangles: s.triangles.clone(),
             crack: s.crack.clone(),
@@ -279,6 +282,10 @@ struct TracedView {
     _image: Buffer,
 }
 
+/// The BVH shapes of the bodies seen last frame.
+#[derive(Default)]
+struct PassBvhCache(BvhCache);
+
 /// The traced views, with what preparing them needs.
 type TracedViews<'w, 's> = Query<
     'w,
@@ -301,6 +308,7 @@ fn prepare_views(
     pipelines: Option<ResMut<PassPipelines>>,
     pipeline_cache: Res<PipelineCache>,
     render_device: Res<RenderDevice>,
+    mut cache: Local<PassBvhCache>,
     mut warned: Local<bool>,
 ) {
     let Some(mut pipelines) = pipelines else {
@@ -329,18 +337,27 @@ fn prepare_views(
         }
         let mut scene = RenderScene::new(tracing.light, tracing.environment);
         for b in &bodies.0 {
-            scene.add_body(&b.vertices, &b.triangles, &b.crack, b.look.surface, b.look.interior);
+            scene.add_keyed_body(
+                b.key,
+                &b.vertices,
+                &b.triangles,
+                &b.crack,
+                b.look.surface,
+                b.look.interior,
+            );
         }
-        let packed = scene.packed();
+        // Bodies keep their BVH's shape while their triangles stay the same (refitted
+        // as they deform); new fragments and changed topology get a new one.
+        let packed = scene.packed_with(&mut cache.0);
         let samples = (packed.samples.len() / 2) as u32;
         let nodes = (packed.sss_nodes.len() / 2) as u32;
         let world_from_view = view.world_from_view.to_matrix();
         let camera = camera_from_view(&world_from_view, &view.clip_from_view, width, height);
-        let mut params = packed_params(&scene, &camera, &tracing.settings, samples, nodes);
+        let mut params = packed_params(&scene, &camera, &tracing.settings, &packed);
         let clip_from_world = view
             .clip_from_world
             .unwrap_or(view.clip_from_view * world_from_view.inverse());
-        params[10] = [1, 0, 0, 0];
+        params[10][0] = 1;
         for (k, column) in clip_from_world.to_cols_array_2d().iter().enumerate() {
             params[11 + k] = column.map(f32::to_bits);
         }

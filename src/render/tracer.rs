@@ -16,11 +16,13 @@
 //!   integrated over the body's surface, crack faces included. The far field is a sum
 //!   over irradiance samples (one per triangle, at its centroid, weighted by its area,
 //!   lit by the light through a shadow ray and by the environment); the light entering
-//!   within the near-field radius (twice the samples' mean radius) of the shaded point
-//!   is the irradiance there times the dipole's closed-form reflectance of that disk
-//!   ([`Dipole::disk_reflectance`]) — so a material whose mean free path is far below
-//!   the sample spacing (marble at metre scale: 0.46 mm) is not drawn as spots, and
-//!   tends to the flat-surface answer `R_d,total · E`. Plus single scattering of the
+//!   within r1 (four times the samples' median radius) of the shaded point is the
+//!   irradiance there times the dipole's closed-form reflectance of that disk
+//!   ([`Dipole::disk_reflectance`]), and the two blend over r1…2 r1 by a smoothstep
+//!   ([`Dipole::ring_reflectance`], [`far_weight`]) — so a material whose mean free
+//!   path is far below the sample spacing (marble at metre scale: 0.46 mm) is not drawn
+//!   as spots, and a flat lit surface returns `R_d,total · E` (0.1 % when the diffusion
+//!   length spans a sample, see the tests). Plus single scattering of the
 //!   light at the shaded point and the Fresnel-reflected environment. The far-field sum
 //!   is direct (every sample of the body for every shaded point, O(samples)); the
 //!   hierarchical gather of Jensen & Buhler 2002 is not done yet.
@@ -38,7 +40,7 @@ use bvh::bvh::Bvh;
 use nalgebra::{Point3, Vector3};
 
 use super::ScatteringMaterial;
-use super::bssrdf::{Dipole, fresnel_reflectance, single_scattering};
+use super::bssrdf::{Dipole, far_weight, fresnel_reflectance, single_scattering};
 use super::specular::SpecularSettings;
 use super::specular::{reflect, refract};
 
@@ -221,16 +223,22 @@ impl BHShape<f64, 3> for Tri {
 #[derive(Debug, Clone, Default, PartialEq)]
 pub struct PackedScene {
     /// BVH nodes, two vectors each: (min, entry), (max, exit); a leaf holds its
-    /// triangle in the first vector's x.
+    /// triangle (bottom level) or body (top level) in the first vector's x. The top
+    /// level's nodes come first, then each body's.
     pub nodes: Vec<[u32; 4]>,
+    /// Number of top-level nodes (at the start of `nodes`).
+    pub top_nodes: u32,
+    /// Per body, its bottom-level nodes `[first, end)` in `nodes`.
+    pub blas_ranges: Vec<[u32; 2]>,
     /// Triangles, three vectors each: (a, material), (b, body), (c, 0).
     pub triangles: Vec<[u32; 4]>,
     /// Materials, four vectors each: (kind, η, environment transmission, 0),
     /// (albedo or σ_s′ per channel, 1/scene unit), (σ_a per channel, 1/scene unit),
     /// (specular environment reflectance at normal incidence, unused...).
     pub materials: Vec<[u32; 4]>,
-    /// Bodies, one vector each: (first irradiance sample, sample count, near-field
-    /// radius, first node of its sample tree in `sss_nodes`).
+    /// Bodies, two vectors each: (first irradiance sample, sample count, near-field
+    /// radius, first node of its sample tree in `sss_nodes`), (its BVH's first node
+    /// and end in `nodes`, its sample tree's end, 0).
     pub bodies: Vec<[u32; 4]>,
     /// Irradiance samples, two vectors each: (position, area), (normal, material).
     pub samples: Vec<[u32; 4]>,
@@ -239,18 +247,114 @@ pub struct PackedScene {
     /// its samples, entry or [`LEAF`]), (radius about that centre, exit, sample, 0);
     /// entry and exit are indices into this array's nodes.
     pub sss_nodes: Vec<[u32; 4]>,
-    /// Seconds spent building and flattening the BVH.
+    /// Seconds spent building (or refitting) the BVHs.
     pub bvh_seconds: f64,
 }
 
-/// Fracture surfaces to draw: triangles with materials, grouped in bodies, under one
-/// SAH BVH (the `bvh` crate), lit by one distant light and a uniform environment.
+/// The shapes of bodies' BVHs, kept between frames (see [`RenderScene::packed_with`]).
+#[derive(Debug, Clone, Default)]
+pub struct BvhCache {
+    shapes: rustc_hash::FxHashMap<u64, ((u64, u64), BlasShape)>,
+    /// Bodies whose BVH was built anew in the last packing.
+    pub rebuilt: usize,
+    /// Bodies whose BVH was reused and refitted in the last packing.
+    pub refitted: usize,
+}
+
+/// A flattened BVH's shape: per node (entry or [`LEAF`], exit, triangle of a leaf),
+/// depth-first, indices relative to its first node and first triangle.
+type BlasShape = Vec<(u32, u32, u32)>;
+
+/// A body's BVH nodes at the current positions (relative indices; a leaf's triangle
+/// made absolute by `first_triangle`), and its bounding box. In the `bvh` crate's flat
+/// layout a node holds the box of what follows it up to its exit: a leaf, or two nodes
+/// (the second at the first's exit), whose boxes it joins.
+fn refit(shape: &BlasShape, first_triangle: u32, triangle: impl Fn(u32) -> [V3; 3]) -> (Vec<[u32; 4]>, Aabb<f64, 3>) {
+    let mut boxes = vec![Aabb::<f64, 3>::empty(); shape.len()];
+    for i in (0..shape.len()).rev() {
+        let (entry, exit, tri) = shape[i];
+        boxes[i] = if entry == LEAF {
+            let [a, b, c] = triangle(first_triangle + tri);
+            Aabb::with_bounds(Point3::from(a.inf(&b).inf(&c)), Point3::from(a.sup(&b).sup(&c)))
+        } else {
+            let first = entry as usize;
+            let second = shape[first].1 as usize;
+            let mut aabb = boxes[first];
+            if second < exit as usize {
+                aabb = aabb.join(&boxes[second]);
+            }
+            aabb
+        };
+    }
+    let mut nodes = Vec::with_capacity(2 * shape.len());
+    for (i, &(entry, exit, tri)) in shape.iter().enumerate() {
+        if entry == LEAF {
+            nodes.push([first_triangle + tri, 0, 0, LEAF]);
+            nodes.push([0, 0, 0, exit]);
+        } else {
+            let (lo, hi) = widened(&boxes[i]);
+            nodes.push([lo[0], lo[1], lo[2], entry]);
+            nodes.push([hi[0], hi[1], hi[2], exit]);
+        }
+    }
+    // The whole body: the flattened list starts with the root's children, one after
+    // the other (each node's exit is the next sibling).
+    let mut whole = Aabb::empty();
+    let mut i = 0;
+    while i < shape.len() {
+        whole = whole.join(&boxes[i]);
+        i = shape[i].1 as usize;
+    }
+    (nodes, whole)
+}
+
+/// A box's corners as f32 bits, widened by an f32 ulp or two so the f32 box test never
+/// misses a triangle the box holds.
+fn widened(aabb: &Aabb<f64, 3>) -> ([u32; 3], [u32; 3]) {
+    let grow = |x: f64, s: f64| (x as f32 + (s * (x.abs() * 1e-6 + 1e-7)) as f32).to_bits();
+    let (lo, hi) = (aabb.min, aabb.max);
+    (
+        [grow(lo.x, -1.0), grow(lo.y, -1.0), grow(lo.z, -1.0)],
+        [grow(hi.x, 1.0), grow(hi.y, 1.0), grow(hi.z, 1.0)],
+    )
+}
+
+/// A body's bounding box, for the top level.
+#[derive(Debug, Clone)]
+struct BodyBox {
+    aabb: Aabb<f64, 3>,
+    body: u32,
+    node: usize,
+}
+
+impl Bounded<f64, 3> for BodyBox {
+    fn aabb(&self) -> Aabb<f64, 3> {
+        self.aabb
+    }
+}
+
+impl BHShape<f64, 3> for BodyBox {
+    fn set_bh_node_index(&mut self, index: usize) {
+        self.node = index;
+    }
+    fn bh_node_index(&self) -> usize {
+        self.node
+    }
+}
+
+/// Fracture surfaces to draw: triangles with materials, grouped in bodies, lit by one
+/// distant light and a uniform environment. Packed under a two-level BVH: one per body
+/// (its shape built with the `bvh` crate's SAH builder and, through a [`BvhCache`],
+/// kept while the body's triangles stay the same and refitted to their positions each
+/// frame), under a top level over the bodies rebuilt each time.
 #[derive(Debug, Clone)]
 pub struct RenderScene {
     vertices: Vec<[f32; 3]>,
     triangles: Vec<([u32; 3], u32, u32)>,
     materials: Vec<SurfaceMaterial>,
     bodies: u32,
+    /// Per body: its first triangle, and the key its BVH shape is cached under.
+    body_starts: Vec<(u32, Option<u64>)>,
     /// The light.
     pub light: DirectionalLight,
     /// Radiance of the environment in every direction, per channel.
@@ -265,9 +369,26 @@ impl RenderScene {
             triangles: Vec::new(),
             materials: Vec::new(),
             bodies: 0,
+            body_starts: Vec::new(),
             light,
             environment,
         }
+    }
+
+    /// As [`RenderScene::add_body`], with a key (say, the body's entity) under which a
+    /// [`BvhCache`] keeps its BVH's shape between frames.
+    pub fn add_keyed_body(
+        &mut self,
+        key: u64,
+        vertices: &[[f64; 3]],
+        triangles: &[[u32; 3]],
+        crack: &[bool],
+        surface: SurfaceMaterial,
+        interior: SurfaceMaterial,
+    ) -> u32 {
+        let body = self.add_body(vertices, triangles, crack, surface, interior);
+        self.body_starts[body as usize].1 = Some(key);
+        body
     }
 
     /// Adds a closed surface (counter-clockwise seen from outside) as one body: the
@@ -288,6 +409,7 @@ impl RenderScene {
         let inner = self.material(interior);
         let body = self.bodies;
         self.bodies += 1;
+        self.body_starts.push((self.triangles.len() as u32, None));
         for (k, t) in triangles.iter().enumerate() {
             let m = if crack.get(k).copied().unwrap_or(false) {
                 inner
@@ -314,40 +436,116 @@ impl RenderScene {
         self.triangles.len()
     }
 
-    /// Builds the BVH and the irradiance samples and packs everything for the GPU.
+    /// Builds the BVHs and the irradiance samples and packs everything for the GPU.
     pub fn packed(&self) -> PackedScene {
+        self.packed_with(&mut BvhCache::default())
+    }
+
+    /// As [`RenderScene::packed`], reusing the BVH shapes of keyed bodies whose
+    /// triangles are unchanged since `cache` last saw them (refitting them to the
+    /// current positions) and remembering the rest.
+    pub fn packed_with(&self, cache: &mut BvhCache) -> PackedScene {
         let f = |x: f32| x.to_bits();
         let pos = |i: u32| {
             let v = self.vertices[i as usize];
             V3::new(v[0] as f64, v[1] as f64, v[2] as f64)
         };
         let mut out = PackedScene::default();
-        let mut tris: Vec<Tri> = self
-            .triangles
+        let t = std::time::Instant::now();
+        cache.rebuilt = 0;
+        cache.refitted = 0;
+        let mut seen = Vec::new();
+        // Bottom levels: one per body, after the top level's nodes.
+        let ends: Vec<u32> = self
+            .body_starts
             .iter()
-            .map(|(t, _, _)| Tri { v: t.map(pos), node: 0 })
+            .skip(1)
+            .map(|s| s.0)
+            .chain([self.triangles.len() as u32])
             .collect();
-        if !tris.is_empty() {
-            let t = std::time::Instant::now();
-            let bvh = Bvh::build(&mut tris);
-            let flat = bvh.flatten();
-            out.bvh_seconds = t.elapsed().as_secs_f64();
-            for n in flat {
-                let (lo, hi) = (n.aabb.min, n.aabb.max);
+        let mut blas: Vec<(Vec<[u32; 4]>, Aabb<f64, 3>)> = Vec::with_capacity(self.body_starts.len());
+        for (b, &(start, key)) in self.body_starts.iter().enumerate() {
+            let range = start..ends[b];
+            if range.is_empty() {
+                blas.push((Vec::new(), Aabb::empty()));
+                continue;
+            }
+            let signature = {
+                use std::hash::{Hash, Hasher};
+                let mut h = rustc_hash::FxHasher::default();
+                let v0 = self.triangles[start as usize].0.iter().min().copied().unwrap_or(0);
+                for k in range.clone() {
+                    let (t, _, _) = self.triangles[k as usize];
+                    t.map(|i| i.wrapping_sub(v0)).hash(&mut h);
+                }
+                (range.len() as u64, h.finish())
+            };
+            let shape = match key.and_then(|k| cache.shapes.get(&k)) {
+                Some((sig, shape)) if *sig == signature => {
+                    cache.refitted += 1;
+                    shape.clone()
+                }
+                _ => {
+                    cache.rebuilt += 1;
+                    let mut tris: Vec<Tri> = range
+                        .clone()
+                        .map(|k| Tri {
+                            v: self.triangles[k as usize].0.map(pos),
+                            node: 0,
+                        })
+                        .collect();
+                    let flat = Bvh::build(&mut tris).flatten();
+                    flat.iter()
+                        .map(|n| (n.entry_index, n.exit_index, n.shape_index))
+                        .collect()
+                }
+            };
+            if let Some(k) = key {
+                seen.push(k);
+                cache.shapes.insert(k, (signature, shape.clone()));
+            }
+            blas.push(refit(&shape, start, |k| self.triangles[k as usize].0.map(pos)));
+        }
+        cache.shapes.retain(|k, _| seen.contains(k));
+        // The top level over the bodies with triangles.
+        let mut boxes: Vec<BodyBox> = blas
+            .iter()
+            .enumerate()
+            .filter(|(_, (nodes, _))| !nodes.is_empty())
+            .map(|(b, (_, aabb))| BodyBox {
+                aabb: *aabb,
+                body: b as u32,
+                node: 0,
+            })
+            .collect();
+        if !boxes.is_empty() {
+            let flat = Bvh::build(&mut boxes).flatten();
+            for n in &flat {
                 if n.entry_index == LEAF {
-                    out.nodes.push([n.shape_index, 0, 0, LEAF]);
+                    out.nodes.push([boxes[n.shape_index as usize].body, 0, 0, LEAF]);
                     out.nodes.push([0, 0, 0, n.exit_index]);
                 } else {
-                    // Widen by an f32 ulp or two so the f32 box test never misses a
-                    // triangle the box holds.
-                    let grow = |x: f64, s: f64| (x as f32 + (s * (x.abs() * 1e-6 + 1e-7)) as f32).to_bits();
-                    out.nodes
-                        .push([grow(lo.x, -1.0), grow(lo.y, -1.0), grow(lo.z, -1.0), n.entry_index]);
-                    out.nodes
-                        .push([grow(hi.x, 1.0), grow(hi.y, 1.0), grow(hi.z, 1.0), n.exit_index]);
+                    let (lo, hi) = widened(&n.aabb);
+                    out.nodes.push([lo[0], lo[1], lo[2], n.entry_index]);
+                    out.nodes.push([hi[0], hi[1], hi[2], n.exit_index]);
                 }
             }
         }
+        out.top_nodes = (out.nodes.len() / 2) as u32;
+        for (nodes, _) in &blas {
+            let base = (out.nodes.len() / 2) as u32;
+            out.blas_ranges.push([base, base + (nodes.len() / 2) as u32]);
+            for (k, w) in nodes.iter().enumerate() {
+                let mut w = *w;
+                // Entry and exit are relative to the body's first node.
+                let internal = k % 2 == 0 && w[3] != LEAF;
+                if internal || k % 2 == 1 {
+                    w[3] += base;
+                }
+                out.nodes.push(w);
+            }
+        }
+        out.bvh_seconds = t.elapsed().as_secs_f64();
         for &(t, m, b) in &self.triangles {
             for (k, &i) in t.iter().enumerate() {
                 let v = self.vertices[i as usize];
@@ -392,20 +590,24 @@ impl RenderScene {
                 out.samples.push([g(n.x), g(n.y), g(n.z), m]);
             }
             let count = (out.samples.len() / 2) as u32 - first;
-            // Light entering within twice the samples' mean radius of a shaded point is
-            // taken from the dipole's closed form with the irradiance there (the near
-            // field); the samples give the rest (the far field).
-            let area: f64 = (first..first + count)
+            // Light entering within r1 = four times the samples' median radius of a
+            // shaded point is taken from the dipole's closed form with the irradiance
+            // there (the near field), the samples beyond 2 r1 from the samples (the far
+            // field), blended between by a smoothstep.
+            let mut areas: Vec<f64> = (first..first + count)
                 .map(|j| f32::from_bits(out.samples[2 * j as usize][3]) as f64)
-                .sum();
-            let near = if count > 0 {
-                2.0 * (area / count as f64 / std::f64::consts::PI).sqrt()
-            } else {
-                0.0
+                .collect();
+            areas.sort_by(f64::total_cmp);
+            let near = match areas.get(areas.len() / 2) {
+                Some(&median) => 4.0 * (median / std::f64::consts::PI).sqrt(),
+                None => 0.0,
             };
             let root = (out.sss_nodes.len() / 2) as u32;
             sample_tree(&mut out, first, count);
+            let end = (out.sss_nodes.len() / 2) as u32;
             out.bodies.push([first, count, f(near as f32), root]);
+            let [a, b] = out.blas_ranges[body as usize];
+            out.bodies.push([a, b, end, 0]);
         }
         out
     }
@@ -496,9 +698,10 @@ pub(crate) fn packed_params(
     scene: &RenderScene,
     camera: &Camera,
     settings: &TraceSettings,
-    samples: u32,
-    nodes: u32,
+    packed: &PackedScene,
 ) -> Vec<[u32; 4]> {
+    let samples = (packed.samples.len() / 2) as u32;
+    let nodes = (packed.sss_nodes.len() / 2) as u32;
     let f = |x: f64| (x as f32).to_bits();
     let frame = CameraFrame::new(camera);
     let s = &settings.specular;
@@ -524,8 +727,8 @@ pub(crate) fn packed_params(
         v(scene.light.direction, 0.0),
         v(scene.light.irradiance, 0.0),
         v(scene.environment, 0.0),
-        // No depth output (the pass asks for it, see `render::pass`).
-        [0, 0, 0, 0],
+        // No depth output (the pass asks for it, see `render::pass`); top-level nodes.
+        [0, packed.top_nodes, 0, 0],
         [0; 4],
         [0; 4],
         [0; 4],
@@ -621,32 +824,53 @@ impl Unpacked<'_> {
     }
 
     /// Nearest hit with t in (t_min, t_max), walking the flattened BVH in order.
+    /// Nearest hit with t in (EPS, t_max): the top level over the bodies, each hit
+    /// body's own BVH, both walked depth-first with skip pointers.
     fn intersect(&self, o: &V3, d: &V3, t_max: f64) -> Option<Hit> {
         self.rays.set(self.rays.get() + 1);
         let nodes = &self.p.nodes;
-        let count = (nodes.len() / 2) as u32;
         let inv = V3::new(1.0 / d.x, 1.0 / d.y, 1.0 / d.z);
         let mut best: Option<Hit> = None;
         let mut index = 0u32;
-        while index < count {
+        while index < self.p.top_nodes {
             let (a, b) = (&nodes[2 * index as usize], &nodes[2 * index as usize + 1]);
             if a[3] == LEAF {
-                let tri = a[0] as usize;
-                let limit = best.as_ref().map_or(t_max, |h| h.t);
-                if let Some((t, n)) = self.hit_triangle(tri, o, d, limit) {
-                    best = Some(Hit { t, tri, normal: n });
-                }
+                let range = &self.p.bodies[2 * a[0] as usize + 1];
+                self.intersect_body(range[0], range[1], o, d, &inv, t_max, &mut best);
                 index = b[3];
             } else {
                 let limit = best.as_ref().map_or(t_max, |h| h.t);
-                if slab(&vec3(a), &vec3(b), o, &inv, limit) {
-                    index = a[3];
+                index = if slab(&vec3(a), &vec3(b), o, &inv, limit) {
+                    a[3]
                 } else {
-                    index = b[3];
-                }
+                    b[3]
+                };
             }
         }
         best
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn intersect_body(&self, first: u32, end: u32, o: &V3, d: &V3, inv: &V3, t_max: f64, best: &mut Option<Hit>) {
+        let nodes = &self.p.nodes;
+        let mut index = first;
+        while index < end {
+            let (a, b) = (&nodes[2 * index as usize], &nodes[2 * index as usize + 1]);
+            let limit = best.as_ref().map_or(t_max, |h| h.t);
+            if a[3] == LEAF {
+                let tri = a[0] as usize;
+                if let Some((t, n)) = self.hit_triangle(tri, o, d, limit) {
+                    *best = Some(Hit { t, tri, normal: n });
+                }
+                index = b[3];
+            } else {
+                index = if slab(&vec3(a), &vec3(b), o, inv, limit) {
+                    a[3]
+                } else {
+                    b[3]
+                };
+            }
+        }
     }
 
     fn hit_triangle(&self, tri: usize, o: &V3, d: &V3, t_max: f64) -> Option<(f64, V3)> {
@@ -742,7 +966,7 @@ impl Unpacked<'_> {
         // the light, and the reflected environment.
         let cos_o = (-d.dot(&n)).clamp(0.0, 1.0);
         let ft_o = 1.0 - fresnel_reflectance(cos_o, 1.0, eta);
-        let bw = &self.p.bodies[body];
+        let bw = &self.p.bodies[2 * body];
         let near = fl(bw[2]);
         // The irradiance entering here, for the near field.
         let mut e_here = env * (std::f64::consts::PI * ft_env);
@@ -757,23 +981,26 @@ impl Unpacked<'_> {
         let nodes = &self.p.sss_nodes;
         let mut far = V3::zeros();
         if bw[1] > 0 {
+            // The tree's nodes: its root's children and their subtrees, one after the
+            // other.
             let mut index = bw[3] as usize;
-            let end = nodes[2 * index + 1][1] as usize;
+            let end = self.p.bodies[2 * body + 1][2] as usize;
             while index < end {
                 let (n0, n1) = (&nodes[2 * index], &nodes[2 * index + 1]);
                 if n0[3] == LEAF {
                     let j = n1[2] as usize;
                     let r = (vec3(n0) - p).norm();
-                    if r >= near {
+                    if r > near {
                         let e = self.irradiance[j];
-                        far += rd(r).component_mul(&V3::new(e[0], e[1], e[2])) * fl(self.p.samples[2 * j][3]);
+                        let weight = far_weight(r, near, 2.0 * near) * fl(self.p.samples[2 * j][3]);
+                        far += rd(r).component_mul(&V3::new(e[0], e[1], e[2])) * weight;
                     }
                     index = n1[1] as usize;
                     continue;
                 }
                 let d = (vec3(n0) - p).norm();
                 let radius = fl(n1[0]);
-                if radius < theta * d && d - radius >= near {
+                if radius < theta * d && d - radius >= 2.0 * near {
                     far += rd(d).component_mul(&self.clusters[index]);
                     index = n1[1] as usize;
                 } else {
@@ -784,7 +1011,8 @@ impl Unpacked<'_> {
         let mut out = V3::zeros();
         for c in 0..3 {
             let dipole = dipoles[c];
-            let sum = e_here[c] * dipole.disk_reflectance(near) + far[c];
+            let near_field = dipole.disk_reflectance(near) + dipole.ring_reflectance(near, 2.0 * near);
+            let sum = e_here[c] * near_field + far[c];
             out[c] = ft_o * sum / std::f64::consts::PI;
             if lit {
                 let ti = refract(&(-l), &n, 1.0 / eta).unwrap_or(-n);
@@ -902,14 +1130,19 @@ pub fn render_cpu_with_stats(
     camera: &Camera,
     settings: &TraceSettings,
 ) -> (RenderedImage, TraceStats) {
-    let packed = scene.packed();
-    let params = packed_params(
-        scene,
-        camera,
-        settings,
-        (packed.samples.len() / 2) as u32,
-        (packed.sss_nodes.len() / 2) as u32,
-    );
+    render_cpu_cached(scene, &mut BvhCache::default(), camera, settings)
+}
+
+/// As [`render_cpu_with_stats`], keeping keyed bodies' BVH shapes in `cache` between
+/// frames (see [`RenderScene::packed_with`]).
+pub fn render_cpu_cached(
+    scene: &RenderScene,
+    cache: &mut BvhCache,
+    camera: &Camera,
+    settings: &TraceSettings,
+) -> (RenderedImage, TraceStats) {
+    let packed = scene.packed_with(cache);
+    let params = packed_params(scene, camera, settings, &packed);
     let (image, rays) = render_packed_cpu(&packed, &params);
     let stats = TraceStats {
         rays,

@@ -135,12 +135,11 @@ fn low_sample_frames_average_to_the_all_branches_reference_in_every_region() {
     eprintln!("largest difference: {worst:.2} standard errors over 16 regions");
 }
 
-#[test]
-fn a_flat_lit_scattering_surface_returns_the_dipoles_total_reflectance() {
-    // A wide marble slab lit straight down, seen straight down: far from the edges the
-    // multiple scattering is R_d,total · F_t-weighted irradiance / π, plus single
-    // scattering and the reflected (black) environment.
-    let m = ScatteringMaterial::marble();
+/// A 1 m wide, 5 cm thick slab of `m` with its top in `n` × `n` quads (the irradiance
+/// samples), lit straight down, seen straight down: far from the edges the multiple
+/// scattering is F_t R_d,total F_t E / π, plus single scattering and the reflected
+/// (black) environment. Returns the worst relative error over channels and pixels.
+fn flat_slab_error(m: ScatteringMaterial, n: usize, theta: f64) -> f64 {
     let light = DirectionalLight {
         direction: [0.0, 1.0, 0.0],
         irradiance: [1.0; 3],
@@ -148,9 +147,6 @@ fn a_flat_lit_scattering_surface_returns_the_dipoles_total_reflectance() {
     let mut scene = RenderScene::new(light, [0.0; 3]);
     let h = 0.5;
     let (mut v, mut t) = (Vec::new(), Vec::new());
-    // A 0.05 m thick slab, 1 m wide, in 16 × 16 quads on top (the samples), one quad
-    // for each other face.
-    let n = 16;
     for j in 0..=n {
         for i in 0..=n {
             v.push([-h + i as f64 / n as f64, 0.0, -h + j as f64 / n as f64]);
@@ -178,17 +174,22 @@ fn a_flat_lit_scattering_surface_returns_the_dipoles_total_reflectance() {
         t.push([top[a], bottom[a], bottom[b]]);
         t.push([top[a], bottom[b], top[b]]);
     }
-    let marble = SurfaceMaterial::Scattering(m);
-    scene.add_body(&v, &t, &[], marble, marble);
+    let material = SurfaceMaterial::Scattering(m);
+    scene.add_body(&v, &t, &[], material, material);
     let camera = Camera {
         eye: [0.0, 1.0, 0.0],
         target: [0.0, 0.0, 0.0],
         up: [0.0, 0.0, -1.0],
-        vertical_fov_deg: 5.0,
+        vertical_fov_deg: 2.0,
         width: 4,
         height: 4,
     };
-    let image = render_cpu(&scene, &camera, &settings(2, 8, 0.5, 16, 1, 0));
+    let s = TraceSettings {
+        gather_accuracy: theta,
+        ..settings(2, 8, 0.5, 16, 1, 0)
+    };
+    let image = render_cpu(&scene, &camera, &s);
+    let mut worst: f64 = 0.0;
     for c in 0..3 {
         let d = m.dipole(c);
         let ft = 1.0 - bevy_fracture::render::fresnel_reflectance(1.0, 1.0, m.eta);
@@ -203,13 +204,30 @@ fn a_flat_lit_scattering_surface_returns_the_dipoles_total_reflectance() {
         );
         let expected = ft * d.total_reflectance() * ft / std::f64::consts::PI + single;
         for p in &image.pixels {
-            let got = p[c] as f64;
-            assert!(
-                (got - expected).abs() < 2e-3 * expected,
-                "channel {c}: {got} vs {expected}"
-            );
+            worst = worst.max((p[c] as f64 - expected).abs() / expected);
         }
     }
+    worst
+}
+
+#[test]
+fn a_flat_lit_scattering_surface_returns_the_dipoles_total_reflectance() {
+    // Marble at metre scale (mean free path 0.46 mm against 62 mm samples): the near
+    // field carries it all.
+    let near = flat_slab_error(ScatteringMaterial::marble(), 16, 0.3);
+    assert!(near < 2e-3, "marble: {near}");
+    // A material whose diffusion length (17 mm) is about the sample spacing (16 mm):
+    // much of the light comes from the far field, blended with the near field over
+    // r1…2 r1, through the sample tree — exact (θ = 0) and with clusters (θ = 0.3).
+    let translucent = ScatteringMaterial {
+        mm_per_unit: 50.0,
+        ..ScatteringMaterial::measured([2.0; 3], [0.2; 3])
+    };
+    let exact = flat_slab_error(translucent, 64, 0.0);
+    let clustered = flat_slab_error(translucent, 64, 0.3);
+    eprintln!("flat slab: marble {near:.1e}, translucent {exact:.1e} (θ = 0), {clustered:.1e} (θ = 0.3)");
+    assert!(exact < 2e-3, "translucent, every sample: {exact}");
+    assert!(clustered < 1e-2, "translucent, θ = 0.3: {clustered}");
 }
 
 #[test]
@@ -239,4 +257,52 @@ fn the_hierarchical_subsurface_gather_converges_to_the_direct_sum() {
     eprintln!("relative RMSE at θ = 0.6, 0.3, 0.1: {errors:?}");
     assert!(errors[1] < 1e-2, "θ = 0.3: {}", errors[1]);
     assert!(errors[2] <= errors[1] && errors[1] <= errors[0], "{errors:?}");
+}
+
+#[test]
+fn a_refitted_bvh_sees_a_deformed_body_as_a_rebuilt_one_does() {
+    // The same bodies moved and stretched, same triangles: packing with the cache
+    // refits last frame's BVH shapes instead of building new ones, and the image is the
+    // one a fresh build gives. A new body gets a BVH of its own; the ground, added
+    // without a key, is built every time.
+    use bevy_fracture::render::{BvhCache, render_cpu_cached};
+    let s = bevy_fracture::sim::mesh::sphere_surface(0.04, 2);
+    let frame = |stretch: f64, shift: f64| {
+        let mut scene = crate::render_scenes::lit_scene();
+        crate::render_scenes::add_ground(&mut scene, 0.3);
+        let v: Vec<[f64; 3]> = s
+            .vertices
+            .iter()
+            .map(|p| [p.x * stretch + shift, p.y / stretch + 0.05, p.z])
+            .collect();
+        let glass = SurfaceMaterial::Glass { eta: 1.5 };
+        let marble = SurfaceMaterial::Scattering(ScatteringMaterial::marble());
+        scene.add_keyed_body(1, &v, &s.triangles, &[], glass, glass);
+        let w: Vec<[f64; 3]> = v.iter().map(|p| [p[0] + 0.1, p[1], p[2] - 0.05]).collect();
+        scene.add_keyed_body(2, &w, &s.triangles, &[], marble, marble);
+        scene
+    };
+    let camera = crate::render_scenes::camera(32, 24);
+    let s8 = settings(2, 8, 0.5, 12, 2, 5);
+    let mut cache = BvhCache::default();
+    let _ = render_cpu_cached(&frame(1.0, 0.0), &mut cache, &camera, &s8);
+    assert_eq!((cache.rebuilt, cache.refitted), (3, 0));
+    let moved = frame(1.3, 0.02);
+    let (refitted, _) = render_cpu_cached(&moved, &mut cache, &camera, &s8);
+    assert_eq!((cache.rebuilt, cache.refitted), (1, 2));
+    let (fresh, _) = render_cpu_cached(&moved, &mut BvhCache::default(), &camera, &s8);
+    assert!(refitted.rmse(&fresh) < 1e-6 * fresh.mean(), "{}", refitted.rmse(&fresh));
+    // A fragment appears: it and the ground are built, the two balls refitted.
+    let mut cracked = frame(1.3, 0.02);
+    let extra = [[0.0, 0.2, 0.0], [0.01, 0.2, 0.0], [0.0, 0.21, 0.0]];
+    cracked.add_keyed_body(
+        3,
+        &extra,
+        &[[0, 1, 2]],
+        &[],
+        SurfaceMaterial::Glass { eta: 1.5 },
+        SurfaceMaterial::Glass { eta: 1.5 },
+    );
+    let _ = render_cpu_cached(&cracked, &mut cache, &camera, &s8);
+    assert_eq!((cache.rebuilt, cache.refitted), (2, 2));
 }

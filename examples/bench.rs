@@ -529,6 +529,11 @@ fn render(a: &Args) -> Vec<Value> {
     }
     let (scene, pieces) = common::bursting::scene_of(&sets);
     let camera = common::bursting::camera(w, h);
+    // BVHs built from nothing, and refitted the next frame (the same triangles, keyed).
+    let keyed = common::bursting::keyed_scene_of(&sets);
+    let mut cache = bevy_fracture::render::BvhCache::default();
+    let built = keyed.packed_with(&mut cache).bvh_seconds;
+    let refit = keyed.packed_with(&mut cache).bvh_seconds;
     let at = |dt: u32, dmax: u32, ps: f64, theta: f64| TraceSettings {
         samples_per_pixel: spp,
         seed: 1,
@@ -560,7 +565,7 @@ fn render(a: &Args) -> Vec<Value> {
             let mut row = json!({
                 "scenario": "render", "scene": scene_name, "device": device, "width": w, "height": h, "spp": spp,
                 "dt": dt, "dmax": dmax, "ps": ps, "gather": theta, "max_depth": max_depth, "fragments": pieces,
-                "triangles": scene.triangle_count(), "bvh_build_ms": stats.bvh_seconds * 1e3,
+                "triangles": scene.triangle_count(), "bvh_build_ms": built * 1e3, "bvh_refit_ms": refit * 1e3,
                 "rays": stats.rays, "mean_radiance": cpu.mean(),
             });
             if device == "gpu" {

@@ -54,21 +54,33 @@ pub fn bursting_balls(tets: usize) -> [FractureSet; 2] {
     })
 }
 
-fn add(scene: &mut RenderScene, set: &FractureSet, surface: SurfaceMaterial) -> usize {
+fn add(scene: &mut RenderScene, set: &FractureSet, surface: SurfaceMaterial, key: Option<u64>) -> usize {
     let mut bodies = 0;
     for body in set.drawn_bodies() {
         let s = body.mesh().surface();
         let v: Vec<[f64; 3]> = body.surface_positions().iter().map(|p| [p.x, p.y, p.z]).collect();
-        scene.add_body(&v, &s.triangles, &s.crack, surface, surface);
+        match key {
+            Some(k) => scene.add_keyed_body(k + bodies as u64, &v, &s.triangles, &s.crack, surface, surface),
+            None => scene.add_body(&v, &s.triangles, &s.crack, surface, surface),
+        };
         bodies += 1;
     }
     bodies
+}
+
+/// As [`scene_of`], each fragment keyed (for a `BvhCache`).
+pub fn keyed_scene_of(sets: &[FractureSet; 2]) -> RenderScene {
+    scene_with(sets, true).0
 }
 
 /// The balls' fragments on a grey ground, lit from the upper left under a dim sky:
 /// marble (Jensen et al.'s measured coefficients, a metre per scene unit, crack faces
 /// too) and glass (η = 1.5). Returns the scene and its number of fragments.
 pub fn scene_of(sets: &[FractureSet; 2]) -> (RenderScene, usize) {
+    scene_with(sets, false)
+}
+
+fn scene_with(sets: &[FractureSet; 2], keyed: bool) -> (RenderScene, usize) {
     let l = Vec3::new(-0.5, 1.0, 0.6).normalize();
     let mut scene = RenderScene::new(
         DirectionalLight {
@@ -82,11 +94,10 @@ pub fn scene_of(sets: &[FractureSet; 2]) -> (RenderScene, usize) {
     };
     let g = [[-1.0, 0.0, -1.0], [1.0, 0.0, -1.0], [1.0, 0.0, 1.0], [-1.0, 0.0, 1.0]];
     scene.add_body(&g, &[[0, 2, 1], [0, 3, 2]], &[], ground, ground);
-    let pieces = add(
-        &mut scene,
-        &sets[0],
-        SurfaceMaterial::Scattering(ScatteringMaterial::marble()),
-    ) + add(&mut scene, &sets[1], SurfaceMaterial::Glass { eta: 1.5 });
+    let key = |k: u64| keyed.then_some(k << 32);
+    let marble = SurfaceMaterial::Scattering(ScatteringMaterial::marble());
+    let pieces = add(&mut scene, &sets[0], marble, key(1))
+        + add(&mut scene, &sets[1], SurfaceMaterial::Glass { eta: 1.5 }, key(2));
     (scene, pieces)
 }
 

@@ -30,10 +30,10 @@ use bevy::render::render_resource::binding_types::{
 };
 use bevy::render::render_resource::{
     BindGroup, BindGroupEntries, BindGroupEntry, BindGroupLayoutDescriptor, BindGroupLayoutEntries, Buffer,
-    BufferInitDescriptor, BufferUsages, CachedComputePipelineId, CachedRenderPipelineId, ColorTargetState, ColorWrites,
-    ComputePassDescriptor, ComputePipelineDescriptor, FragmentState, LoadOp, Operations, PipelineCache,
-    RenderPassColorAttachment, RenderPassDescriptor, RenderPipelineDescriptor, ShaderStages, StoreOp, TextureFormat,
-    TextureUsages,
+    BufferInitDescriptor, BufferUsages, CachedComputePipelineId, CachedPipelineState, CachedRenderPipelineId,
+    ColorTargetState, ColorWrites, ComputePassDescriptor, ComputePipelineDescriptor, FragmentState, LoadOp, Operations,
+    PipelineCache, RenderPassColorAttachment, RenderPassDescriptor, RenderPipelineDescriptor, ShaderStages, StoreOp,
+    TextureFormat, TextureUsages,
 };
 use bevy::render::renderer::{RenderContext, RenderDevice, ViewQuery};
 use bevy::render::view::{ExtractedView, Msaa, ViewDepthTexture, ViewTarget};
@@ -310,10 +310,22 @@ fn prepare_views(
     render_device: Res<RenderDevice>,
     mut cache: Local<PassBvhCache>,
     mut warned: Local<bool>,
+    mut failed: Local<bool>,
 ) {
     let Some(mut pipelines) = pipelines else {
         return;
     };
+    // An adapter that cannot run the shaders (too few storage buffers per stage, say)
+    // gets a warning and the rasterised scene.
+    for &id in &pipelines.passes {
+        if let CachedPipelineState::Err(e) = pipeline_cache.get_compute_pipeline_state(id) {
+            if !*failed {
+                bevy::log::warn!("bevy_fracture: the ray-tracing pass cannot run on this adapter: {e}");
+                *failed = true;
+            }
+            return;
+        }
+    }
     for (entity, view, tracing, target, depth, msaa) in &views {
         commands.entity(entity).remove::<TracedView>();
         let Some(depth) = depth else {

@@ -1,39 +1,14 @@
 //! Triangle scenes for the CPU reference tracer: fracture surfaces (original and crack
 //! faces) under an SAH bounding volume hierarchy (the `bvh` crate).
 
-use bvh::aabb::{Aabb, Bounded};
-use bvh::bounding_hierarchy::BHShape;
 use bvh::bvh::Bvh;
 use bvh::ray::Ray;
 use nalgebra::{Point3, Vector3};
 
 use super::specular::{SpecularHit, SpecularScene};
+use super::tracer::Tri;
 
 type V3 = Vector3<f64>;
-
-/// One triangle with the node index the BVH keeps on it.
-#[derive(Debug, Clone)]
-struct Tri {
-    v: [V3; 3],
-    node: usize,
-}
-
-impl Bounded<f64, 3> for Tri {
-    fn aabb(&self) -> Aabb<f64, 3> {
-        let lo = self.v[0].inf(&self.v[1]).inf(&self.v[2]);
-        let hi = self.v[0].sup(&self.v[1]).sup(&self.v[2]);
-        Aabb::with_bounds(Point3::from(lo), Point3::from(hi))
-    }
-}
-
-impl BHShape<f64, 3> for Tri {
-    fn set_bh_node_index(&mut self, index: usize) {
-        self.node = index;
-    }
-    fn bh_node_index(&self) -> usize {
-        self.node
-    }
-}
 
 /// Closed, outward-oriented dielectric triangle surfaces in a uniform environment.
 pub struct TriangleScene {

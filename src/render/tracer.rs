@@ -195,10 +195,11 @@ const LEAF: u32 = u32::MAX;
 /// Depth cap of `d_t` (the GPU's ray stack holds 16 entries).
 pub const MAX_SPLIT_DEPTH: u32 = 14;
 
+/// One triangle with the node index the `bvh` crate keeps on it while building.
 #[derive(Debug, Clone)]
-struct Tri {
-    v: [V3; 3],
-    node: usize,
+pub(super) struct Tri {
+    pub(super) v: [V3; 3],
+    pub(super) node: usize,
 }
 
 impl Bounded<f64, 3> for Tri {

@@ -147,6 +147,33 @@ fn a_traced_camera_draws_the_bodies_as_the_cpu_reference_does() {
 }
 
 #[test]
+fn without_light_or_sky_the_traced_bodies_are_black() {
+    let (mut app, _, pixels) = traced_app();
+    {
+        let world = app.world_mut();
+        let mut tracing = world.query::<&mut FractureRayTracing>();
+        let mut t = tracing.single_mut(world).unwrap();
+        t.light.irradiance = [0.0; 3];
+        t.environment = [0.0; 3];
+    }
+    let (body, look) = marble_ball();
+    app.world_mut().spawn((body, look, Transform::default()));
+    let image = frame(&mut app, &pixels, 60);
+    let clear = [ENV[0], ENV[1], ENV[2]].map(|c| (255.0 * (1.055 * c.powf(1.0 / 2.4) - 0.055) + 0.5) as i32);
+    let black = image.chunks_exact(4).filter(|p| p[..3] == [0, 0, 0]).count();
+    let background = image
+        .chunks_exact(4)
+        .filter(|p| (0..3).all(|k| (p[k] as i32 - clear[k]).abs() <= 1))
+        .count();
+    assert!(black > 200, "the ball is drawn black: {black} pixels");
+    assert_eq!(
+        black + background,
+        (W * H) as usize,
+        "and the rest is the rasterised clear colour"
+    );
+}
+
+#[test]
 fn the_pass_survives_a_scene_without_bodies_and_a_resize() {
     let (mut app, handle, pixels) = traced_app();
     let empty = frame(&mut app, &pixels, 20);

@@ -268,8 +268,10 @@ fn shade(hit: Hit, p: vec3<f32>, d: vec3<f32>) -> vec3<f32> {
     // The far field: walk the body's sample tree, taking a cluster whole when it is
     // small as seen from here and clear of the near field.
     let theta = bitcast<f32>(params.roulette.z);
+    let dipole_term = (mw.w & 1u) != 0u;
+    let single_term = (mw.w & 2u) != 0u;
     var far = vec3(0.0);
-    if bw.y > 0u {
+    if bw.y > 0u && dipole_term {
         var index = bw.w;
         let end = bodies[2u * body + 1u].z;
         while index < end {
@@ -300,8 +302,10 @@ fn shade(hit: Hit, p: vec3<f32>, d: vec3<f32>) -> vec3<f32> {
         let near_field = dipole_disk_reflectance(dipoles[c], near)
             + dipole_ring_reflectance(dipoles[c], near, 2.0 * near);
         let sum = e_here[c] * near_field + far[c];
-        out[c] = ft_o * sum / PI;
-        if lit {
+        if dipole_term {
+            out[c] = ft_o * sum / PI;
+        }
+        if lit && single_term {
             out[c] += e_light[c] * single_scattering(a[c], a[c] + sa[c], eta, cos_l, cos_o, cos_phase, 0.0);
         }
     }

@@ -23,6 +23,6 @@ pub mod gpu;
 #[cfg(feature = "render")]
 pub mod pass;
 pub use tracer::{
-    BvhCache, Camera, DirectionalLight, RenderScene, RenderedImage, SurfaceMaterial, TraceSettings, TraceStats,
-    render_cpu, render_cpu_cached, render_cpu_with_stats,
+    BvhCache, Camera, Decisions, DirectionalLight, RenderScene, RenderedImage, SurfaceMaterial, TraceSettings,
+    TraceStats, render_cpu, render_cpu_cached, render_cpu_with_stats,
 };

@@ -233,7 +233,8 @@ pub struct PackedScene {
     pub blas_ranges: Vec<[u32; 2]>,
     /// Triangles, three vectors each: (a, material), (b, body), (c, 0).
     pub triangles: Vec<[u32; 4]>,
-    /// Materials, four vectors each: (kind, η, environment transmission, 0),
+    /// Materials, four vectors each: (kind, η, environment transmission, BSSRDF terms:
+    /// bit 0 the dipole, bit 1 single scattering),
     /// (albedo or σ_s′ per channel, 1/scene unit), (σ_a per channel, 1/scene unit),
     /// (specular environment reflectance at normal incidence, unused...).
     pub materials: Vec<[u32; 4]>,
@@ -555,6 +556,15 @@ impl RenderScene {
             }
         }
         for m in &self.materials {
+            // Which BSSRDF terms: bit 0 the dipole, bit 1 single scattering.
+            let terms = match m {
+                SurfaceMaterial::Scattering(s) => match s.model {
+                    super::ScatteringModel::Both => 3,
+                    super::ScatteringModel::DipoleOnly => 1,
+                    super::ScatteringModel::SingleOnly => 2,
+                },
+                _ => 0,
+            };
             let (kind, eta, a, b) = match *m {
                 SurfaceMaterial::Diffuse { albedo } => (KIND_DIFFUSE, 1.0, albedo, [0.0; 3]),
                 SurfaceMaterial::Glass { eta } => (KIND_GLASS, eta, [0.0; 3], [0.0; 3]),
@@ -566,7 +576,7 @@ impl RenderScene {
                 ),
             };
             let ft = 1.0 - hemispherical_fresnel(eta);
-            out.materials.push([kind, f(eta as f32), f(ft as f32), 0]);
+            out.materials.push([kind, f(eta as f32), f(ft as f32), terms]);
             out.materials.push([f(a[0] as f32), f(a[1] as f32), f(a[2] as f32), 0]);
             out.materials.push([f(b[0] as f32), f(b[1] as f32), f(b[2] as f32), 0]);
             out.materials.push([0, 0, 0, 0]);
@@ -803,6 +813,7 @@ struct Unpacked<'a> {
     /// Per sample-tree node, Σ area × irradiance of its samples.
     clusters: Vec<V3>,
     rays: std::cell::Cell<u64>,
+    decisions: std::cell::RefCell<Decisions>,
 }
 
 fn fl(x: u32) -> f64 {
@@ -907,6 +918,12 @@ impl Unpacked<'_> {
         (w[0][0], fl(w[0][1]), fl(w[0][2]), vec3(&w[1]), vec3(&w[2]))
     }
 
+    /// Which BSSRDF terms material `m` draws: (dipole, single scattering).
+    fn terms(&self, m: usize) -> (bool, bool) {
+        let t = self.p.materials[4 * m][3];
+        (t & 1 != 0, t & 2 != 0)
+    }
+
     fn light(&self) -> (V3, V3, V3) {
         (vec3(&self.params[7]), vec3(&self.params[8]), vec3(&self.params[9]))
     }
@@ -974,6 +991,7 @@ impl Unpacked<'_> {
         if lit {
             e_here += e_light * (cos_l * (1.0 - fresnel_reflectance(cos_l, 1.0, eta)));
         }
+        let (dipole_term, single_term) = self.terms(m);
         let dipoles = [0, 1, 2].map(|c| Dipole::new(a[c], sa[c], eta));
         let rd = |r: f64| V3::new(dipoles[0].rd(r), dipoles[1].rd(r), dipoles[2].rd(r));
         // The far field: walk the body's sample tree, taking a cluster whole when it is
@@ -981,7 +999,7 @@ impl Unpacked<'_> {
         let theta = fl(self.params[2][2]);
         let nodes = &self.p.sss_nodes;
         let mut far = V3::zeros();
-        if bw[1] > 0 {
+        if bw[1] > 0 && dipole_term {
             // The tree's nodes: its root's children and their subtrees, one after the
             // other.
             let mut index = bw[3] as usize;
@@ -1014,8 +1032,10 @@ impl Unpacked<'_> {
             let dipole = dipoles[c];
             let near_field = dipole.disk_reflectance(near) + dipole.ring_reflectance(near, 2.0 * near);
             let sum = e_here[c] * near_field + far[c];
-            out[c] = ft_o * sum / std::f64::consts::PI;
-            if lit {
+            if dipole_term {
+                out[c] = ft_o * sum / std::f64::consts::PI;
+            }
+            if lit && single_term {
                 let ti = refract(&(-l), &n, 1.0 / eta).unwrap_or(-n);
                 let tv = refract(d, &n, 1.0 / eta).unwrap_or(-n);
                 let cos_phase = ti.dot(&(-tv));
@@ -1050,7 +1070,9 @@ impl Unpacked<'_> {
                 continue;
             }
             if depth >= d_max {
-                if rng.next() < p_s {
+                let ended = rng.next() < p_s;
+                self.decisions.borrow_mut().roulette(p_s, ended);
+                if ended {
                     continue;
                 }
                 w /= 1.0 - p_s;
@@ -1070,12 +1092,13 @@ impl Unpacked<'_> {
                     if depth < d_t {
                         stack.push((refracted.0, refracted.1, w * (1.0 - r), depth + 1));
                         stack.push((reflected.0, reflected.1, w * r, depth + 1));
-                    } else if rng.next() < r {
+                    } else {
                         // Probability R for reflection, 1 − R for refraction: the
                         // weights R/R and T/T are 1 (a lossless interface).
-                        stack.push((reflected.0, reflected.1, w, depth + 1));
-                    } else {
-                        stack.push((refracted.0, refracted.1, w, depth + 1));
+                        let reflect = rng.next() < r;
+                        self.decisions.borrow_mut().branch(r, reflect);
+                        let next = if reflect { reflected } else { refracted };
+                        stack.push((next.0, next.1, w, depth + 1));
                     }
                 }
             }
@@ -1118,6 +1141,47 @@ pub struct TraceStats {
     pub rays: u64,
     /// Seconds spent building the BVH.
     pub bvh_seconds: f64,
+    /// The random decisions the specular estimator made.
+    pub decisions: Decisions,
+}
+
+/// The random decisions of the specular estimator, for checking them against their
+/// probabilities: branch choices binned by their reflection probability R (ten bins
+/// of width 0.1), and roulette.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Decisions {
+    /// Per bin of R: (choices, reflections chosen, Σ R, Σ R (1 − R)).
+    pub branches: [[f64; 4]; 10],
+    /// Roulette: (decisions, paths ended, Σ P_s, Σ P_s (1 − P_s)).
+    pub roulette: [f64; 4],
+}
+
+impl Decisions {
+    fn branch(&mut self, r: f64, reflected: bool) {
+        let b = &mut self.branches[((r * 10.0) as usize).min(9)];
+        *b = [
+            b[0] + 1.0,
+            b[1] + reflected as u8 as f64,
+            b[2] + r,
+            b[3] + r * (1.0 - r),
+        ];
+    }
+
+    fn roulette(&mut self, p: f64, ended: bool) {
+        let t = &mut self.roulette;
+        *t = [t[0] + 1.0, t[1] + ended as u8 as f64, t[2] + p, t[3] + p * (1.0 - p)];
+    }
+
+    /// Pearson's χ² of the counts against their expectations — per bin
+    /// (observed − Σ p)² / Σ p (1 − p), summed over the bins and roulette that saw
+    /// decisions — and its degrees of freedom.
+    pub fn chi_squared(&self) -> (f64, usize) {
+        self.branches
+            .iter()
+            .chain([&self.roulette])
+            .filter(|b| b[3] > 0.0)
+            .fold((0.0, 0), |(x, k), b| (x + (b[1] - b[2]).powi(2) / b[3], k + 1))
+    }
 }
 
 /// Renders `scene` through `camera` on the CPU: the reference for the GPU pass.
@@ -1144,23 +1208,25 @@ pub fn render_cpu_cached(
 ) -> (RenderedImage, TraceStats) {
     let packed = scene.packed_with(cache);
     let params = packed_params(scene, camera, settings, &packed);
-    let (image, rays) = render_packed_cpu(&packed, &params);
+    let (image, rays, decisions) = render_packed_cpu(&packed, &params);
     let stats = TraceStats {
         rays,
         bvh_seconds: packed.bvh_seconds,
+        decisions,
     };
     (image, stats)
 }
 
-/// Renders already packed data (what the GPU is given) on the CPU; returns the image
-/// and the rays cast.
-fn render_packed_cpu(packed: &PackedScene, params: &[[u32; 4]]) -> (RenderedImage, u64) {
+/// Renders already packed data (what the GPU is given) on the CPU; returns the image,
+/// the rays cast and the random decisions taken.
+fn render_packed_cpu(packed: &PackedScene, params: &[[u32; 4]]) -> (RenderedImage, u64, Decisions) {
     let mut u = Unpacked {
         p: packed,
         params,
         irradiance: Vec::new(),
         clusters: Vec::new(),
         rays: std::cell::Cell::new(0),
+        decisions: Default::default(),
     };
     u.compute_irradiance();
     let [w, h, spp, seed] = params[0];
@@ -1191,5 +1257,6 @@ fn render_packed_cpu(packed: &PackedScene, params: &[[u32; 4]]) -> (RenderedImag
         height: h,
         pixels,
     };
-    (image, u.rays.get())
+    let decisions = *u.decisions.borrow();
+    (image, u.rays.get(), decisions)
 }

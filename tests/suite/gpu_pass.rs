@@ -200,3 +200,24 @@ fn the_pass_survives_a_scene_without_bodies_and_a_resize() {
     // 32 rows of 32 pixels, each row padded to wgpu's 256-byte copy alignment.
     assert_eq!(resized.len(), 32 * 256);
 }
+
+#[test]
+fn a_camera_that_does_not_opt_in_is_left_alone() {
+    let (mut app, _, pixels) = traced_app();
+    let camera = app
+        .world_mut()
+        .query_filtered::<Entity, With<FractureRayTracing>>()
+        .single(app.world())
+        .unwrap();
+    app.world_mut().entity_mut(camera).remove::<FractureRayTracing>();
+    let (body, look) = marble_ball();
+    app.world_mut().spawn((body, look, Transform::default()));
+    let image = frame(&mut app, &pixels, 30);
+    let clear = [ENV[0], ENV[1], ENV[2]].map(|c| (255.0 * (1.055 * c.powf(1.0 / 2.4) - 0.055) + 0.5) as i32);
+    assert!(
+        image
+            .chunks_exact(4)
+            .all(|p| (0..3).all(|k| (p[k] as i32 - clear[k]).abs() <= 1)),
+        "nothing is traced over the clear colour"
+    );
+}

@@ -306,3 +306,67 @@ fn a_refitted_bvh_sees_a_deformed_body_as_a_rebuilt_one_does() {
     let _ = render_cpu_cached(&cracked, &mut cache, &camera, &s8);
     assert_eq!((cache.rebuilt, cache.refitted), (2, 2));
 }
+
+#[test]
+fn branch_choices_and_roulette_follow_their_probabilities_chi_squared() {
+    // The tracer's own decisions (the ones the GPU mirrors), binned by the Fresnel
+    // reflectance that set each branch's odds: Pearson's χ² over the bins and the
+    // roulette is below the 0.1 % critical value of its degrees of freedom.
+    let image_and_stats = bevy_fracture::render::render_cpu_with_stats(
+        &white_furnace(),
+        &looking_at_the_ball(48),
+        &settings(0, 2, 0.4, 200, 16, 21),
+    );
+    let d = image_and_stats.1.decisions;
+    let (chi2, dof) = d.chi_squared();
+    let choices: f64 = d.branches.iter().map(|b| b[0]).sum();
+    eprintln!(
+        "χ² = {chi2:.1} over {dof} degrees of freedom, {choices} branch choices, {} roulette decisions",
+        d.roulette[0]
+    );
+    assert!(
+        choices > 10_000.0 && d.roulette[0] > 1_000.0,
+        "enough decisions to test"
+    );
+    assert!(dof >= 5, "the decisions span several bins of R: {dof}");
+    // χ² critical values at p = 0.001 for 5…11 degrees of freedom.
+    let critical = [20.52, 22.46, 24.32, 26.12, 27.88, 29.59, 31.26][dof.min(11) - 5];
+    assert!(chi2 < critical, "χ² = {chi2} ≥ {critical} ({dof} dof)");
+}
+
+#[test]
+fn the_dipole_and_single_scattering_can_be_drawn_alone_and_add_up_to_both() {
+    // The cracked marble block lit from above against a black sky: the image with both
+    // terms is the sum of the images with each alone.
+    use bevy_fracture::render::ScatteringModel;
+    let render = |model: ScatteringModel| {
+        let mut scene = RenderScene::new(crate::render_scenes::lit_scene().light, [0.0; 3]);
+        let m = SurfaceMaterial::Scattering(ScatteringMaterial {
+            model,
+            mm_per_unit: 50.0,
+            ..ScatteringMaterial::marble()
+        });
+        crate::render_scenes::add_cracked_marble_block_of(&mut scene, m);
+        render_cpu(
+            &scene,
+            &crate::render_scenes::camera(24, 16),
+            &settings(1, 4, 0.5, 8, 1, 2),
+        )
+    };
+    let (both, dipole, single) = (
+        render(ScatteringModel::Both),
+        render(ScatteringModel::DipoleOnly),
+        render(ScatteringModel::SingleOnly),
+    );
+    let mut lit = 0;
+    for ((b, d), s) in both.pixels.iter().zip(&dipole.pixels).zip(&single.pixels) {
+        for c in 0..3 {
+            assert!(
+                (b[c] - d[c] - s[c]).abs() <= 1e-6 * b[c].max(1e-3),
+                "{b:?} vs {d:?} + {s:?}"
+            );
+        }
+        lit += (d[0] > 0.0 && s[0] > 0.0) as usize;
+    }
+    assert!(lit > 20, "both terms light the block: {lit} pixels");
+}

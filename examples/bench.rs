@@ -511,7 +511,6 @@ fn explode(a: &Args) -> Value {
 /// runs d_t ∈ {0…4} × P_s ∈ {0.3, 0.5, 0.7} (d_max = d_t + 2), then the subsurface
 /// gather's θ ∈ {0, 0.1, 0.3, 0.6, 1} with every branch traced, in one run.
 fn render(a: &Args) -> Vec<Value> {
-    use bevy_fracture::render::gpu::render_on_device;
     use bevy_fracture::render::specular::SpecularSettings;
     use bevy_fracture::render::{TraceSettings, render_cpu_with_stats};
     let (w, h): (u32, u32) = (num(a, "width", 160), num(a, "height", 100));
@@ -569,7 +568,8 @@ fn render(a: &Args) -> Vec<Value> {
                 "rays": stats.rays, "mean_radiance": cpu.mean(),
             });
             if device == "gpu" {
-                match render_on_device(&scene, &camera, &settings) {
+                #[cfg(feature = "render")]
+                match bevy_fracture::render::gpu::render_on_device(&scene, &camera, &settings) {
                     Ok((gpu, secs)) => merge_into(
                         &mut row,
                         json!({
@@ -580,6 +580,8 @@ fn render(a: &Args) -> Vec<Value> {
                     ),
                     Err(e) => merge_into(&mut row, json!({ "error": e.to_string() })),
                 }
+                #[cfg(not(feature = "render"))]
+                merge_into(&mut row, json!({ "error": "built without the render feature" }));
             } else {
                 merge_into(
                     &mut row,

@@ -21,6 +21,7 @@ pub fn add_glass_ball(scene: &mut RenderScene, c: [f64; 3], r: f64, levels: u32,
 
 /// A 0.1 m marble block cracked through by a tilted plane, the two fragments moved
 /// 8 mm apart along the plane's normal; crack faces marked (drawn with the interior).
+#[cfg_attr(not(feature = "render"), allow(dead_code))]
 pub fn add_cracked_marble_block(scene: &mut RenderScene, interior: SurfaceMaterial) -> usize {
     add_cracked_block(
         scene,
@@ -107,6 +108,7 @@ pub fn lit_scene() -> RenderScene {
 }
 
 /// The marble block and a glass ball beside it on the ground.
+#[cfg_attr(not(feature = "render"), allow(dead_code))]
 pub fn marble_and_glass() -> RenderScene {
     let mut scene = lit_scene();
     add_ground(&mut scene, 0.4);

@@ -221,3 +221,30 @@ fn a_camera_that_does_not_opt_in_is_left_alone() {
         "nothing is traced over the clear colour"
     );
 }
+
+#[test]
+fn an_hdr_camera_gets_the_traced_bodies_too() {
+    // An HDR camera renders into a 16-bit float texture, then tonemaps (here: none)
+    // into the target: the composite runs in that format and the image matches the
+    // 8-bit camera's.
+    let (mut app, _, pixels) = traced_app();
+    let (body, look) = marble_ball();
+    app.world_mut().spawn((body, look, Transform::default()));
+    let plain = frame(&mut app, &pixels, 60);
+    let camera = app
+        .world_mut()
+        .query_filtered::<Entity, With<FractureRayTracing>>()
+        .single(app.world())
+        .unwrap();
+    app.world_mut().entity_mut(camera).insert(bevy::camera::Hdr);
+    let hdr = frame(&mut app, &pixels, 60);
+    let differ = plain
+        .chunks_exact(4)
+        .zip(hdr.chunks_exact(4))
+        .filter(|(a, b)| (0..3).any(|k| (a[k] as i32 - b[k] as i32).abs() > 2))
+        .count();
+    assert!(
+        differ * 100 <= (W * H) as usize,
+        "{differ} pixels differ between the HDR and 8-bit cameras"
+    );
+}

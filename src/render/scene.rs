@@ -6,7 +6,7 @@ use bvh::ray::Ray;
 use nalgebra::{Point3, Vector3};
 
 use super::specular::{SpecularHit, SpecularScene};
-use super::tracer::Tri;
+use super::tracer::{Tri, ray_triangle};
 
 type V3 = Vector3<f64>;
 
@@ -56,28 +56,9 @@ impl TriangleScene {
     }
 }
 
-/// Möller–Trumbore: distance along `dir` and the unit face normal, for `t > t_min`.
+/// The hit of `tri` beyond `t_min`: distance along `dir` and the unit face normal.
 fn hit_triangle(tri: &Tri, origin: &V3, dir: &V3, t_min: f64) -> Option<(f64, V3)> {
-    let [a, b, c] = &tri.v;
-    let (e1, e2) = (b - a, c - a);
-    let p = dir.cross(&e2);
-    let det = e1.dot(&p);
-    if det.abs() < 1e-300 {
-        return None;
-    }
-    let inv = 1.0 / det;
-    let s = origin - a;
-    let u = s.dot(&p) * inv;
-    if !(0.0..=1.0).contains(&u) {
-        return None;
-    }
-    let q = s.cross(&e1);
-    let v = dir.dot(&q) * inv;
-    if v < 0.0 || u + v > 1.0 {
-        return None;
-    }
-    let t = e2.dot(&q) * inv;
-    (t > t_min).then(|| (t, e1.cross(&e2).normalize()))
+    ray_triangle(&tri.v, origin, dir).filter(|&(t, _)| t > t_min)
 }
 
 fn nearest<'a>(tris: impl Iterator<Item = &'a Tri>, origin: &V3, dir: &V3, eta: f64) -> Option<SpecularHit> {

@@ -887,26 +887,8 @@ impl Unpacked<'_> {
 
     fn hit_triangle(&self, tri: usize, o: &V3, d: &V3, t_max: f64) -> Option<(f64, V3)> {
         let t = &self.p.triangles[3 * tri..3 * tri + 3];
-        let (a, b, c) = (vec3(&t[0]), vec3(&t[1]), vec3(&t[2]));
-        let (e1, e2) = (b - a, c - a);
-        let pv = d.cross(&e2);
-        let det = e1.dot(&pv);
-        if det.abs() < 1e-20 {
-            return None;
-        }
-        let inv = 1.0 / det;
-        let s = o - a;
-        let u = s.dot(&pv) * inv;
-        if !(0.0..=1.0).contains(&u) {
-            return None;
-        }
-        let q = s.cross(&e1);
-        let v = d.dot(&q) * inv;
-        if v < 0.0 || u + v > 1.0 {
-            return None;
-        }
-        let dist = e2.dot(&q) * inv;
-        (dist > self.eps() && dist < t_max).then(|| (dist, e1.cross(&e2).normalize()))
+        let v = [vec3(&t[0]), vec3(&t[1]), vec3(&t[2])];
+        ray_triangle(&v, o, d).filter(|&(dist, _)| dist > self.eps() && dist < t_max)
     }
 
     fn visible(&self, p: &V3, l: &V3) -> bool {
@@ -1105,6 +1087,30 @@ impl Unpacked<'_> {
         }
         total
     }
+}
+
+/// Möller–Trumbore: where the line `o + t d` crosses triangle `v` (its t, any sign)
+/// and the triangle's unit normal (counter-clockwise side), if it does.
+pub(super) fn ray_triangle(v: &[V3; 3], o: &V3, d: &V3) -> Option<(f64, V3)> {
+    let [a, b, c] = v;
+    let (e1, e2) = (b - a, c - a);
+    let pv = d.cross(&e2);
+    let det = e1.dot(&pv);
+    if det.abs() < 1e-20 {
+        return None;
+    }
+    let inv = 1.0 / det;
+    let s = o - a;
+    let u = s.dot(&pv) * inv;
+    if !(0.0..=1.0).contains(&u) {
+        return None;
+    }
+    let q = s.cross(&e1);
+    let w = d.dot(&q) * inv;
+    if w < 0.0 || u + w > 1.0 {
+        return None;
+    }
+    Some((e2.dot(&q) * inv, e1.cross(&e2).normalize()))
 }
 
 fn slab(lo: &V3, hi: &V3, o: &V3, inv: &V3, t_max: f64) -> bool {

@@ -28,7 +28,9 @@
 //!   hierarchical gather of Jensen & Buhler 2002 is not done yet.
 //! - **Diffuse** ([`SurfaceMaterial::Diffuse`]): Lambertian, lit the same way.
 //!
-//! Limits: shadow rays treat glass as opaque; the environment lights diffuse and
+//! Limits: rays leave a surface offset by 1e-4 scene units (and ignore hits closer
+//! than that), which suits bodies from a centimetre to tens of metres; shadow rays
+//! treat glass as opaque; the environment lights diffuse and
 //! scattering surfaces unoccluded; the dipole assumes a flat semi-infinite medium, so
 //! it overestimates the light returned by fragments thinner than a few mean free paths
 //! (`1/σ_t′`, 0.4 mm for marble) — light that would leave through the far side is

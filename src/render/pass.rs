@@ -331,7 +331,7 @@ fn prepare_views(
         let Some(depth) = depth else {
             continue;
         };
-        if msaa.samples() > 1 {
+        if msaa.samples() > 1 || !depth.texture.usage().contains(TextureUsages::TEXTURE_BINDING) {
             if !*warned {
                 bevy::log::warn!(
                     "bevy_fracture: a ray-traced camera renders with MSAA; the pass needs Msaa::Off and skips it"

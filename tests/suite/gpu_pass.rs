@@ -248,3 +248,26 @@ fn an_hdr_camera_gets_the_traced_bodies_too() {
         "{differ} pixels differ between the HDR and 8-bit cameras"
     );
 }
+
+#[test]
+fn a_traced_camera_forced_back_to_msaa_is_skipped_without_a_crash() {
+    // The pass composites against single-sample depth; a camera the game sets back to
+    // 4× MSAA gets a warning and the rasterised scene alone.
+    let (mut app, _, pixels) = traced_app();
+    let camera = app
+        .world_mut()
+        .query_filtered::<Entity, With<FractureRayTracing>>()
+        .single(app.world())
+        .unwrap();
+    app.world_mut().entity_mut(camera).insert(Msaa::Sample4);
+    let (body, look) = marble_ball();
+    app.world_mut().spawn((body, look, Transform::default()));
+    let image = frame(&mut app, &pixels, 30);
+    let clear = [ENV[0], ENV[1], ENV[2]].map(|c| (255.0 * (1.055 * c.powf(1.0 / 2.4) - 0.055) + 0.5) as i32);
+    assert!(
+        image
+            .chunks_exact(4)
+            .all(|p| (0..3).all(|k| (p[k] as i32 - clear[k]).abs() <= 1)),
+        "nothing is traced"
+    );
+}

@@ -695,7 +695,7 @@ fn sample_tree(out: &mut PackedScene, first: u32, count: u32) {
 
 /// Hemispherical average of the Fresnel reflectance entering a medium of relative
 /// index `eta` from outside, `2 ∫₀¹ F_r(μ) μ dμ` (the environment's loss at the
-/// surface), by 64-point midpoint quadrature.
+/// surface), by 256-point midpoint quadrature.
 fn hemispherical_fresnel(eta: f64) -> f64 {
     let n = 256;
     (0..n)

@@ -85,6 +85,31 @@ fn frame(app: &mut App, pixels: &Pixels, wait: usize) -> Vec<u8> {
     last.expect("the image was read back")
 }
 
+/// The clear colour as the 8-bit sRGB target stores it (the tracer's own encoding).
+fn clear_srgb8() -> [i32; 3] {
+    let env = bevy_fracture::render::RenderedImage {
+        width: 1,
+        height: 1,
+        pixels: vec![[ENV[0], ENV[1], ENV[2], 1.0]],
+    };
+    let v = env.to_srgb8(1.0);
+    [v[0] as i32, v[1] as i32, v[2] as i32]
+}
+
+/// Whether an RGBA8 pixel shows the clear colour (to one level).
+fn is_clear(p: &[u8]) -> bool {
+    let clear = clear_srgb8();
+    (0..3).all(|k| (p[k] as i32 - clear[k]).abs() <= 1)
+}
+
+/// The traced camera of [`traced_app`].
+fn traced_camera(app: &mut App) -> Entity {
+    app.world_mut()
+        .query_filtered::<Entity, With<FractureRayTracing>>()
+        .single(app.world())
+        .unwrap()
+}
+
 fn marble_ball() -> (FracturableBody, FractureAppearance) {
     let surface = sphere_surface(0.05, 2);
     let mesh = tetrahedralize_surface(&surface, Resolution::TargetTets(800)).expect("a sphere meshes");
@@ -121,7 +146,7 @@ fn a_traced_camera_draws_the_bodies_as_the_cpu_reference_does() {
     assert_eq!(gpu.len(), (4 * W * H) as usize);
     let mut differ = 0;
     let mut body_pixels = 0;
-    let background = [ENV[0], ENV[1], ENV[2]].map(|c| (255.0 * (1.055 * c.powf(1.0 / 2.4) - 0.055) + 0.5) as i32);
+    let background = clear_srgb8();
     for i in 0..(W * H) as usize {
         let g = [0, 1, 2].map(|c| gpu[4 * i + c] as i32);
         let c = [0, 1, 2].map(|k| cpu[3 * i + k] as i32);
@@ -159,12 +184,8 @@ fn without_light_or_sky_the_traced_bodies_are_black() {
     let (body, look) = marble_ball();
     app.world_mut().spawn((body, look, Transform::default()));
     let image = frame(&mut app, &pixels, 60);
-    let clear = [ENV[0], ENV[1], ENV[2]].map(|c| (255.0 * (1.055 * c.powf(1.0 / 2.4) - 0.055) + 0.5) as i32);
     let black = image.chunks_exact(4).filter(|p| p[..3] == [0, 0, 0]).count();
-    let background = image
-        .chunks_exact(4)
-        .filter(|p| (0..3).all(|k| (p[k] as i32 - clear[k]).abs() <= 1))
-        .count();
+    let background = image.chunks_exact(4).filter(|p| is_clear(p)).count();
     assert!(black > 200, "the ball is drawn black: {black} pixels");
     assert_eq!(
         black + background,
@@ -177,11 +198,8 @@ fn without_light_or_sky_the_traced_bodies_are_black() {
 fn the_pass_survives_a_scene_without_bodies_and_a_resize() {
     let (mut app, handle, pixels) = traced_app();
     let empty = frame(&mut app, &pixels, 20);
-    let clear = [ENV[0], ENV[1], ENV[2]].map(|c| (255.0 * (1.055 * c.powf(1.0 / 2.4) - 0.055) + 0.5) as i32);
     for p in empty.chunks_exact(4) {
-        for k in 0..3 {
-            assert!((p[k] as i32 - clear[k]).abs() <= 1, "{p:?} vs {clear:?}");
-        }
+        assert!(is_clear(p), "{p:?} vs {:?}", clear_srgb8());
     }
     // A body appears, then the target is resized: frames keep coming.
     let (body, look) = marble_ball();
@@ -204,20 +222,13 @@ fn the_pass_survives_a_scene_without_bodies_and_a_resize() {
 #[test]
 fn a_camera_that_does_not_opt_in_is_left_alone() {
     let (mut app, _, pixels) = traced_app();
-    let camera = app
-        .world_mut()
-        .query_filtered::<Entity, With<FractureRayTracing>>()
-        .single(app.world())
-        .unwrap();
+    let camera = traced_camera(&mut app);
     app.world_mut().entity_mut(camera).remove::<FractureRayTracing>();
     let (body, look) = marble_ball();
     app.world_mut().spawn((body, look, Transform::default()));
     let image = frame(&mut app, &pixels, 30);
-    let clear = [ENV[0], ENV[1], ENV[2]].map(|c| (255.0 * (1.055 * c.powf(1.0 / 2.4) - 0.055) + 0.5) as i32);
     assert!(
-        image
-            .chunks_exact(4)
-            .all(|p| (0..3).all(|k| (p[k] as i32 - clear[k]).abs() <= 1)),
+        image.chunks_exact(4).all(is_clear),
         "nothing is traced over the clear colour"
     );
 }
@@ -231,11 +242,7 @@ fn an_hdr_camera_gets_the_traced_bodies_too() {
     let (body, look) = marble_ball();
     app.world_mut().spawn((body, look, Transform::default()));
     let plain = frame(&mut app, &pixels, 60);
-    let camera = app
-        .world_mut()
-        .query_filtered::<Entity, With<FractureRayTracing>>()
-        .single(app.world())
-        .unwrap();
+    let camera = traced_camera(&mut app);
     app.world_mut().entity_mut(camera).insert(bevy::camera::Hdr);
     let hdr = frame(&mut app, &pixels, 60);
     let differ = plain
@@ -254,20 +261,10 @@ fn a_traced_camera_forced_back_to_msaa_is_skipped_without_a_crash() {
     // The pass composites against single-sample depth; a camera the game sets back to
     // 4× MSAA gets a warning and the rasterised scene alone.
     let (mut app, _, pixels) = traced_app();
-    let camera = app
-        .world_mut()
-        .query_filtered::<Entity, With<FractureRayTracing>>()
-        .single(app.world())
-        .unwrap();
+    let camera = traced_camera(&mut app);
     app.world_mut().entity_mut(camera).insert(Msaa::Sample4);
     let (body, look) = marble_ball();
     app.world_mut().spawn((body, look, Transform::default()));
     let image = frame(&mut app, &pixels, 30);
-    let clear = [ENV[0], ENV[1], ENV[2]].map(|c| (255.0 * (1.055 * c.powf(1.0 / 2.4) - 0.055) + 0.5) as i32);
-    assert!(
-        image
-            .chunks_exact(4)
-            .all(|p| (0..3).all(|k| (p[k] as i32 - clear[k]).abs() <= 1)),
-        "nothing is traced"
-    );
+    assert!(image.chunks_exact(4).all(is_clear), "nothing is traced");
 }

@@ -37,6 +37,26 @@ pub fn boxed(size: [f64; 3], cells: [usize; 3]) -> TetMesh {
     box_lattice(Vec3::zeros(), Vec3::from(size), cells).expect("a box lattice is valid")
 }
 
+/// Cuts of a crack seeded on the first edge of `mesh` the plane `plane` (signed
+/// distance, normal `n`) crosses: that edge at the crossing and its element by the
+/// plane through it. `cuts.cut_through(mesh, &n)` runs it through the mesh.
+pub fn seed_crack(mesh: &TetMesh, plane: impl Fn(&Vec3) -> f64, n: &Vec3) -> bevy_fracture::sim::fracture::EdgeCuts {
+    use bevy_fracture::sim::fracture::{EdgeCuts, TET_EDGES};
+    let x = mesh.nodes();
+    let mut cuts = EdgeCuts::default();
+    for t in mesh.tets() {
+        for &(i, j) in &TET_EDGES {
+            let (da, db) = (plane(&x[t[i] as usize]), plane(&x[t[j] as usize]));
+            if da * db < 0.0 {
+                cuts.cut_edge(t[i], t[j], da / (da - db));
+                cuts.cut_element(x, t, n);
+                return cuts;
+            }
+        }
+    }
+    cuts
+}
+
 /// A tiny deterministic generator (SplitMix64), so tests need no extra crate.
 pub struct Rng(pub u64);
 

@@ -4,7 +4,7 @@
 
 use bevy_fracture::render::{Camera, DirectionalLight, RenderScene, ScatteringMaterial, SurfaceMaterial};
 use bevy_fracture::sim::Vec3;
-use bevy_fracture::sim::fracture::{EdgeCuts, TET_EDGES, split};
+use bevy_fracture::sim::fracture::split;
 use bevy_fracture::sim::mesh::sphere_surface;
 
 /// A glass ball of radius `r` at `c`, faceted (icosphere, `levels` subdivisions).
@@ -37,21 +37,10 @@ pub fn add_cracked_marble_block_of(scene: &mut RenderScene, material: SurfaceMat
 
 fn add_cracked_block(scene: &mut RenderScene, surface_material: SurfaceMaterial, interior: SurfaceMaterial) -> usize {
     let mesh = crate::boxed([0.1, 0.1, 0.1], [3, 3, 3]);
-    let x = mesh.nodes();
     let n = Vec3::new(1.0, 0.3, -0.2).normalize();
     let plane = |p: &Vec3| (p - Vec3::new(0.052, 0.05, 0.05)).dot(&n);
     // Seed the crack on one edge the plane crosses, then run it through the block.
-    let mut cuts = EdgeCuts::default();
-    'seed: for t in mesh.tets() {
-        for &(i, j) in &TET_EDGES {
-            let (da, db) = (plane(&x[t[i] as usize]), plane(&x[t[j] as usize]));
-            if da * db < 0.0 {
-                cuts.cut_edge(t[i], t[j], da / (da - db));
-                cuts.cut_element(x, t, &n);
-                break 'seed;
-            }
-        }
-    }
+    let mut cuts = crate::seed_crack(&mesh, plane, &n);
     cuts.cut_through(&mesh, &n);
     let s = split(&mesh, &cuts).expect("a plane through a block splits");
     assert_eq!(s.fragments.len(), 2);

@@ -18,19 +18,8 @@ fn plane(p: &Vec3) -> f64 {
 
 /// Cuts `mesh` along the plane from one seeded edge, propagating element by element.
 fn cut_through(mesh: &TetMesh, propagate: bool) -> EdgeCuts {
-    let x = mesh.nodes();
     let n = Vec3::new(1.0, -0.2, -0.1).normalize();
-    let mut cuts = EdgeCuts::default();
-    'seed: for t in mesh.tets() {
-        for &(i, j) in &TET_EDGES {
-            let (da, db) = (plane(&x[t[i] as usize]), plane(&x[t[j] as usize]));
-            if da * db < 0.0 {
-                cuts.cut_edge(t[i], t[j], da / (da - db));
-                cuts.cut_element(x, t, &n);
-                break 'seed;
-            }
-        }
-    }
+    let mut cuts = crate::seed_crack(mesh, plane, &n);
     if propagate {
         cuts.cut_through(mesh, &n);
     }

@@ -57,12 +57,7 @@ pub fn bursting_balls(tets: usize) -> [FractureSet; 2] {
 fn add(scene: &mut RenderScene, set: &FractureSet, surface: SurfaceMaterial, key: Option<u64>) -> usize {
     let mut bodies = 0;
     for body in set.drawn_bodies() {
-        let s = body.mesh().surface();
-        let v: Vec<[f64; 3]> = body.surface_positions().iter().map(|p| [p.x, p.y, p.z]).collect();
-        match key {
-            Some(k) => scene.add_keyed_body(k + bodies as u64, &v, &s.triangles, &s.crack, surface, surface),
-            None => scene.add_body(&v, &s.triangles, &s.crack, surface, surface),
-        };
+        scene.add_simulated_body(key.map(|k| k + bodies as u64), body, surface, surface);
         bodies += 1;
     }
     bodies

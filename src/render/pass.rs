@@ -109,12 +109,7 @@ pub fn scene_from_bodies<'a>(
 ) -> RenderScene {
     let mut scene = RenderScene::new(light, environment);
     for (body, look) in bodies {
-        let s = body.mesh().surface();
-        if s.triangles.is_empty() {
-            continue;
-        }
-        let v: Vec<[f64; 3]> = body.surface_positions().iter().map(|p| [p.x, p.y, p.z]).collect();
-        scene.add_body(&v, &s.triangles, &s.crack, look.surface, look.interior);
+        scene.add_simulated_body(None, body, look.surface, look.interior);
     }
     scene
 }
@@ -185,41 +180,26 @@ fn inherit_appearance(
     }
 }
 
-/// One body's deformed surface, extracted.
-struct ExtractedBody {
-    key: u64,
-    vertices: Vec<[f64; 3]>,
-    triangles: Vec<[u32; 3]>,
-    crack: Vec<bool>,
-    look: FractureAppearance,
-}
-
-/// The bodies of this frame, extracted for the pass.
+/// The bodies of this frame, extracted for the pass (each keyed by its entity; each
+/// view sets its own light and sky).
 #[derive(Resource, Default)]
-struct ExtractedBodies(Vec<ExtractedBody>);
+struct ExtractedBodies(Option<RenderScene>);
 
 fn extract_bodies(
     mut extracted: ResMut<ExtractedBodies>,
     bodies: Extract<Query<(Entity, &SimBody, Option<&FractureAppearance>)>>,
     cameras: Extract<Query<(), With<FractureRayTracing>>>,
 ) {
-    extracted.0.clear();
+    extracted.0 = None;
     if cameras.is_empty() {
         return;
     }
+    let mut scene = RenderScene::new(FractureRayTracing::default().light, [0.0; 3]);
     for (entity, sim, look) in &bodies {
-        let s = sim.0.mesh().surface();
-        if s.triangles.is_empty() {
-            continue;
-        }
-        extracted.0.push(ExtractedBody {
-            key: entity.to_bits(),
-            vertices: sim.0.surface_positions().iter().map(|p| [p.x, p.y, p.z]).collect(),
-            triangles: s.triangles.clone(),
-            crack: s.crack.clone(),
-            look: look.copied().unwrap_or_default(),
-        });
+        let look = look.copied().unwrap_or_default();
+        scene.add_simulated_body(Some(entity.to_bits()), &sim.0, look.surface, look.interior);
     }
+    extracted.0 = (scene.triangle_count() > 0).then_some(scene);
 }
 
 #[derive(Resource)]
@@ -340,24 +320,16 @@ fn prepare_views(
             }
             continue;
         }
-        if bodies.0.is_empty() {
+        let Some(extracted) = &bodies.0 else {
             continue;
-        }
+        };
         let (width, height) = (view.viewport.z, view.viewport.w);
         if width == 0 || height == 0 {
             continue;
         }
-        let mut scene = RenderScene::new(tracing.light, tracing.environment);
-        for b in &bodies.0 {
-            scene.add_keyed_body(
-                b.key,
-                &b.vertices,
-                &b.triangles,
-                &b.crack,
-                b.look.surface,
-                b.look.interior,
-            );
-        }
+        let mut scene = extracted.clone();
+        scene.light = tracing.light;
+        scene.environment = tracing.environment;
         // Bodies keep their BVH's shape while their triangles stay the same (refitted
         // as they deform); new fragments and changed topology get a new one.
         let packed = scene.packed_with(&mut cache.0);

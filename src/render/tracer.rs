@@ -379,6 +379,27 @@ impl RenderScene {
         }
     }
 
+    /// Adds a simulated body's deformed surface (crack faces marked), keyed for a
+    /// [`BvhCache`] when `key` is given; returns its index, or `None` for a body with
+    /// no surface to draw.
+    pub fn add_simulated_body(
+        &mut self,
+        key: Option<u64>,
+        body: &crate::sim::Body,
+        surface: SurfaceMaterial,
+        interior: SurfaceMaterial,
+    ) -> Option<u32> {
+        let s = body.mesh().surface();
+        if s.triangles.is_empty() {
+            return None;
+        }
+        let v: Vec<[f64; 3]> = body.surface_positions().iter().map(|p| [p.x, p.y, p.z]).collect();
+        Some(match key {
+            Some(k) => self.add_keyed_body(k, &v, &s.triangles, &s.crack, surface, interior),
+            None => self.add_body(&v, &s.triangles, &s.crack, surface, interior),
+        })
+    }
+
     /// As [`RenderScene::add_body`], with a key (say, the body's entity) under which a
     /// [`BvhCache`] keeps its BVH's shape between frames.
     pub fn add_keyed_body(

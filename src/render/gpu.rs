@@ -27,7 +27,7 @@ use bevy::shader::Shader;
 use super::bssrdf::{
     Dipole, diffuse_fresnel_reflectance, fresnel_reflectance, henyey_greenstein, refracted_cosine, single_scattering,
 };
-use super::tracer::packed_params;
+use super::tracer::{PackedScene, packed_params};
 use super::{Camera, RenderScene, RenderedImage, TraceSettings};
 
 /// `shaders/bssrdf.wgsl`, import path `bevy_fracture::bssrdf`: the BSSRDF of paper
@@ -343,37 +343,18 @@ pub fn render_on_device(
     settings: &TraceSettings,
 ) -> Result<(RenderedImage, f64), DeviceError> {
     let packed = scene.packed();
-    let samples = (packed.samples.len() / 2) as u32;
-    let nodes = (packed.sss_nodes.len() / 2) as u32;
     let params = packed_params(scene, camera, settings, &packed);
-    let bytes = |v: &[[u32; 4]]| -> Vec<u8> { v.iter().flatten().flat_map(|w| w.to_le_bytes()).collect() };
-    let pixels = (camera.width * camera.height) as usize;
-    // Samples and their trees share a buffer (so do their irradiance and the trees'
-    // clusters): eight storage buffers is the portable limit per stage.
-    let mut geometry = bytes(&packed.samples);
-    geometry.extend(bytes(&packed.sss_nodes));
+    let (buffers, groups) = trace_buffers(&packed, &params, camera.width, camera.height);
     let job = ComputeJob {
         shader: TRACE_SHADER,
-        buffers: vec![
-            (bytes(&params), false),
-            (bytes(&packed.nodes), false),
-            (bytes(&packed.triangles), false),
-            (bytes(&packed.materials), false),
-            (bytes(&packed.bodies), false),
-            (geometry, false),
-            (vec![0u8; 16 * (samples + nodes).max(1) as usize], true),
-            (vec![0u8; 16 * pixels.max(1)], true),
-        ],
-        passes: vec![
-            ("irradiance_samples", [samples.div_ceil(64).max(1), 1, 1]),
-            ("clusters", [nodes.div_ceil(64).max(1), 1, 1]),
-            ("render", [camera.width.div_ceil(8), camera.height.div_ceil(8), 1]),
-        ],
+        buffers: buffers.into_iter().enumerate().map(|(i, b)| (b, i >= 6)).collect(),
+        passes: TRACE_ENTRY_POINTS.into_iter().zip(groups).collect(),
         readback: 7,
         // The shader writes 1 into every pixel's alpha.
         done: |f| f.chunks_exact(4).all(|p| p[3] == 1.0),
     };
     let (floats, seconds) = run_compute(job)?;
+    let pixels = (camera.width * camera.height) as usize;
     let image = RenderedImage {
         width: camera.width,
         height: camera.height,
@@ -384,6 +365,47 @@ pub fn render_on_device(
             .collect(),
     };
     Ok((image, seconds))
+}
+
+/// The entry points of `shaders/trace.wgsl`, dispatched in this order.
+pub(crate) const TRACE_ENTRY_POINTS: [&str; 3] = ["irradiance_samples", "clusters", "render"];
+
+/// The tracer's eight storage buffers, as bytes in binding order (the last two, the
+/// irradiance and the image, written by the shader), and the workgroups of each entry
+/// point. Samples and their trees share a buffer, as do their irradiance and the
+/// trees' clusters: eight storage buffers is the portable limit per stage. Every
+/// buffer holds at least one vector (a binding cannot be empty).
+pub(crate) fn trace_buffers(
+    packed: &PackedScene,
+    params: &[[u32; 4]],
+    width: u32,
+    height: u32,
+) -> ([Vec<u8>; 8], [[u32; 3]; 3]) {
+    let words = |v: &[[u32; 4]]| -> Vec<u8> {
+        let mut out: Vec<u8> = v.iter().flatten().flat_map(|w| w.to_le_bytes()).collect();
+        out.resize(out.len().max(16), 0);
+        out
+    };
+    let samples = (packed.samples.len() / 2) as u32;
+    let nodes = (packed.sss_nodes.len() / 2) as u32;
+    let mut geometry = words(&packed.samples);
+    geometry.extend(words(&packed.sss_nodes));
+    let buffers = [
+        words(params),
+        words(&packed.nodes),
+        words(&packed.triangles),
+        words(&packed.materials),
+        words(&packed.bodies),
+        geometry,
+        vec![0u8; 16 * (samples + nodes).max(1) as usize],
+        vec![0u8; 16 * (width * height).max(1) as usize],
+    ];
+    let groups = [
+        [samples.div_ceil(64).max(1), 1, 1],
+        [nodes.div_ceil(64).max(1), 1, 1],
+        [width.div_ceil(8), height.div_ceil(8), 1],
+    ];
+    (buffers, groups)
 }
 
 /// Work for the device: storage buffers (bytes, and whether the shader writes them)

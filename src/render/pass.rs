@@ -29,7 +29,7 @@ use bevy::render::render_resource::binding_types::{
     storage_buffer_read_only_sized, storage_buffer_sized, texture_depth_2d,
 };
 use bevy::render::render_resource::{
-    BindGroup, BindGroupEntries, BindGroupEntry, BindGroupLayoutDescriptor, BindGroupLayoutEntries, Buffer,
+    BindGroup, BindGroupEntries, BindGroupEntry, BindGroupLayoutDescriptor, BindGroupLayoutEntries,
     BufferInitDescriptor, BufferUsages, CachedComputePipelineId, CachedPipelineState, CachedRenderPipelineId,
     ColorTargetState, ColorWrites, ComputePassDescriptor, ComputePipelineDescriptor, FragmentState, LoadOp, Operations,
     PipelineCache, RenderPassColorAttachment, RenderPassDescriptor, RenderPipelineDescriptor, ShaderStages, StoreOp,
@@ -39,7 +39,7 @@ use bevy::render::renderer::{RenderContext, RenderDevice, ViewQuery};
 use bevy::render::view::{ExtractedView, Msaa, ViewDepthTexture, ViewTarget};
 use bevy::render::{Extract, ExtractSchedule, Render, RenderApp, RenderStartup, RenderSystems};
 
-use super::gpu::{COMPOSITE_SHADER, FractureShadersPlugin, TRACE_SHADER};
+use super::gpu::{COMPOSITE_SHADER, FractureShadersPlugin, TRACE_ENTRY_POINTS, TRACE_SHADER, trace_buffers};
 use super::tracer::packed_params;
 use super::{BvhCache, Camera, DirectionalLight, RenderScene, SurfaceMaterial, TraceSettings};
 use crate::plugin::{Fragment, SimBody};
@@ -223,7 +223,7 @@ fn init_pipelines(mut commands: Commands, pipeline_cache: Res<PipelineCache>, fu
         })
         .collect();
     let compute_layout = BindGroupLayoutDescriptor::new("bevy_fracture_trace", &entries);
-    let passes = ["irradiance_samples", "clusters", "render"].map(|entry| {
+    let passes = TRACE_ENTRY_POINTS.map(|entry| {
         pipeline_cache.queue_compute_pipeline(ComputePipelineDescriptor {
             label: Some(format!("bevy_fracture_{entry}").into()),
             layout: vec![compute_layout.clone()],
@@ -259,7 +259,6 @@ struct TracedView {
     composite: BindGroup,
     composite_pipeline: CachedRenderPipelineId,
     groups: [[u32; 3]; 3],
-    _image: Buffer,
 }
 
 /// The BVH shapes of the bodies seen last frame.
@@ -333,8 +332,6 @@ fn prepare_views(
         // Bodies keep their BVH's shape while their triangles stay the same (refitted
         // as they deform); new fragments and changed topology get a new one.
         let packed = scene.packed_with(&mut cache.0);
-        let samples = (packed.samples.len() / 2) as u32;
-        let nodes = (packed.sss_nodes.len() / 2) as u32;
         let world_from_view = view.world_from_view.to_matrix();
         let camera = camera_from_view(&world_from_view, &view.clip_from_view, width, height);
         let mut params = packed_params(&scene, &camera, &tracing.settings, &packed);
@@ -345,34 +342,19 @@ fn prepare_views(
         for (k, column) in clip_from_world.to_cols_array_2d().iter().enumerate() {
             params[11 + k] = column.map(f32::to_bits);
         }
-        let words = |v: &[[u32; 4]]| -> Vec<u8> {
-            let mut out: Vec<u8> = v.iter().flatten().flat_map(|w| w.to_le_bytes()).collect();
-            out.resize(out.len().max(16), 0);
-            out
-        };
-        let buffer = |label: &'static str, bytes: Vec<u8>| {
+        let (bytes, groups) = trace_buffers(&packed, &params, width, height);
+        let buffer = |label: &'static str, bytes: &[u8]| {
             render_device.create_buffer_with_data(&BufferInitDescriptor {
                 label: Some(label),
-                contents: &bytes,
+                contents: bytes,
                 usage: BufferUsages::STORAGE,
             })
         };
-        let mut geometry = words(&packed.samples);
-        geometry.extend(words(&packed.sss_nodes));
-        let buffers = [
-            buffer("bevy_fracture_params", words(&params)),
-            buffer("bevy_fracture_bvh", words(&packed.nodes)),
-            buffer("bevy_fracture_triangles", words(&packed.triangles)),
-            buffer("bevy_fracture_materials", words(&packed.materials)),
-            buffer("bevy_fracture_bodies", words(&packed.bodies)),
-            buffer("bevy_fracture_samples", geometry),
-            buffer(
-                "bevy_fracture_irradiance",
-                vec![0u8; 16 * (samples + nodes).max(1) as usize],
-            ),
-            buffer("bevy_fracture_image", vec![0u8; 16 * (width * height) as usize]),
-        ];
-        let size = buffer("bevy_fracture_size", words(&[[width, height, 0, 0]]));
+        let buffers = bytes.map(|b| buffer("bevy_fracture_trace", &b));
+        let size = buffer(
+            "bevy_fracture_size",
+            &[width, height, 0, 0].map(u32::to_le_bytes).concat(),
+        );
         let entries: Vec<BindGroupEntry> = buffers
             .iter()
             .enumerate()
@@ -412,17 +394,11 @@ fn prepare_views(
                 ..Default::default()
             })
         });
-        let [_, _, _, _, _, _, _, image] = buffers;
         commands.entity(entity).insert(TracedView {
             compute,
             composite,
             composite_pipeline,
-            groups: [
-                [samples.div_ceil(64).max(1), 1, 1],
-                [nodes.div_ceil(64).max(1), 1, 1],
-                [width.div_ceil(8), height.div_ceil(8), 1],
-            ],
-            _image: image,
+            groups,
         });
     }
 }

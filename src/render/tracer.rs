@@ -479,7 +479,7 @@ impl RenderScene {
         let t = std::time::Instant::now();
         cache.rebuilt = 0;
         cache.refitted = 0;
-        let mut seen = Vec::new();
+        let mut seen = rustc_hash::FxHashSet::default();
         // Bottom levels: one per body, after the top level's nodes.
         let ends: Vec<u32> = self
             .body_starts
@@ -505,31 +505,37 @@ impl RenderScene {
                 }
                 (range.len() as u64, h.finish())
             };
-            let shape = match key.and_then(|k| cache.shapes.get(&k)) {
-                Some((sig, shape)) if *sig == signature => {
+            let triangle = |k: u32| self.triangles[k as usize].0.map(pos);
+            if let Some(k) = key {
+                seen.insert(k);
+            }
+            match key
+                .and_then(|k| cache.shapes.get(&k))
+                .filter(|(sig, _)| *sig == signature)
+            {
+                Some((_, shape)) => {
                     cache.refitted += 1;
-                    shape.clone()
+                    blas.push(refit(shape, start, triangle));
                 }
-                _ => {
+                None => {
                     cache.rebuilt += 1;
                     let mut tris: Vec<Tri> = range
-                        .clone()
                         .map(|k| Tri {
-                            v: self.triangles[k as usize].0.map(pos),
+                            v: triangle(k),
                             node: 0,
                         })
                         .collect();
-                    let flat = Bvh::build(&mut tris).flatten();
-                    flat.iter()
+                    let shape: BlasShape = Bvh::build(&mut tris)
+                        .flatten()
+                        .iter()
                         .map(|n| (n.entry_index, n.exit_index, n.shape_index))
-                        .collect()
+                        .collect();
+                    blas.push(refit(&shape, start, triangle));
+                    if let Some(k) = key {
+                        cache.shapes.insert(k, (signature, shape));
+                    }
                 }
-            };
-            if let Some(k) = key {
-                seen.push(k);
-                cache.shapes.insert(k, (signature, shape.clone()));
             }
-            blas.push(refit(&shape, start, |k| self.triangles[k as usize].0.map(pos)));
         }
         cache.shapes.retain(|k, _| seen.contains(k));
         // The top level over the bodies with triangles.

@@ -17,6 +17,9 @@ use std::sync::Arc;
 
 use nalgebra::UnitQuaternion;
 
+use crate::sim::contact::{
+    self, ContactImpulse, ContactQuery, ContactReport, ContactSettings, NodeConstraint, solve_with_contacts,
+};
 use crate::sim::fem::{
     BlockPattern, ElementModel, ElementShape, FillOrdering, LinearSolver, MassModel, SolveError, SymMatrix,
     SymbolicFactor, SystemSolver, analyse, dof_permutation, extract_rotation, nested_dissection, principal_stress,
@@ -119,6 +122,9 @@ pub struct Body {
     system: Option<System>,
     symbolic: Option<SymbolicFactor>,
     time: Real,
+    /// Nodes that slid on a contact in the last step, with their kinetic impulse's
+    /// direction (friction's warm start).
+    sliding: rustc_hash::FxHashMap<usize, Vec3>,
 }
 
 fn to_flat(v: &[Vec3]) -> Vec<Real> {
@@ -169,6 +175,7 @@ impl Body {
             system: None,
             symbolic: None,
             time: 0.0,
+            sliding: Default::default(),
         };
         body.assemble_material();
         Ok(body)
@@ -647,6 +654,28 @@ impl Body {
     /// Advances the body by `dt` seconds with one implicit Euler step. On error the
     /// state (positions, velocities, pending forces and impulses) is unchanged.
     pub fn step(&mut self, dt: Real) -> Result<StepStats, StepError> {
+        self.step_inner(dt, None).map(|(stats, _)| stats)
+    }
+
+    /// Like [`Body::step`], with contact: the surface's unconstrained motion is swept
+    /// through `query`, and the step is solved again with every contact it found as a
+    /// velocity constraint inside the implicit system (see [`crate::sim::contact`]).
+    /// Returns the impulses the contacts applied (the other objects receive their
+    /// opposites).
+    pub fn step_with_contacts(
+        &mut self,
+        dt: Real,
+        query: &mut dyn ContactQuery,
+        settings: &ContactSettings,
+    ) -> Result<(StepStats, ContactReport), StepError> {
+        self.step_inner(dt, Some((query, settings)))
+    }
+
+    fn step_inner(
+        &mut self,
+        dt: Real,
+        contact: Option<(&mut dyn ContactQuery, &ContactSettings)>,
+    ) -> Result<(StepStats, ContactReport), StepError> {
         if !(dt.is_finite() && dt > 0.0) {
             return Err(StepError::InvalidTimeStep(dt));
         }
@@ -720,6 +749,11 @@ impl Body {
                 stats.iterations = system.solver.solve(&system.a, &rhs, &mut v)?;
             }
         }
+        let mut report = match contact {
+            Some((query, settings)) => self.resolve_contacts(dt, &rhs, &mut v, query, settings),
+            None => ContactReport::default(),
+        };
+        let sliding = std::mem::take(&mut report.sliding);
         let p: Vec<Real> = self.positions.iter().zip(&v).map(|(p, v)| p + dt * v).collect();
         if !v.iter().chain(&p).all(|x| x.is_finite()) {
             return Err(StepError::NonFinite);
@@ -732,7 +766,141 @@ impl Body {
         self.forces.iter_mut().for_each(|f| *f = 0.0);
         self.impulses.iter_mut().for_each(|f| *f = 0.0);
         self.time += dt;
-        Ok(stats)
+        self.sliding = sliding.into_iter().collect();
+        Ok((stats, report))
+    }
+
+    /// Finds the contacts of the surface's motion under `v` (the unconstrained
+    /// solution) and re-solves `A v = rhs` with them (see [`crate::sim::contact`]).
+    fn resolve_contacts(
+        &self,
+        dt: Real,
+        rhs: &[Real],
+        v: &mut [Real],
+        query: &mut dyn ContactQuery,
+        cs: &ContactSettings,
+    ) -> ContactReport {
+        let mut report = ContactReport::default();
+        let surface = self.mesh.surface();
+        let tets = self.mesh.tets();
+        let at = |flat: &[Real], vtx: usize| -> Vec3 {
+            let t = tets[surface.vertex_tet[vtx] as usize];
+            let w = surface.vertex_bary[vtx];
+            (0..4).map(|k| vec3(flat, t[k] as usize) * w[k]).sum()
+        };
+        let count = surface.vertex_count();
+        let (mut from, mut to) = (Vec::with_capacity(count), Vec::with_capacity(count));
+        let (mut lo, mut hi) = (Vec3::repeat(Real::INFINITY), Vec3::repeat(Real::NEG_INFINITY));
+        for vtx in 0..count {
+            let (f, t) = (at(&self.positions, vtx), at(&self.positions, vtx) + at(v, vtx) * dt);
+            lo = lo.inf(&f).inf(&t);
+            hi = hi.sup(&f).sup(&t);
+            from.push(f);
+            to.push(t);
+        }
+        if count == 0 || !query.begin(&(lo - Vec3::repeat(cs.margin)), &(hi + Vec3::repeat(cs.margin))) {
+            return report;
+        }
+        let mut constraints: Vec<NodeConstraint> = Vec::new();
+        let mut others: Vec<contact::Other> = Vec::new();
+        let mut keys: Vec<u64> = Vec::new();
+        let mut other_index = rustc_hash::FxHashMap::<u64, usize>::default();
+        let mut slot = rustc_hash::FxHashMap::<(usize, usize), usize>::default();
+        let mut found = Vec::new();
+        for vtx in 0..count {
+            found.clear();
+            query.query(&from[vtx], &to[vtx], cs.margin, &mut found);
+            if found.is_empty() {
+                continue;
+            }
+            let v0 = at(&self.velocities, vtx);
+            let t = tets[surface.vertex_tet[vtx] as usize];
+            let w = surface.vertex_bary[vtx];
+            for cp in &found {
+                report.contacts += 1;
+                report.max_penetration = report.max_penetration.max(-cp.gap);
+                let o = *other_index.entry(cp.other).or_insert_with(|| {
+                    others.push(contact::Other { rigid: cp.rigid });
+                    keys.push(cp.other);
+                    keys.len() - 1
+                });
+                let mu = 0.5 * (cs.friction + cp.friction);
+                let e = 0.5 * (cs.restitution + cp.restitution);
+                let approach = cp.normal.dot(&(v0 - cp.velocity));
+                let closing = if cp.gap >= 0.0 {
+                    -cp.gap / dt
+                } else {
+                    (-cp.gap / dt).min(cs.max_push_speed)
+                };
+                let bounce = if e > 0.0 && approach < -cs.bounce_threshold && cp.gap + dt * approach <= cs.margin {
+                    -e * approach
+                } else {
+                    Real::NEG_INFINITY
+                };
+                let target = closing.max(bounce);
+                // The vertex is a convex combination of its element's nodes: holding
+                // each of them to the bound holds the vertex to it.
+                for k in 0..4 {
+                    let node = t[k] as usize;
+                    if w[k] <= 1e-9 || self.pinned[3 * node] {
+                        continue;
+                    }
+                    let c = NodeConstraint {
+                        node,
+                        normal: cp.normal,
+                        target,
+                        velocity: cp.velocity,
+                        other: o,
+                        mu_static: mu,
+                        mu_kinetic: mu * cs.kinetic_ratio,
+                    };
+                    match slot.entry((node, o)) {
+                        std::collections::hash_map::Entry::Occupied(s) => {
+                            let old = &mut constraints[*s.get()];
+                            if target > old.target {
+                                *old = c;
+                            }
+                        }
+                        std::collections::hash_map::Entry::Vacant(s) => {
+                            s.insert(constraints.len());
+                            constraints.push(c);
+                        }
+                    }
+                }
+            }
+        }
+        if constraints.is_empty() {
+            return report;
+        }
+        let system = self.system.as_ref().expect("the step built its system");
+        let end = |node: usize| vec3(&self.positions, node);
+        let problem = contact::Problem {
+            a: &system.a,
+            precond: &|r: &[Real], z: &mut [Real]| system.solver.precondition(r, z),
+            b: rhs,
+            start: &self.velocities,
+            constraints: &constraints,
+            others: &others,
+            points: &end,
+            sliding: &|node| self.sliding.get(&node).copied(),
+        };
+        let solved = solve_with_contacts(&problem, v, cs);
+        report.passes = solved.passes;
+        report.iterations = solved.iterations;
+        report.active_nodes = solved.active_nodes;
+        report.sliding_nodes = solved.sliding_nodes;
+        report.unconverged = solved.unconverged;
+        report.sliding = solved.sliding;
+        for (c, j) in constraints.iter().zip(&solved.impulses) {
+            if j.norm_squared() > 0.0 {
+                report.impulses.push(ContactImpulse {
+                    other: keys[c.other],
+                    point: vec3(&self.positions, c.node) + vec3(v, c.node) * dt,
+                    impulse: *j,
+                });
+            }
+        }
+        report
     }
 
     /// Steps with `dt` until the fastest node moves less than `tolerance` m in a step

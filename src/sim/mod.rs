@@ -4,6 +4,7 @@
 //! on its own. All quantities are SI (metres, kilograms, seconds, pascals) in `f64`.
 
 pub mod body;
+pub mod contact;
 pub mod fem;
 pub mod fracture;
 pub mod material;

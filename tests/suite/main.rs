@@ -7,6 +7,7 @@
 mod bad_input;
 mod bssrdf;
 mod cantilever;
+mod contact;
 mod corotational;
 mod crack_cuts;
 mod determinism;

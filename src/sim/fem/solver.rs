@@ -221,6 +221,17 @@ impl SystemSolver {
         )
     }
 
+    /// `z ≈ A⁻¹ r`: the factor's solve (direct) or the Jacobi preconditioner (CG).
+    pub(crate) fn precondition(&self, r: &[Real], z: &mut [Real]) {
+        match self {
+            Self::Direct { .. } => {
+                z.copy_from_slice(r);
+                self.apply_inverse(z);
+            }
+            Self::Cg { inv_diag, .. } => z.iter_mut().zip(r).zip(inv_diag).for_each(|((z, r), d)| *z = r * d),
+        }
+    }
+
     /// `x ← A⁻¹ x` with the factor (identity for CG).
     fn apply_inverse(&self, x: &mut [Real]) {
         if let Self::Direct { symbolic, values } = self {

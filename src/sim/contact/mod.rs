@@ -1,0 +1,311 @@
+//! Engine-agnostic contact: points, normals and gaps in, impulses out.
+//!
+//! A body's step with contact ([`crate::sim::Body::step_with_contacts`]) first solves
+//! the implicit Euler system without contact, moves every surface vertex along that
+//! unconstrained velocity and asks a [`ContactQuery`] what the vertex would touch on the
+//! way (a swept query, so a fast body cannot step through a thin plate). Each contact
+//! becomes a velocity constraint `n · (v − v_other) ≥ target` on the nodes of the
+//! vertex's element, and the step is solved again with the constraints inside the
+//! implicit system (a filtered conjugate gradient preconditioned with the body's own
+//! factorisation, Baraff & Witkin 1998 §5.3). An active set decides which contacts
+//! push and which separate; Coulomb friction sticks a node while its tangential
+//! impulse stays inside the cone and slides it with the kinetic impulse otherwise.
+//! Contact forces are part of the solve, so they deform and stress the body like any
+//! other load: an impact is what cracks it.
+//!
+//! The query is the only tie to a collision engine: the plugin answers it from rapier's
+//! colliders; [`StaticScene`] answers it from analytic half-spaces and boxes (tests,
+//! tools, headless use).
+
+mod solve;
+
+pub(crate) use solve::{NodeConstraint, Other, Problem, solve_with_contacts};
+
+use crate::sim::{Mat3, Real, Vec3};
+
+/// What a surface vertex touches: one contact with one other object.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ContactPoint {
+    /// Unit normal of the other surface at the contact, pointing out of it (towards
+    /// the body).
+    pub normal: Vec3,
+    /// Signed distance from the vertex (at the start of the step) to the other surface
+    /// along `normal`, m; negative when the vertex is inside it.
+    pub gap: Real,
+    /// Velocity of the other surface at the contact, m/s.
+    pub velocity: Vec3,
+    /// The other side's friction coefficient (combined with the body's by their mean,
+    /// rapier's default rule).
+    pub friction: Real,
+    /// The other side's restitution coefficient (combined by the mean).
+    pub restitution: Real,
+    /// The caller's key for the other object (e.g. a collider's entity bits); impulses
+    /// are reported per key.
+    pub other: u64,
+    /// When the other object is a free rigid body, how it responds to an impulse: the
+    /// solve then finds the velocity both sides share after the impulse (two-way
+    /// coupling that conserves momentum and does not pump energy into light bodies).
+    /// `None` for fixed and kinematic objects (infinite mass).
+    pub rigid: Option<RigidResponse>,
+}
+
+/// How a free rigid body responds to an impulse `J` at a point `p`:
+/// `Δv = inv_mass J`, `Δω = inv_inertia ((p − center) × J)`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RigidResponse {
+    /// 1 / mass, 1/kg.
+    pub inv_mass: Real,
+    /// Inverse world-frame inertia tensor about the centre of mass, 1/(kg·m²).
+    pub inv_inertia: Mat3,
+    /// Centre of mass, m.
+    pub center: Vec3,
+}
+
+impl RigidResponse {
+    /// Effective mass along `n` for an impulse at `p`, kg.
+    pub fn effective_mass(&self, p: &Vec3, n: &Vec3) -> Real {
+        let rn = (p - self.center).cross(n);
+        let k = self.inv_mass + rn.dot(&(self.inv_inertia * rn));
+        if k > 0.0 { 1.0 / k } else { Real::INFINITY }
+    }
+}
+
+/// What a body may touch, asked once per vertex per step.
+pub trait ContactQuery {
+    /// Called once per step with the axis-aligned box (min, max, m) swept by the
+    /// body's surface over the step, grown by the contact margin; return `false` when
+    /// nothing can be in it, which skips every vertex query.
+    fn begin(&mut self, _min: &Vec3, _max: &Vec3) -> bool {
+        true
+    }
+    /// Appends to `out` the contacts of a surface vertex that moves from `from` to
+    /// `to` in this step without contact (at most one per other object), each with
+    /// the gap measured at `from`. Contacts farther than `|to − from| + margin` may be
+    /// left out.
+    fn query(&mut self, from: &Vec3, to: &Vec3, margin: Real, out: &mut Vec<ContactPoint>);
+}
+
+/// How contacts are resolved. Defaults suit game time steps (1/60 s) and stiff
+/// materials.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ContactSettings {
+    /// A vertex closer than this to a surface is in contact, m. Default 1e-3.
+    pub margin: Real,
+    /// The body's friction coefficient (static; combined with the other side's by
+    /// the mean). Default 0.5.
+    pub friction: Real,
+    /// Kinetic over static friction, in (0, 1]. Default 1 (rapier's single
+    /// coefficient).
+    pub kinetic_ratio: Real,
+    /// The body's restitution (combined with the other side's by the mean). Default
+    /// 0: an elastic body bounces by its own elasticity, and this adds a rigid-body
+    /// style bounce on top.
+    pub restitution: Real,
+    /// Approach speeds below this do not bounce, m/s. Default 0.5 (no jitter at rest).
+    pub bounce_threshold: Real,
+    /// Fastest speed at which a vertex found inside a surface is pushed back out, m/s.
+    /// Default 2. (Penetration is removed over a few steps rather than in one violent
+    /// kick.)
+    pub max_push_speed: Real,
+    /// Active-set passes per step (activate violated contacts, release pulling ones,
+    /// switch stick and slip). Default 6.
+    pub passes: usize,
+    /// Relative residual of each constrained solve. Default 1e-6.
+    pub tolerance: Real,
+    /// Iteration cap of each constrained solve. Default 200.
+    pub max_iterations: usize,
+}
+
+impl Default for ContactSettings {
+    fn default() -> Self {
+        Self {
+            margin: 1e-3,
+            friction: 0.5,
+            kinetic_ratio: 1.0,
+            restitution: 0.0,
+            bounce_threshold: 0.5,
+            max_push_speed: 2.0,
+            passes: 6,
+            tolerance: 1e-6,
+            max_iterations: 200,
+        }
+    }
+}
+
+/// An impulse a contact applied to the body during a step.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ContactImpulse {
+    /// The other object's key ([`ContactPoint::other`]).
+    pub other: u64,
+    /// Where it acted (the node's position at the end of the step), m.
+    pub point: Vec3,
+    /// The impulse on the body, N·s (the other object receives its opposite).
+    pub impulse: Vec3,
+}
+
+/// What the contact stage of a step did.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct ContactReport {
+    /// Impulses on the body, per node and other object.
+    pub impulses: Vec<ContactImpulse>,
+    /// Vertex contacts found by the query.
+    pub contacts: usize,
+    /// Nodes constrained in the final solve.
+    pub active_nodes: usize,
+    /// Nodes sliding (kinetic friction) in the final solve.
+    pub sliding_nodes: usize,
+    /// Active-set passes run.
+    pub passes: usize,
+    /// Conjugate-gradient iterations over all passes.
+    pub iterations: usize,
+    /// Deepest penetration found at the start of the step, m (0 when none).
+    pub max_penetration: Real,
+    /// Whether the last pass still changed the active set or missed its tolerance.
+    pub unconverged: bool,
+    pub(crate) sliding: Vec<(usize, Vec3)>,
+}
+
+/// An analytic obstacle of a [`StaticScene`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Obstacle {
+    /// Everything below the plane through `point` with outward unit `normal`.
+    HalfSpace {
+        /// A point on the plane, m.
+        point: Vec3,
+        /// Outward unit normal.
+        normal: Vec3,
+    },
+    /// An oriented box.
+    Cuboid {
+        /// Centre, m.
+        center: Vec3,
+        /// Half extents along the box's axes, m.
+        half_extents: Vec3,
+        /// Columns are the box's axes in the world.
+        axes: Mat3,
+    },
+}
+
+/// Fixed analytic obstacles with their friction and restitution: a [`ContactQuery`]
+/// without a collision engine.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct StaticScene {
+    /// The obstacles with (friction, restitution); an obstacle's key is its index.
+    pub obstacles: Vec<(Obstacle, Real, Real)>,
+}
+
+impl StaticScene {
+    /// Adds an obstacle with friction coefficient `friction` and restitution
+    /// `restitution`.
+    pub fn with(mut self, obstacle: Obstacle, friction: Real, restitution: Real) -> Self {
+        self.obstacles.push((obstacle, friction, restitution));
+        self
+    }
+}
+
+impl Obstacle {
+    /// Signed distance and outward normal at `p` (distance negative inside).
+    pub fn distance(&self, p: &Vec3) -> (Real, Vec3) {
+        match *self {
+            Obstacle::HalfSpace { point, normal } => ((p - point).dot(&normal), normal),
+            Obstacle::Cuboid {
+                center,
+                half_extents,
+                axes,
+            } => {
+                let local = axes.transpose() * (p - center);
+                let q = local.abs() - half_extents;
+                if q.max() > 0.0 {
+                    // Outside: distance to the closest point of the box.
+                    let outside = q.map(|c| c.max(0.0));
+                    let d = outside.norm();
+                    let dir = Vec3::from_fn(|i, _| outside[i] * local[i].signum());
+                    (d, axes * (dir / d))
+                } else {
+                    // Inside: the nearest face.
+                    let i = q.imax();
+                    let mut n = Vec3::zeros();
+                    n[i] = if local[i] >= 0.0 { 1.0 } else { -1.0 };
+                    (q[i], axes * n)
+                }
+            }
+        }
+    }
+
+    /// First crossing of the surface by the segment `from → to` that enters the
+    /// obstacle, as a parameter in [0, 1] and the normal there.
+    fn sweep(&self, from: &Vec3, to: &Vec3) -> Option<(Real, Vec3)> {
+        match *self {
+            Obstacle::HalfSpace { point, normal } => {
+                let (a, b) = ((from - point).dot(&normal), (to - point).dot(&normal));
+                (a >= 0.0 && b < 0.0).then(|| (a / (a - b), normal))
+            }
+            Obstacle::Cuboid {
+                center,
+                half_extents,
+                axes,
+            } => {
+                // Slab test in the box's frame.
+                let (o, d) = (axes.transpose() * (from - center), axes.transpose() * (to - from));
+                let (mut t0, mut t1, mut axis) = (0.0, 1.0, None);
+                for i in 0..3 {
+                    if d[i].abs() < 1e-300 {
+                        if o[i].abs() > half_extents[i] {
+                            return None;
+                        }
+                        continue;
+                    }
+                    let (mut a, mut b) = ((-half_extents[i] - o[i]) / d[i], (half_extents[i] - o[i]) / d[i]);
+                    if a > b {
+                        std::mem::swap(&mut a, &mut b);
+                    }
+                    if a > t0 {
+                        t0 = a;
+                        axis = Some(i);
+                    }
+                    t1 = Real::min(t1, b);
+                    if t0 > t1 {
+                        return None;
+                    }
+                }
+                let i = axis?;
+                let mut n = Vec3::zeros();
+                n[i] = -d[i].signum();
+                Some((t0, axes * n))
+            }
+        }
+    }
+}
+
+impl ContactQuery for StaticScene {
+    fn query(&mut self, from: &Vec3, to: &Vec3, margin: Real, out: &mut Vec<ContactPoint>) {
+        let reach = (to - from).norm() + margin;
+        for (k, (obstacle, friction, restitution)) in self.obstacles.iter().enumerate() {
+            let (gap, mut normal) = obstacle.distance(from);
+            if gap > reach {
+                continue;
+            }
+            // A vertex that crosses a thin obstacle sees the face it crosses, not the
+            // nearest one (which could be on the far side).
+            let mut gap = gap;
+            if gap > margin
+                && let Some((t, n)) = obstacle.sweep(from, to)
+            {
+                normal = n;
+                gap = -(to - from).dot(&n) * t;
+            } else if gap > margin && obstacle.distance(to).0 > margin {
+                // Passes by without touching.
+                continue;
+            }
+            out.push(ContactPoint {
+                normal,
+                gap,
+                velocity: Vec3::zeros(),
+                friction: *friction,
+                restitution: *restitution,
+                other: k as u64,
+                rigid: None,
+            });
+        }
+    }
+}

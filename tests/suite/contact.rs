@@ -1,0 +1,162 @@
+//! Contact inside the implicit step (`Body::step_with_contacts`) against analytic
+//! obstacles: no penetration, rest, Coulomb friction on a slope, no tunnelling.
+
+use bevy_fracture::sim::contact::{ContactSettings, Obstacle, StaticScene};
+use bevy_fracture::sim::mesh::box_lattice;
+use bevy_fracture::sim::{Body, BodySettings, Damping, ElasticMaterial, Mat3, Vec3};
+
+const DT: f64 = 1.0 / 60.0;
+
+fn ground(friction: f64) -> StaticScene {
+    StaticScene::default().with(
+        Obstacle::HalfSpace {
+            point: Vec3::zeros(),
+            normal: Vec3::y(),
+        },
+        friction,
+        0.0,
+    )
+}
+
+/// A cube of side `size` with its base at height `base`.
+fn cube(size: f64, base: f64, cells: usize, material: ElasticMaterial, gravity: Vec3) -> Body {
+    let mesh = box_lattice(
+        Vec3::new(-size / 2.0, base, -size / 2.0),
+        Vec3::new(size / 2.0, base + size, size / 2.0),
+        [cells; 3],
+    )
+    .unwrap();
+    let settings = BodySettings {
+        gravity,
+        ..Default::default()
+    };
+    Body::new(mesh, material, settings).unwrap()
+}
+
+fn lowest(body: &Body) -> f64 {
+    body.surface_positions()
+        .iter()
+        .map(|p| p.y)
+        .fold(f64::INFINITY, f64::min)
+}
+
+fn com_velocity(body: &Body) -> Vec3 {
+    let m = body.total_mass();
+    (0..body.node_count())
+        .map(|i| body.velocity(i) * body.node_mass(i))
+        .sum::<Vec3>()
+        / m
+}
+
+#[test]
+fn a_dropped_block_comes_to_rest_on_the_ground_without_penetrating() {
+    let size = 0.2;
+    let material = ElasticMaterial::new(5e6, 0.3, 1000.0).with_damping(Damping::Rayleigh { alpha: 0.0, beta: 0.01 });
+    let mut body = cube(size, 0.3, 4, material, Vec3::new(0.0, -9.81, 0.0));
+    let (mut scene, settings) = (ground(0.5), ContactSettings::default());
+    let mut deepest: f64 = 0.0;
+    let mut rest_at = None;
+    for step in 0..240 {
+        body.step_with_contacts(DT, &mut scene, &settings).unwrap();
+        deepest = deepest.max(-lowest(&body));
+        let ke = body.kinetic_energy();
+        if ke < 1e-6 * body.total_mass() && rest_at.is_none() && step > 20 {
+            rest_at = Some(step as f64 * DT);
+        }
+    }
+    // Falling 0.3 m takes 0.25 s; it must be at rest (KE per kg < 1e-6 J) by 1.5 s.
+    let rest_at = rest_at.expect("the block never came to rest");
+    assert!(rest_at < 1.5, "came to rest only at {rest_at} s");
+    assert!(
+        deepest < 0.01 * size,
+        "penetrated {deepest} m, more than 1 % of its size"
+    );
+    assert!(body.kinetic_energy() < 1e-6 * body.total_mass());
+    // And it stands on the ground, not above it.
+    assert!(lowest(&body).abs() < 0.01 * size, "lowest point at {} m", lowest(&body));
+}
+
+/// Block on a slope: gravity tilted by θ against a level ground is the same problem.
+fn slide(mu: f64, theta: f64) -> (f64, f64) {
+    let g = 9.81;
+    let gravity = Vec3::new(g * theta.sin(), -g * theta.cos(), 0.0);
+    let material = ElasticMaterial::new(1e7, 0.3, 1000.0);
+    let mut body = cube(0.1, 0.0, 2, material, gravity);
+    let mut scene = ground(mu);
+    let settings = ContactSettings {
+        friction: mu,
+        ..Default::default()
+    };
+    let x0 = body.center_of_mass().x;
+    let mut v_half = 0.0;
+    for step in 1..=60 {
+        body.step_with_contacts(DT, &mut scene, &settings).unwrap();
+        if step == 30 {
+            v_half = com_velocity(&body).x;
+        }
+    }
+    let accel = (com_velocity(&body).x - v_half) / 0.5;
+    (body.center_of_mass().x - x0, accel)
+}
+
+#[test]
+fn static_friction_holds_a_block_on_a_slope_less_steep_than_its_friction_angle() {
+    let theta = 20f64.to_radians();
+    let (moved, _) = slide(0.6, theta);
+    assert!(moved.abs() < 1e-3, "slid {moved} m in 1 s with mu = 0.6 > tan 20°");
+}
+
+#[test]
+fn a_block_slides_down_a_steeper_slope_with_the_analytic_acceleration() {
+    let theta = 20f64.to_radians();
+    let mu = 0.2;
+    let (moved, accel) = slide(mu, theta);
+    let expected = 9.81 * (theta.sin() - mu * theta.cos());
+    assert!(moved > 0.3, "slid only {moved} m");
+    assert!(
+        (accel - expected).abs() < 0.1 * expected,
+        "acceleration {accel} m/s², analytic g (sin θ − μ cos θ) = {expected}"
+    );
+    // Frictionless: g sin θ.
+    let (_, free) = slide(0.0, theta);
+    let expected = 9.81 * theta.sin();
+    assert!(
+        (free - expected).abs() < 0.1 * expected,
+        "frictionless {free} vs {expected}"
+    );
+}
+
+#[test]
+fn a_body_at_50_m_per_s_does_not_pass_through_a_thin_plate() {
+    let half = 0.005;
+    let mut scene = StaticScene::default().with(
+        Obstacle::Cuboid {
+            center: Vec3::zeros(),
+            half_extents: Vec3::new(2.0, half, 2.0),
+            axes: Mat3::identity(),
+        },
+        0.5,
+        0.0,
+    );
+    let size = 0.1;
+    let mut body = cube(
+        size,
+        0.4,
+        2,
+        ElasticMaterial::new(1e8, 0.3, 2000.0),
+        Vec3::new(0.0, -9.81, 0.0),
+    );
+    body.set_velocities(|_, _| Vec3::new(0.0, -50.0, 0.0));
+    let settings = ContactSettings::default();
+    let mut lowest_seen = f64::INFINITY;
+    for _ in 0..60 {
+        body.step_with_contacts(DT, &mut scene, &settings).unwrap();
+        lowest_seen = lowest_seen.min(lowest(&body));
+    }
+    // 50 m/s × 1/60 s = 0.83 m per step, 80 times the plate's thickness.
+    assert!(
+        lowest_seen > half - 0.01 * size,
+        "lowest point reached {lowest_seen} m; the plate's top is at {half} m"
+    );
+    assert!(body.center_of_mass().y > 0.0);
+}

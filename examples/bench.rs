@@ -596,6 +596,73 @@ fn render(a: &Args) -> Vec<Value> {
         .collect()
 }
 
+/// A torus dropped on rapier ground (Fig. 1) in the real Bevy + rapier app: per step
+/// wall time split into contact / solve / fracture, fragments, deepest penetration,
+/// when everything came to rest.
+#[cfg(feature = "rapier")]
+fn torus_drop(a: &Args) -> Value {
+    use bevy::prelude::*;
+    use bevy_fracture::prelude::{FractureTimings, SimBody};
+    let tets = num(a, "tets", 10_000usize);
+    let height = num(a, "height", 1.0f64);
+    let name = get(a, "material", "glass").to_string();
+    let steps = num(a, "steps", 240usize);
+    let hz = num(a, "hz", 60.0f64);
+    let (mut app, _) = common::torus_drop::app(tets, height, common::torus_drop::material(&name), hz);
+    let (mut total, mut contact, mut solve, mut fracture) = (vec![], vec![], vec![], vec![]);
+    let (mut deepest, mut rest_time, mut size) = (0.0f64, None, 0.0f64);
+    for step in 0..steps {
+        *app.world_mut().resource_mut::<FractureTimings>() = FractureTimings::default();
+        let t = Instant::now();
+        app.update();
+        total.push(t.elapsed().as_secs_f64() * 1e3);
+        let world = app.world_mut();
+        let tm = world.resource::<FractureTimings>().clone();
+        contact.push(tm.contact_s * 1e3);
+        solve.push(tm.solve_s * 1e3);
+        fracture.push(tm.fracture_s * 1e3);
+        let (mut ke, mut mass) = (0.0, 0.0);
+        for b in world.query::<&SimBody>().iter(world) {
+            let low =
+                b.0.surface_positions()
+                    .iter()
+                    .map(|p| p.y)
+                    .fold(f64::INFINITY, f64::min);
+            if low.is_finite() {
+                deepest = deepest.max(-low);
+            }
+            if size == 0.0 {
+                size = 2.0 * (common::torus_drop::MAJOR + common::torus_drop::MINOR);
+            }
+            ke += b.0.kinetic_energy();
+            mass += b.0.total_mass();
+        }
+        // At rest: kinetic energy below 1e-4 J/kg, and it stays there.
+        match (ke < 1e-4 * mass, rest_time) {
+            (true, None) => rest_time = Some((step + 1) as f64 / hz),
+            (false, Some(_)) => rest_time = None,
+            _ => {}
+        }
+    }
+    let world = app.world_mut();
+    let bodies = world.query::<&SimBody>().iter(world).count();
+    json!({
+        "scenario": "torus_drop", "tets": tets, "height_m": height, "material": name, "steps": steps,
+        "dt_s": 1.0 / hz,
+        "fragments": bodies,
+        "rigid_fragments": 0,
+        "max_penetration_m": deepest,
+        "max_penetration_rel": deepest / size,
+        "rest_time_s": rest_time,
+        "ms_per_step": median(total.clone()),
+        "contact_ms": median(contact),
+        "solve_ms": median(solve),
+        "fracture_ms": median(fracture),
+        "max_ms_per_step": total.iter().cloned().fold(0.0, f64::max),
+        "peak_rss_mb": peak_rss_mb(),
+    })
+}
+
 fn main() {
     let argv: Vec<String> = std::env::args().skip(1).collect();
     let Some(scenario) = argv.first() else {
@@ -611,6 +678,8 @@ fn main() {
         "wall" => emit(wall(&a)),
         "explode" => emit(explode(&a)),
         "render" => render(&a).into_iter().for_each(emit),
+        #[cfg(feature = "rapier")]
+        "torus_drop" => emit(torus_drop(&a)),
         "table" => {
             // Each row in its own process, so `peak_rss_mb` is that row's alone.
             let rows: &[&str] = &[

@@ -24,8 +24,8 @@ pub use plugin::{FracturableBody, FracturePlugins, FractureSettings, FractureSys
 pub mod prelude {
     pub use crate::plugin::{
         ApplyForce, ApplyImpulse, BlastStrength, BodyFracture, BodyFrozen, CrackOpened, Explode, FracturableBody,
-        FracturableBodyFromAsset, FractureMesh, FracturePlugins, FractureSettings, FractureSystems, Fragment,
-        FragmentSplit, Frozen, NodeRegion, PinRegion, SimBody, Sleeping, TetMeshAsset,
+        FracturableBodyFromAsset, FractureMesh, FracturePlugins, FractureSettings, FractureSystems, FractureTimings,
+        Fragment, FragmentSplit, Frozen, NodeRegion, PinRegion, SimBody, Sleeping, TetMeshAsset,
     };
     pub use crate::sim::{Body, BodySettings, ElasticMaterial, ElementModel, LinearSolver, MassModel, TetMesh};
 }

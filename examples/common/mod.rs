@@ -4,6 +4,8 @@
 #![allow(dead_code)] // each example uses part of it
 
 pub mod bursting;
+#[cfg(feature = "rapier")]
+pub mod torus_drop;
 
 use std::fmt::Write as _;
 use std::time::Duration;
@@ -28,16 +30,22 @@ pub fn run(windowed: fn(), headless: fn()) {
 /// A headless app with the plugin, stepping `hz` times per second of manual time, one
 /// fixed step per update.
 pub fn headless_app(settings: FractureSettings, hz: f64) -> App {
+    headless_app_with(settings, hz, |_| {})
+}
+
+/// [`headless_app`] with more plugins added by `more` before the app is finished.
+pub fn headless_app_with(settings: FractureSettings, hz: f64, more: impl FnOnce(&mut App)) -> App {
     let mut app = App::new();
     app.add_plugins((
         MinimalPlugins,
         AssetPlugin::default(),
         bevy::mesh::MeshPlugin,
         FracturePlugins::default(),
-    ))
-    .insert_resource(settings)
-    .insert_resource(Time::<Fixed>::from_hz(hz))
-    .insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f64(1.0 / hz)));
+    ));
+    more(&mut app);
+    app.insert_resource(settings)
+        .insert_resource(Time::<Fixed>::from_hz(hz))
+        .insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_secs_f64(1.0 / hz)));
     app.finish();
     app.cleanup();
     app

@@ -7,6 +7,7 @@ use bevy::math::Vec3;
 use bevy::mesh::Mesh;
 use bevy::prelude::*;
 
+use crate::sim::contact::ContactSettings;
 use crate::sim::fem::FillOrdering;
 use crate::sim::fracture::{CrackCriterion, Fracturing};
 use crate::sim::{
@@ -44,6 +45,26 @@ pub struct FractureSettings {
     /// How bodies whose material has a finite fracture stress choose where to crack
     /// (smoothing, strength spread, cracks per step). Default [`CrackCriterion`]'s.
     pub crack: CrackCriterion,
+    /// How contacts with the scene's rapier colliders are resolved (margin, the
+    /// bodies' friction and restitution, solver passes). Default
+    /// [`ContactSettings`]'s.
+    pub contact: ContactSettings,
+}
+
+/// Seconds the fracture systems spent since the resource was last reset (the game or
+/// the benchmark resets it), split by stage, and what contact found.
+#[derive(Resource, Debug, Clone, Default, PartialEq)]
+pub struct FractureTimings {
+    /// Contact queries and constrained solves, s.
+    pub contact_s: f64,
+    /// The rest of the implicit step, s.
+    pub solve_s: f64,
+    /// Fracture: criterion, topology and fragments, s.
+    pub fracture_s: f64,
+    /// Vertex contacts found.
+    pub contacts: usize,
+    /// Deepest penetration found at the start of a step, m.
+    pub max_penetration_m: f64,
 }
 
 impl Default for FractureSettings {
@@ -59,6 +80,7 @@ impl Default for FractureSettings {
             sleep_speed: 1e-3,
             sleep_time: 0.5,
             crack: CrackCriterion::default(),
+            contact: ContactSettings::default(),
         }
     }
 }

@@ -3,6 +3,8 @@
 
 mod components;
 mod loader;
+#[cfg(feature = "rapier")]
+pub mod rapier;
 mod systems;
 mod writeback;
 
@@ -13,8 +15,8 @@ use bevy::prelude::*;
 
 pub use components::{
     ApplyForce, ApplyImpulse, BlastStrength, BodyFracture, BodyFrozen, CrackOpened, Explode, FracturableBody,
-    FracturableBodyFromAsset, FractureMesh, FractureSettings, Fragment, FragmentSplit, Frozen, NodeRegion, PinRegion,
-    RestTime, SimBody, Sleeping,
+    FracturableBodyFromAsset, FractureMesh, FractureSettings, FractureTimings, Fragment, FragmentSplit, Frozen,
+    NodeRegion, PinRegion, RestTime, SimBody, Sleeping,
 };
 pub use loader::{TetMeshAsset, TetMeshLoadError, TetMeshLoader, TetMeshLoaderSettings};
 
@@ -25,7 +27,10 @@ pub enum FractureSystems {
     /// Requests from the game (forces, impulses) are applied to the bodies. New bodies
     /// are created by an observer as soon as their component is added.
     Sync,
-    /// Contact with the scene (filled in by the contact plugin).
+    /// Contact with the scene: with the `rapier` feature and bevy_rapier3d's plugin in
+    /// the app, bodies are stepped against its colliders in `Solve` (the contact
+    /// solve is part of the implicit step); this set is where the game orders systems
+    /// that move colliders before it.
     Contact,
     /// The implicit Euler step of every body.
     Solve,
@@ -66,13 +71,18 @@ impl FracturePlugins {
 
 impl PluginGroup for FracturePlugins {
     fn build(self) -> PluginGroupBuilder {
-        PluginGroupBuilder::start::<Self>()
+        let group = PluginGroupBuilder::start::<Self>()
             .add(FractureCorePlugin {
                 schedule: self.schedule,
             })
             .add(FractureWritebackPlugin {
                 schedule: self.schedule,
-            })
+            });
+        #[cfg(feature = "rapier")]
+        let group = group.add(rapier::FractureRapierPlugin {
+            schedule: self.schedule,
+        });
+        group
     }
 }
 
@@ -85,6 +95,7 @@ pub struct FractureCorePlugin {
 impl Plugin for FractureCorePlugin {
     fn build(&self, app: &mut App) {
         app.init_resource::<FractureSettings>()
+            .init_resource::<FractureTimings>()
             .add_message::<ApplyForce>()
             .add_message::<ApplyImpulse>()
             .add_message::<BodyFrozen>()

@@ -205,12 +205,41 @@ pub(crate) fn wake_on_settings_change(
     }
 }
 
-/// One implicit Euler step (or `substeps` of them) per body; a body whose step fails
-/// is frozen and reported, never left to poison the world.
+/// With the `rapier` feature, what a body's contact step needs from the rapier world.
+#[cfg(feature = "rapier")]
+type Scene<'w, 's> = super::rapier::SceneContact<'w, 's>;
+/// Without it, nothing.
+#[cfg(not(feature = "rapier"))]
+type Scene<'w, 's> = NoScene<'w, 's>;
+
+/// Contact with nothing (built without the `rapier` feature).
+#[cfg(not(feature = "rapier"))]
+#[derive(bevy::ecs::system::SystemParam)]
+pub(crate) struct NoScene<'w, 's> {
+    _marker: std::marker::PhantomData<(&'w (), &'s ())>,
+}
+
+#[cfg(not(feature = "rapier"))]
+impl NoScene<'_, '_> {
+    fn step(
+        &mut self,
+        body: &mut Body,
+        dt: f64,
+        _: &crate::sim::contact::ContactSettings,
+    ) -> Result<crate::sim::contact::ContactReport, crate::sim::StepError> {
+        body.step(dt).map(|_| Default::default())
+    }
+}
+
+/// One implicit Euler step (or `substeps` of them) per body, with contact against the
+/// scene's rapier colliders when the game has rapier; a body whose step fails is
+/// frozen and reported, never left to poison the world.
 pub(crate) fn step_bodies(
     time: Res<Time>,
     settings: Res<FractureSettings>,
     mut bodies: Query<(Entity, &mut SimBody, &mut RestTime), AwakeBodies>,
+    mut scene: Scene,
+    mut timings: ResMut<FractureTimings>,
     mut frozen: MessageWriter<BodyFrozen>,
     mut commands: Commands,
 ) {
@@ -221,14 +250,23 @@ pub(crate) fn step_bodies(
     let substeps = settings.substeps.max(1);
     let h = dt / substeps as f64;
     let gravity = to_sim(settings.gravity);
+    let started = std::time::Instant::now();
+    let mut contact_seconds = 0.0;
     for (entity, mut sim, mut rest) in &mut bodies {
         sim.0.set_gravity(gravity);
         let mut failed = false;
         for _ in 0..substeps {
-            if let Err(err) = sim.0.step(h) {
-                freeze(entity, format!("step failed: {err}"), &mut frozen, &mut commands);
-                failed = true;
-                break;
+            match scene.step(&mut sim.0, h, &settings.contact) {
+                Ok(report) => {
+                    contact_seconds += report.seconds;
+                    timings.contacts += report.contacts;
+                    timings.max_penetration_m = timings.max_penetration_m.max(report.max_penetration);
+                }
+                Err(err) => {
+                    freeze(entity, format!("step failed: {err}"), &mut frozen, &mut commands);
+                    failed = true;
+                    break;
+                }
             }
         }
         if failed {
@@ -249,6 +287,9 @@ pub(crate) fn step_bodies(
             commands.entity(entity).insert(Sleeping);
         }
     }
+    let total = started.elapsed().as_secs_f64();
+    timings.contact_s += contact_seconds;
+    timings.solve_s += total - contact_seconds;
 }
 
 /// A breakable body: its entity, simulation, fracture and root (spawned or broken off).
@@ -268,13 +309,34 @@ pub(crate) fn fracture_bodies(
     mut cracked: MessageWriter<CrackOpened>,
     mut split: MessageWriter<FragmentSplit>,
     mut frozen: MessageWriter<BodyFrozen>,
+    mut timings: ResMut<FractureTimings>,
     mut commands: Commands,
 ) {
-    for (entity, mut sim, mut fracture, spec, fragment) in &mut bodies {
+    let started = std::time::Instant::now();
+    fracture_each(
+        &mut bodies,
+        &mut meshes,
+        &mut cracked,
+        &mut split,
+        &mut frozen,
+        &mut commands,
+    );
+    timings.fracture_s += started.elapsed().as_secs_f64();
+}
+
+fn fracture_each(
+    bodies: &mut Query<Breakable, AwakeBodies>,
+    meshes: &mut Option<ResMut<Assets<Mesh>>>,
+    cracked: &mut MessageWriter<CrackOpened>,
+    split: &mut MessageWriter<FragmentSplit>,
+    frozen: &mut MessageWriter<BodyFrozen>,
+    commands: &mut Commands,
+) {
+    for (entity, mut sim, mut fracture, spec, fragment) in bodies {
         let events = match fracture.0.step(&mut sim.0) {
             Ok(events) => events,
             Err(err) => {
-                freeze(entity, format!("fracture failed: {err}"), &mut frozen, &mut commands);
+                freeze(entity, format!("fracture failed: {err}"), frozen, commands);
                 continue;
             }
         };

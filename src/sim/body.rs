@@ -780,6 +780,20 @@ impl Body {
         query: &mut dyn ContactQuery,
         cs: &ContactSettings,
     ) -> ContactReport {
+        let started = std::time::Instant::now();
+        let mut report = self.find_and_solve_contacts(dt, rhs, v, query, cs);
+        report.seconds = started.elapsed().as_secs_f64();
+        report
+    }
+
+    fn find_and_solve_contacts(
+        &self,
+        dt: Real,
+        rhs: &[Real],
+        v: &mut [Real],
+        query: &mut dyn ContactQuery,
+        cs: &ContactSettings,
+    ) -> ContactReport {
         let mut report = ContactReport::default();
         let surface = self.mesh.surface();
         let tets = self.mesh.tets();

@@ -24,6 +24,8 @@ mod gpu_render;
 mod implicit_euler;
 mod meshing;
 mod plugin_app;
+#[cfg(feature = "rapier")]
+mod rapier_contact;
 mod render_scenes;
 mod specular;
 mod tracer;

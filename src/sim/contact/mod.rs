@@ -162,6 +162,8 @@ pub struct ContactReport {
     pub max_penetration: Real,
     /// Whether the last pass still changed the active set or missed its tolerance.
     pub unconverged: bool,
+    /// Seconds spent on queries and the constrained solve.
+    pub seconds: f64,
     pub(crate) sliding: Vec<(usize, Vec3)>,
 }
 

@@ -750,7 +750,12 @@ impl Body {
             }
         }
         let mut report = match contact {
-            Some((query, settings)) => self.resolve_contacts(dt, &rhs, &mut v, query, settings),
+            Some((query, settings)) => {
+                let started = std::time::Instant::now();
+                let mut report = self.resolve_contacts(dt, &rhs, &mut v, query, settings);
+                report.seconds = started.elapsed().as_secs_f64();
+                report
+            }
             None => ContactReport::default(),
         };
         let sliding = std::mem::take(&mut report.sliding);
@@ -773,20 +778,6 @@ impl Body {
     /// Finds the contacts of the surface's motion under `v` (the unconstrained
     /// solution) and re-solves `A v = rhs` with them (see [`crate::sim::contact`]).
     fn resolve_contacts(
-        &self,
-        dt: Real,
-        rhs: &[Real],
-        v: &mut [Real],
-        query: &mut dyn ContactQuery,
-        cs: &ContactSettings,
-    ) -> ContactReport {
-        let started = std::time::Instant::now();
-        let mut report = self.find_and_solve_contacts(dt, rhs, v, query, cs);
-        report.seconds = started.elapsed().as_secs_f64();
-        report
-    }
-
-    fn find_and_solve_contacts(
         &self,
         dt: Real,
         rhs: &[Real],

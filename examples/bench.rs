@@ -610,7 +610,8 @@ fn torus_drop(a: &Args) -> Value {
     let hz = num(a, "hz", 60.0f64);
     let (mut app, _) = common::torus_drop::app(tets, height, common::torus_drop::material(&name), hz);
     let (mut total, mut contact, mut solve, mut fracture) = (vec![], vec![], vec![], vec![]);
-    let (mut deepest, mut rest_time, mut size) = (0.0f64, None, 0.0f64);
+    let (mut deepest, mut rest_time) = (0.0f64, None);
+    let size = 2.0 * (common::torus_drop::MAJOR + common::torus_drop::MINOR);
     for step in 0..steps {
         *app.world_mut().resource_mut::<FractureTimings>() = FractureTimings::default();
         let t = Instant::now();
@@ -630,9 +631,6 @@ fn torus_drop(a: &Args) -> Value {
                     .fold(f64::INFINITY, f64::min);
             if low.is_finite() {
                 deepest = deepest.max(-low);
-            }
-            if size == 0.0 {
-                size = 2.0 * (common::torus_drop::MAJOR + common::torus_drop::MINOR);
             }
             ke += b.0.kinetic_energy();
             mass += b.0.total_mass();

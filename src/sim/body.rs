@@ -797,7 +797,8 @@ impl Body {
         let (mut from, mut to) = (Vec::with_capacity(count), Vec::with_capacity(count));
         let (mut lo, mut hi) = (Vec3::repeat(Real::INFINITY), Vec3::repeat(Real::NEG_INFINITY));
         for vtx in 0..count {
-            let (f, t) = (at(&self.positions, vtx), at(&self.positions, vtx) + at(v, vtx) * dt);
+            let f = at(&self.positions, vtx);
+            let t = f + at(v, vtx) * dt;
             lo = lo.inf(&f).inf(&t);
             hi = hi.sup(&f).sup(&t);
             from.push(f);

@@ -224,8 +224,8 @@ pub(crate) fn solve_with_contacts(problem: &Problem, v: &mut [Real], settings: &
                     changed = true;
                     continue;
                 }
-                let mu_s = mean_mu(st, constraints, |k| k.mu_static);
-                let mu_k = mean_mu(st, constraints, |k| k.mu_kinetic);
+                let mu_s = active_mean(st, constraints, |k| k.mu_static);
+                let mu_k = active_mean(st, constraints, |k| k.mu_kinetic);
                 match st.friction {
                     Friction::Stick => {
                         let t = tangential.norm();
@@ -362,22 +362,15 @@ pub(crate) fn solve_with_contacts(problem: &Problem, v: &mut [Real], settings: &
     out
 }
 
-fn mean_mu(st: &NodeState, constraints: &[NodeConstraint], f: impl Fn(&NodeConstraint) -> Real) -> Real {
-    let (mut sum, mut count) = (0.0, 0);
+/// The mean of `f` over a node's active constraints (zero when none is active).
+fn active_mean<T>(st: &NodeState, constraints: &[NodeConstraint], f: impl Fn(&NodeConstraint) -> T) -> T
+where
+    T: Default + std::ops::Add<Output = T> + std::ops::Div<Real, Output = T>,
+{
+    let (mut sum, mut count) = (T::default(), 0);
     for (j, &c) in st.constraints.iter().enumerate() {
         if st.active[j] {
-            sum += f(&constraints[c]);
-            count += 1;
-        }
-    }
-    if count == 0 { 0.0 } else { sum / count as Real }
-}
-
-fn active_mean(st: &NodeState, constraints: &[NodeConstraint], f: impl Fn(&NodeConstraint) -> Vec3) -> Vec3 {
-    let (mut sum, mut count) = (Vec3::zeros(), 0);
-    for (j, &c) in st.constraints.iter().enumerate() {
-        if st.active[j] {
-            sum += f(&constraints[c]);
+            sum = sum + f(&constraints[c]);
             count += 1;
         }
     }

@@ -16,6 +16,7 @@ pub fn material(name: &str) -> ElasticMaterial {
     use bevy_fracture::sim::Damping;
     match name {
         "ceramic" => ElasticMaterial::ceramic(),
+        "weak" => ElasticMaterial::glass().with_fracture_stress(8e6),
         "tough" => ElasticMaterial::new(70e9, 0.22, 2500.0).with_fracture_stress(2e9),
         "soft" => ElasticMaterial::new(2e5, 0.4, 1100.0).with_damping(Damping::Rayleigh { alpha: 0.0, beta: 0.01 }),
         _ => ElasticMaterial::glass(),

@@ -46,7 +46,7 @@ pub struct FractureSettings {
     /// (smoothing, strength spread, cracks per step). Default [`CrackCriterion`]'s.
     pub crack: CrackCriterion,
     /// How contacts with the scene's rapier colliders are resolved (margin, the
-    /// bodies' friction and restitution, solver passes). Default
+    /// bodies' friction and restitution, solver sweeps). Default
     /// [`ContactSettings`]'s.
     pub contact: ContactSettings,
 }

@@ -752,7 +752,7 @@ impl Body {
         let mut report = match contact {
             Some((query, settings)) => {
                 let started = std::time::Instant::now();
-                let mut report = self.resolve_contacts(dt, &rhs, &mut v, query, settings);
+                let mut report = self.resolve_contacts(dt, &mut v, query, settings);
                 report.seconds = started.elapsed().as_secs_f64();
                 report
             }
@@ -776,11 +776,10 @@ impl Body {
     }
 
     /// Finds the contacts of the surface's motion under `v` (the unconstrained
-    /// solution) and re-solves `A v = rhs` with them (see [`crate::sim::contact`]).
+    /// solution) and adds their impulses' response to `v` (see [`crate::sim::contact`]).
     fn resolve_contacts(
         &self,
         dt: Real,
-        rhs: &[Real],
         v: &mut [Real],
         query: &mut dyn ContactQuery,
         cs: &ContactSettings,
@@ -788,12 +787,26 @@ impl Body {
         let mut report = ContactReport::default();
         let surface = self.mesh.surface();
         let tets = self.mesh.tets();
+        // The contact points: the surface's vertices, each a convex combination of its
+        // element's nodes; a body without surface triangles (a shard of material that
+        // no surface reaches) touches by its nodes, so it cannot fall through the world.
+        let by_nodes = surface.vertex_count() == 0;
+        let element = |vtx: usize| -> ([u32; 4], [Real; 4]) {
+            if by_nodes {
+                ([vtx as u32; 4], [1.0, 0.0, 0.0, 0.0])
+            } else {
+                (tets[surface.vertex_tet[vtx] as usize], surface.vertex_bary[vtx])
+            }
+        };
         let at = |flat: &[Real], vtx: usize| -> Vec3 {
-            let t = tets[surface.vertex_tet[vtx] as usize];
-            let w = surface.vertex_bary[vtx];
+            let (t, w) = element(vtx);
             (0..4).map(|k| vec3(flat, t[k] as usize) * w[k]).sum()
         };
-        let count = surface.vertex_count();
+        let count = if by_nodes {
+            self.node_count()
+        } else {
+            surface.vertex_count()
+        };
         let (mut from, mut to) = (Vec::with_capacity(count), Vec::with_capacity(count));
         let (mut lo, mut hi) = (Vec3::repeat(Real::INFINITY), Vec3::repeat(Real::NEG_INFINITY));
         for vtx in 0..count {
@@ -820,8 +833,7 @@ impl Body {
                 continue;
             }
             let v0 = at(&self.velocities, vtx);
-            let t = tets[surface.vertex_tet[vtx] as usize];
-            let w = surface.vertex_bary[vtx];
+            let (t, w) = element(vtx);
             for cp in &found {
                 report.contacts += 1;
                 report.max_penetration = report.max_penetration.max(-cp.gap);
@@ -881,9 +893,7 @@ impl Body {
         let system = self.system.as_ref().expect("the step built its system");
         let end = |node: usize| vec3(&self.positions, node);
         let problem = contact::Problem {
-            a: &system.a,
-            precond: &|r: &[Real], z: &mut [Real]| system.solver.precondition(r, z),
-            b: rhs,
+            inverse: &|x: &mut [Real], columns: usize| system.solver.inverse_columns(&system.a, x, columns),
             start: &self.velocities,
             constraints: &constraints,
             others: &others,

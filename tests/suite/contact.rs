@@ -160,3 +160,103 @@ fn a_body_at_50_m_per_s_does_not_pass_through_a_thin_plate() {
     );
     assert!(body.center_of_mass().y > 0.0);
 }
+
+#[test]
+fn contact_adds_no_energy_to_small_stiff_shards_landing_on_corners_and_edges() {
+    // The shape of a small fracture fragment: a 2 cm glass cube of 2³ cells (its rest
+    // shape tilted, so a corner or an edge lands first), sliding and falling. Its
+    // contact nodes are held at different bounds; a stiff body cannot follow those
+    // exactly, and an active-set solve of the full system forced it to (elastic
+    // energies of 10⁴ J and speeds of 10⁴ m/s on a 20 g shard, with or without
+    // friction). The complementarity solution only pushes, so energy can only fall.
+    let mut worst = (0.0, String::new());
+    for mu in [0.0, 0.5] {
+        for a in 0..6 {
+            for b in 0..4 {
+                for velocity in [Vec3::new(0.5, -0.3, 0.0), Vec3::new(2.0, -1.0, 0.0)] {
+                    let rotation =
+                        nalgebra::Rotation3::from_euler_angles(0.3 + 0.5 * a as f64, 0.2 + 0.6 * b as f64, 0.7);
+                    let cube = box_lattice(Vec3::repeat(-0.01), Vec3::repeat(0.01), [2; 3]).unwrap();
+                    let lift = 0.003
+                        - cube
+                            .nodes()
+                            .iter()
+                            .map(|p| (rotation * p).y)
+                            .fold(f64::INFINITY, f64::min);
+                    let nodes = cube
+                        .nodes()
+                        .iter()
+                        .map(|p| rotation * p + Vec3::new(0.0, lift, 0.0))
+                        .collect();
+                    let mesh = cube.with_nodes(nodes).unwrap();
+                    let mut body = Body::new(mesh, ElasticMaterial::glass(), BodySettings::default()).unwrap();
+                    body.set_velocities(|_, _| velocity);
+                    let settings = ContactSettings {
+                        friction: mu,
+                        ..Default::default()
+                    };
+                    let mut scene = ground(mu);
+                    let start = body.total_energy();
+                    for _ in 0..90 {
+                        body.step_with_contacts(DT, &mut scene, &settings).unwrap();
+                        let gain = body.total_energy() - start;
+                        if gain > worst.0 {
+                            worst = (gain, format!("μ {mu}, tilt ({a}, {b}), v {velocity:?}"));
+                        }
+                    }
+                    assert!(lowest(&body) > -2e-4, "sank to {} m ({})", lowest(&body), worst.1);
+                }
+            }
+        }
+    }
+    // Allowed: round-off and the margin's worth of potential energy (2e-4 J for 20 g).
+    let allowed = 1e-3 * 0.02 * 9.81;
+    assert!(worst.0 <= allowed, "energy grew by {} J ({})", worst.0, worst.1);
+}
+
+#[test]
+fn a_stiff_block_started_inside_the_ground_is_pushed_out_and_stays_on_it() {
+    // A fragment can be born overlapping the ground; it must come out on top.
+    let size = 0.2;
+    let mut body = cube(
+        size,
+        -0.3 * size,
+        2,
+        ElasticMaterial::glass(),
+        Vec3::new(0.0, -9.81, 0.0),
+    );
+    let (mut scene, settings) = (ground(0.5), ContactSettings::default());
+    let mut lowest_seen = f64::INFINITY;
+    for step in 0..120 {
+        body.step_with_contacts(DT, &mut scene, &settings).unwrap();
+        if step >= 30 {
+            lowest_seen = lowest_seen.min(lowest(&body));
+        }
+    }
+    // 6 cm at the push-out speed (2 m/s) takes 2 steps; after half a second it sits
+    // on the ground within 1 % of its size, at rest.
+    assert!(lowest_seen > -0.01 * size, "lowest point {lowest_seen} m after 0.5 s");
+    assert!(lowest(&body) < 0.01 * size, "floats at {} m", lowest(&body));
+    assert!(body.kinetic_energy() < 1e-6 * body.total_mass(), "still moving");
+}
+
+#[test]
+fn a_shard_without_surface_triangles_lands_on_its_nodes_instead_of_falling_through() {
+    // Fracture can leave a sliver of material that no surface triangle reaches; with
+    // nothing to collide, it fell forever. It touches by its nodes instead.
+    let lattice = box_lattice(Vec3::new(-0.01, 0.05, -0.01), Vec3::new(0.01, 0.07, 0.01), [1; 3]).unwrap();
+    let mesh = bevy_fracture::sim::TetMesh::with_surface(
+        lattice.nodes().to_vec(),
+        lattice.tets().to_vec(),
+        Default::default(),
+    )
+    .unwrap();
+    let mut body = Body::new(mesh, ElasticMaterial::glass(), BodySettings::default()).unwrap();
+    let (mut scene, settings) = (ground(0.5), ContactSettings::default());
+    for _ in 0..90 {
+        body.step_with_contacts(DT, &mut scene, &settings).unwrap();
+    }
+    let low = body.positions().iter().map(|p| p.y).fold(f64::INFINITY, f64::min);
+    assert!(low.abs() < 2e-4, "lowest node at {low} m after 1.5 s");
+    assert!(body.kinetic_energy() < 1e-6 * body.total_mass());
+}

@@ -5,11 +5,11 @@
 //! unconstrained velocity and asks a [`ContactQuery`] what the vertex would touch on the
 //! way (a swept query, so a fast body cannot step through a thin plate). Each contact
 //! becomes a velocity constraint `n · (v − v_other) ≥ target` on the nodes of the
-//! vertex's element, and the step is solved again with the constraints inside the
-//! implicit system (a filtered conjugate gradient preconditioned with the body's own
-//! factorisation, Baraff & Witkin 1998 §5.3). An active set decides which contacts
-//! push and which separate; Coulomb friction sticks a node while its tangential
-//! impulse stays inside the cone and slides it with the kinetic impulse otherwise.
+//! vertex's element. The body's own inverse (its factorisation) gives how each
+//! contact node's velocity answers an impulse at every other (the Delassus operator),
+//! and a projected Gauss–Seidel over it finds impulses that never pull, hold the
+//! bound, and obey Coulomb's cone: a node sticks while its tangential impulse stays
+//! inside `μ λ_n` and rubs at the rim otherwise.
 //! Contact forces are part of the solve, so they deform and stress the body like any
 //! other load: an impact is what cracks it.
 //!
@@ -107,12 +107,12 @@ pub struct ContactSettings {
     /// Default 2. (Penetration is removed over a few steps rather than in one violent
     /// kick.)
     pub max_push_speed: Real,
-    /// Active-set passes per step (activate violated contacts, release pulling ones,
-    /// switch stick and slip). Default 6.
-    pub passes: usize,
-    /// Relative residual of each constrained solve. Default 1e-6.
+    /// The contact solve stops when a Gauss–Seidel sweep changes no contact's
+    /// velocity by more than this times the largest bound or free approach speed (at
+    /// least 1 mm/s).
+    /// Default 1e-6.
     pub tolerance: Real,
-    /// Iteration cap of each constrained solve. Default 200.
+    /// Most Gauss–Seidel sweeps over the contacts per step. Default 200.
     pub max_iterations: usize,
 }
 
@@ -125,7 +125,6 @@ impl Default for ContactSettings {
             restitution: 0.0,
             bounce_threshold: 0.5,
             max_push_speed: 2.0,
-            passes: 6,
             tolerance: 1e-6,
             max_iterations: 200,
         }
@@ -154,13 +153,14 @@ pub struct ContactReport {
     pub active_nodes: usize,
     /// Nodes sliding (kinetic friction) in the final solve.
     pub sliding_nodes: usize,
-    /// Active-set passes run.
+    /// Gauss–Seidel sweeps run.
     pub passes: usize,
-    /// Conjugate-gradient iterations over all passes.
+    /// Right-hand sides solved with the body's inverse (one per contact node degree
+    /// of freedom for the Delassus operator, and the final correction).
     pub iterations: usize,
     /// Deepest penetration found at the start of the step, m (0 when none).
     pub max_penetration: Real,
-    /// Whether the last pass still changed the active set or missed its tolerance.
+    /// Whether the sweeps stopped at `max_iterations` short of the tolerance.
     pub unconverged: bool,
     /// Seconds spent on queries and the constrained solve.
     pub seconds: f64,

@@ -221,18 +221,42 @@ impl SystemSolver {
         )
     }
 
-    /// `z ≈ A⁻¹ r`: the factor's solve (direct) or the Jacobi preconditioner (CG).
-    pub(crate) fn precondition(&self, r: &[Real], z: &mut [Real]) {
+    /// Overwrites the `columns` right-hand sides in `x` (column-major, `a`'s dimension
+    /// each) with `A⁻¹` applied to them: one multi-column triangular solve with the
+    /// factor (direct; when the factor is an earlier step's, this is the nearby
+    /// matrix's inverse), or a Jacobi-preconditioned CG per column (CG; a column that
+    /// misses the tolerance keeps its best iterate).
+    pub(crate) fn inverse_columns(&self, a: &SymMatrix, x: &mut [Real], columns: usize) {
+        let n = a.pattern.dim();
         match self {
-            Self::Direct { .. } => {
-                z.copy_from_slice(r);
-                self.apply_inverse(z);
+            Self::Direct { symbolic, values } => {
+                let par = faer::get_global_parallelism();
+                let mut mem = MemBuffer::new(symbolic.solve_in_place_scratch::<Real>(columns, par));
+                LltRef::new(symbolic, values).solve_in_place_with_conj(
+                    Conj::No,
+                    MatMut::from_column_major_slice_mut(x, n, columns),
+                    par,
+                    MemStack::new(&mut mem),
+                );
             }
-            Self::Cg { inv_diag, .. } => z.iter_mut().zip(r).zip(inv_diag).for_each(|((z, r), d)| *z = r * d),
+            Self::Cg {
+                inv_diag,
+                tolerance,
+                max_iterations,
+            } => {
+                for col in x.chunks_exact_mut(n) {
+                    let b = col.to_vec();
+                    col.iter_mut().zip(&b).zip(inv_diag).for_each(|((x, b), d)| *x = b * d);
+                    let jacobi = |r: &[Real], z: &mut [Real]| {
+                        z.iter_mut().zip(r).zip(inv_diag).for_each(|((z, r), d)| *z = r * d)
+                    };
+                    // Not converging leaves the last iterate: still a fair response.
+                    let _ = pcg(a, jacobi, &b, col, *tolerance, *max_iterations);
+                }
+            }
         }
     }
 
-    /// `x ← A⁻¹ x` with the factor (identity for CG).
     fn apply_inverse(&self, x: &mut [Real]) {
         if let Self::Direct { symbolic, values } = self {
             let n = x.len();

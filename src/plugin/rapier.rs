@@ -19,7 +19,9 @@ use bevy::prelude::*;
 use bevy_rapier3d::plugin::{PhysicsSet, RapierContextInitialization};
 use bevy_rapier3d::prelude::{ExternalImpulse, QueryFilter, ReadRapierContext};
 use bevy_rapier3d::rapier::geometry::ColliderHandle;
-use bevy_rapier3d::rapier::parry::query::Ray;
+use bevy_rapier3d::rapier::parry::math::Pose;
+use bevy_rapier3d::rapier::parry::query::{PointQuery, Ray};
+use bevy_rapier3d::rapier::parry::shape::{FeatureId, Shape, TriMesh, TriMeshFlags};
 
 use super::FractureSystems;
 use crate::sim::contact::{ContactPoint, ContactQuery, RigidResponse};
@@ -41,12 +43,17 @@ pub struct RapierBridge {
 
 impl Plugin for FractureRapierPlugin {
     fn build(&self, app: &mut App) {
-        app.init_resource::<PendingRigidImpulses>().add_systems(
-            self.schedule,
-            apply_rigid_impulses
-                .after(super::systems::step_bodies)
-                .in_set(FractureSystems::Solve),
-        );
+        app.init_resource::<PendingRigidImpulses>()
+            .init_resource::<BodyContacts>()
+            .add_systems(
+                self.schedule,
+                (
+                    snapshot_bodies.in_set(FractureSystems::Contact),
+                    apply_rigid_impulses
+                        .after(super::systems::step_bodies)
+                        .in_set(FractureSystems::Solve),
+                ),
+            );
     }
 
     fn finish(&self, app: &mut App) {
@@ -74,6 +81,7 @@ pub(crate) struct SceneContact<'w, 's> {
     bridge: Option<Res<'w, RapierBridge>>,
     context: ReadRapierContext<'w, 's>,
     pending: ResMut<'w, PendingRigidImpulses>,
+    bodies: ResMut<'w, BodyContacts>,
 }
 
 fn glam(v: &SimVec3) -> Vec3 {
@@ -90,22 +98,42 @@ impl SceneContact<'_, '_> {
     /// queued for [`apply_rigid_impulses`].
     pub(crate) fn step(
         &mut self,
+        entity: Entity,
         body: &mut crate::sim::Body,
         dt: Real,
         settings: &crate::sim::contact::ContactSettings,
     ) -> Result<crate::sim::contact::ContactReport, crate::sim::StepError> {
+        // Impulses other bodies' contacts owe this one.
+        if let Some(owed) = self.bodies.owed.remove(&entity) {
+            body.apply_impulses_at(&owed);
+        }
         let active = self.bridge.as_ref().is_some_and(|b| b.active);
-        let Some(context) = active.then(|| self.context.single().ok()).flatten() else {
-            return body.step(dt).map(|_| Default::default());
-        };
-        let mut query = RapierQuery {
-            context: &context,
-            candidates: Vec::new(),
+        let context = active.then(|| self.context.single().ok()).flatten();
+        let mut query = SceneQuery {
+            rapier: context.as_ref().map(|context| RapierQuery {
+                context,
+                candidates: Vec::new(),
+            }),
+            bodies: BodyQuery {
+                contacts: &mut self.bodies,
+                this: entity,
+                candidates: Vec::new(),
+                friction: settings.friction,
+                restitution: settings.restitution,
+            },
         };
         let (_, report) = body.step_with_contacts(dt, &mut query, settings)?;
+        let mut supported = false;
         for j in &report.impulses {
-            let collider = Entity::from_bits(j.other);
-            let Some(parent) = context.colliders.collider_parent(context.rigidbody_set, collider) else {
+            let other = Entity::from_bits(j.other);
+            if self.bodies.index.contains_key(&other) {
+                // The other body takes the opposite impulse in its step (this frame if
+                // it has not stepped yet, else the next).
+                self.bodies.owed.entry(other).or_default().push((j.point, -j.impulse));
+                continue;
+            }
+            let Some(context) = context.as_ref() else { continue };
+            let Some(parent) = context.colliders.collider_parent(context.rigidbody_set, other) else {
                 continue;
             };
             let handle = context.rigidbody_set.entity2body().get(&parent).copied();
@@ -114,9 +142,26 @@ impl SceneContact<'_, '_> {
                 .is_some_and(|rb| rb.is_dynamic())
             {
                 self.pending.0.push((parent, -j.impulse, j.point));
+            } else {
+                supported = true;
             }
         }
+        if supported {
+            self.bodies.supported.insert(entity);
+        } else {
+            self.bodies.supported.remove(&entity);
+        }
+        // Others stepping after this body see where it went.
+        if let Some(&i) = self.bodies.index.get(&entity) {
+            self.bodies.snapshots[i] = Snapshot::of(body, supported);
+        }
         Ok(report)
+    }
+
+    /// Bodies whose contacts this step owe an impulse and that are not being stepped
+    /// (asleep): the caller wakes them.
+    pub(crate) fn owed_sleepers(&self) -> impl Iterator<Item = Entity> + '_ {
+        self.bodies.owed.keys().copied()
     }
 }
 
@@ -168,6 +213,73 @@ struct RapierQuery<'a, 'c> {
     candidates: Vec<ColliderHandle>,
 }
 
+/// What a vertex moving from `p0` to `p1` touches on `shape` at `pose`: the gap at
+/// `p0` (negative inside), the outward normal and the nearest point, or `None` when
+/// it stays farther than `margin`.
+fn touch(
+    shape: &dyn Shape,
+    pose: &Pose,
+    p0: Vec3,
+    p1: Vec3,
+    margin: Real,
+    solid_inside: bool,
+) -> Option<(Real, Vec3, Vec3)> {
+    let path = p1 - p0;
+    let reach = path.length() as Real + margin;
+    let proj = shape.project_point(pose, p0, false);
+    // A triangle mesh's projection does not say inside; its pseudo-normals do.
+    let contains = |p: Vec3, projected: bool| match shape.as_trimesh() {
+        Some(mesh) => solid_inside && mesh.pseudo_normals_if_oriented().is_some() && mesh.contains_point(pose, p),
+        None => projected && solid_inside,
+    };
+    let inside = contains(p0, proj.is_inside);
+    let d = p0 - proj.point;
+    let dist = d.length();
+    let (mut gap, mut normal) = if dist > 1e-7 {
+        let n = if inside { -d / dist } else { d / dist };
+        (if inside { -dist } else { dist } as Real, n)
+    } else if let Some(mesh) = shape.as_trimesh() {
+        // On a triangle mesh (another body; a crack's two faces coincide when it
+        // opens): the outward normal of the triangle it sits on.
+        let local = pose.inverse_transform_point(p0);
+        let (_, feature) = mesh.project_local_point_and_get_feature(local);
+        let FeatureId::Face(t) = feature else { return None };
+        let n = mesh.triangle(t % mesh.num_triangles() as u32).normal()?;
+        (0.0, pose.rotation * n)
+    } else {
+        // On the surface: the normal of the face the vertex sits on.
+        let dir = if path.length() > 1e-9 {
+            path.normalize()
+        } else {
+            Vec3::NEG_Y
+        };
+        let ray = Ray::new(p0 - dir * 1e-3, dir);
+        let hit = shape.cast_ray_and_get_normal(pose, &ray, 2e-3, false)?;
+        (0.0, hit.normal)
+    };
+    if gap > reach {
+        return None;
+    }
+    if gap > margin {
+        // Swept: the face the vertex crosses this step, which for a thin plate is not
+        // the nearest face at the end.
+        let ray = Ray::new(p0, path);
+        match shape.cast_ray_and_get_normal(pose, &ray, 1.0, true) {
+            Some(hit) if hit.time_of_impact > 0.0 => {
+                normal = hit.normal;
+                gap = -(path.dot(hit.normal) * hit.time_of_impact) as Real;
+            }
+            _ => {
+                let end = shape.project_point(pose, p1, false);
+                if !contains(p1, end.is_inside) && (p1 - end.point).length() as Real > margin {
+                    return None;
+                }
+            }
+        }
+    }
+    Some((gap, normal, proj.point))
+}
+
 impl ContactQuery for RapierQuery<'_, '_> {
     fn begin(&mut self, min: &SimVec3, max: &SimVec3) -> bool {
         let aabb = Aabb3d {
@@ -187,55 +299,21 @@ impl ContactQuery for RapierQuery<'_, '_> {
     fn query(&mut self, from: &SimVec3, to: &SimVec3, margin: Real, out: &mut Vec<ContactPoint>) {
         let colliders = &self.context.colliders.colliders;
         let bodies = &self.context.rigidbody_set.bodies;
-        let (p0, p1) = (glam(from), glam(to));
-        let path = p1 - p0;
-        let reach = path.length() as Real + margin;
         for &handle in &self.candidates {
             let Some(collider) = colliders.get(handle) else {
                 continue;
             };
-            let (shape, pose) = (collider.shape(), collider.position());
-            let proj = shape.project_point(pose, p0, false);
-            let d = p0 - proj.point;
-            let dist = d.length();
-            let (mut gap, mut normal) = if dist > 1e-7 {
-                let n = if proj.is_inside { -d / dist } else { d / dist };
-                (if proj.is_inside { -dist } else { dist } as Real, n)
-            } else {
-                // On the surface: the normal of the face the vertex sits on.
-                let dir = if path.length() > 1e-9 {
-                    path.normalize()
-                } else {
-                    Vec3::NEG_Y
-                };
-                let ray = Ray::new(p0 - dir * 1e-3, dir);
-                match shape.cast_ray_and_get_normal(pose, &ray, 2e-3, false) {
-                    Some(hit) => (0.0, hit.normal),
-                    None => continue,
-                }
-            };
-            if gap > reach {
+            let Some((gap, normal, at)) = touch(
+                collider.shape(),
+                collider.position(),
+                glam(from),
+                glam(to),
+                margin,
+                true,
+            ) else {
                 continue;
-            }
-            if gap > margin {
-                // Swept: the face the vertex crosses this step, which for a thin
-                // plate is not the nearest face at the end.
-                let ray = Ray::new(p0, path);
-                match shape.cast_ray_and_get_normal(pose, &ray, 1.0, true) {
-                    Some(hit) if hit.time_of_impact > 0.0 => {
-                        normal = hit.normal;
-                        gap = -(path.dot(hit.normal) * hit.time_of_impact) as Real;
-                    }
-                    _ => {
-                        let end = shape.project_point(pose, p1, false);
-                        if !end.is_inside && (p1 - end.point).length() as Real > margin {
-                            continue;
-                        }
-                    }
-                }
-            }
+            };
             let parent = collider.parent().and_then(|h| bodies.get(h));
-            let at = proj.point;
             let velocity = parent.map_or(Vec3::ZERO, |rb| rb.velocity_at_point(at));
             let rigid = parent.filter(|rb| rb.is_dynamic() && rb.mass() > 0.0).map(|rb| {
                 let props = rb.mass_properties();
@@ -269,4 +347,237 @@ impl ContactQuery for RapierQuery<'_, '_> {
             });
         }
     }
+}
+
+/// Rapier's colliders (when the bridge is active) and the other bodies.
+struct SceneQuery<'a, 'c, 'b> {
+    rapier: Option<RapierQuery<'a, 'c>>,
+    bodies: BodyQuery<'b>,
+}
+
+impl ContactQuery for SceneQuery<'_, '_, '_> {
+    fn begin(&mut self, min: &SimVec3, max: &SimVec3) -> bool {
+        let rapier = self.rapier.as_mut().is_some_and(|r| r.begin(min, max));
+        let bodies = self.bodies.begin(min, max);
+        rapier || bodies
+    }
+
+    fn query(&mut self, from: &SimVec3, to: &SimVec3, margin: Real, out: &mut Vec<ContactPoint>) {
+        if let Some(r) = self.rapier.as_mut().filter(|r| !r.candidates.is_empty()) {
+            r.query(from, to, margin, out);
+        }
+        if !self.bodies.candidates.is_empty() {
+            self.bodies.query(from, to, margin, out);
+        }
+    }
+}
+
+/// A body's surface as the other bodies see it.
+pub(crate) struct Snapshot {
+    /// Bounds of the surface (or the nodes), m.
+    min: SimVec3,
+    max: SimVec3,
+    /// Surface vertices, m, and their velocities, m/s.
+    positions: Vec<SimVec3>,
+    velocities: Vec<SimVec3>,
+    triangles: Vec<[u32; 3]>,
+    /// The surface as a parry triangle mesh with pseudo-normals (inside tests), built
+    /// when another body first comes near; `None` inside when it cannot be built.
+    mesh: Option<Option<TriMesh>>,
+    /// How it answers as a free rigid body; `None` when it is supported.
+    rigid: Option<RigidResponse>,
+}
+
+impl Snapshot {
+    /// `supported`: the body rests on something fixed (or sleeps), so a body landing
+    /// on it meets a wall, not a free body to share its velocity with (which would let
+    /// the upper of a stack sink a little every step). Its reaction still reaches it.
+    fn of(body: &crate::sim::Body, supported: bool) -> Self {
+        let positions = body.surface_positions();
+        let velocities = body.surface_velocities();
+        let (mut min, mut max) = (SimVec3::repeat(Real::INFINITY), SimVec3::repeat(Real::NEG_INFINITY));
+        for p in &positions {
+            min = min.inf(p);
+            max = max.sup(p);
+        }
+        Self {
+            min,
+            max,
+            positions,
+            velocities,
+            triangles: body.mesh().surface().triangles.clone(),
+            mesh: None,
+            rigid: (!supported).then(|| body.rigid_response()),
+        }
+    }
+
+    fn mesh(&mut self) -> Option<&TriMesh> {
+        if self.mesh.is_none() {
+            let vertices: Vec<Vec3> = self.positions.iter().map(glam).collect();
+            let built = (!self.triangles.is_empty()).then(|| {
+                TriMesh::with_flags(vertices.clone(), self.triangles.clone(), TriMeshFlags::ORIENTED)
+                    .or_else(|_| TriMesh::new(vertices, self.triangles.clone()))
+                    .ok()
+            });
+            self.mesh = Some(built.flatten());
+        }
+        self.mesh.as_ref().and_then(|m| m.as_ref())
+    }
+}
+
+/// Every body's surface for contact between bodies (refreshed as each body steps)
+/// and the impulses owed to bodies by contacts other bodies resolved.
+#[derive(Resource, Default)]
+pub(crate) struct BodyContacts {
+    snapshots: Vec<Snapshot>,
+    entities: Vec<Entity>,
+    index: rustc_hash::FxHashMap<Entity, usize>,
+    owed: rustc_hash::FxHashMap<Entity, Vec<(SimVec3, SimVec3)>>,
+    /// Bodies that pressed on a fixed or kinematic collider in their last step.
+    supported: rustc_hash::FxHashSet<Entity>,
+    /// Pairs split by a crack that has not opened yet: their crack faces coincide,
+    /// so they do not collide until no vertex of either is within the margin of the
+    /// other (the crack has opened).
+    opening: rustc_hash::FxHashSet<(Entity, Entity)>,
+    /// Opening pairs found still touching this frame.
+    touching: rustc_hash::FxHashSet<(Entity, Entity)>,
+}
+
+fn pair(a: Entity, b: Entity) -> (Entity, Entity) {
+    if a < b { (a, b) } else { (b, a) }
+}
+
+/// Takes every body's surface before the solve (asleep ones too: they are obstacles
+/// for the awake).
+pub(crate) fn snapshot_bodies(
+    bodies: Query<(Entity, &super::SimBody, Has<super::Sleeping>), Without<super::Frozen>>,
+    born: Query<(Entity, &super::Fragment), Added<super::Fragment>>,
+    mut contacts: ResMut<BodyContacts>,
+) {
+    let contacts = &mut *contacts;
+    // Cracks that opened last frame release their pairs; new fragments start
+    // touching their parent and whatever their parent was still touching.
+    let touching = std::mem::take(&mut contacts.touching);
+    contacts.opening.retain(|p| touching.contains(p));
+    for (fragment, of) in &born {
+        let inherited: Vec<Entity> = contacts
+            .opening
+            .iter()
+            .filter_map(|&(a, b)| (a == of.parent).then_some(b).or((b == of.parent).then_some(a)))
+            .collect();
+        contacts.opening.insert(pair(fragment, of.parent));
+        for other in inherited {
+            contacts.opening.insert(pair(fragment, other));
+        }
+    }
+    contacts.snapshots.clear();
+    contacts.entities.clear();
+    contacts.index.clear();
+    if bodies.iter().len() < 2 {
+        return;
+    }
+    for (entity, body, asleep) in &bodies {
+        contacts.index.insert(entity, contacts.snapshots.len());
+        contacts.entities.push(entity);
+        let supported = asleep || contacts.supported.contains(&entity);
+        contacts.snapshots.push(Snapshot::of(&body.0, supported));
+    }
+    // What is owed to, or known of, bodies that are gone is dropped.
+    let index = &contacts.index;
+    contacts.owed.retain(|e, _| index.contains_key(e));
+    contacts.supported.retain(|e| index.contains_key(e));
+}
+
+/// A [`ContactQuery`] answered by the other bodies' surfaces.
+struct BodyQuery<'b> {
+    contacts: &'b mut BodyContacts,
+    this: Entity,
+    candidates: Vec<usize>,
+    friction: Real,
+    restitution: Real,
+}
+
+impl ContactQuery for BodyQuery<'_> {
+    fn begin(&mut self, min: &SimVec3, max: &SimVec3) -> bool {
+        let this = self.contacts.index.get(&self.this).copied();
+        self.candidates = (0..self.contacts.snapshots.len())
+            .filter(|&i| Some(i) != this)
+            .filter(|&i| {
+                let s = &self.contacts.snapshots[i];
+                (0..3).all(|d| s.min[d] <= max[d] && s.max[d] >= min[d])
+            })
+            .collect();
+        !self.candidates.is_empty()
+    }
+
+    fn query(&mut self, from: &SimVec3, to: &SimVec3, margin: Real, out: &mut Vec<ContactPoint>) {
+        let reach = (to - from).norm() + margin;
+        for &i in &self.candidates {
+            let entity = self.contacts.entities[i];
+            let snapshot = &mut self.contacts.snapshots[i];
+            if (0..3).any(|d| from[d] < snapshot.min[d] - reach || from[d] > snapshot.max[d] + reach) {
+                continue;
+            }
+            let rigid = snapshot.rigid;
+            let opening = self.contacts.opening.contains(&pair(self.this, entity));
+            let snapshot = &mut self.contacts.snapshots[i];
+            let Some(mesh) = snapshot.mesh() else { continue };
+            let oriented = mesh.pseudo_normals_if_oriented().is_some();
+            let Some((gap, normal, at)) = touch(mesh, &Pose::IDENTITY, glam(from), glam(to), margin, oriented) else {
+                continue;
+            };
+            if opening {
+                if gap <= margin {
+                    self.contacts.touching.insert(pair(self.this, entity));
+                }
+                continue;
+            }
+
+            // The other surface's velocity where it is touched: its nearest triangle's,
+            // by barycentric weights.
+            let (_, feature) = mesh.project_local_point_and_get_feature(at);
+            let velocity = match feature {
+                FeatureId::Face(t) if (t as usize) < snapshot.triangles.len() => {
+                    let tri = snapshot.triangles[t as usize].map(|k| k as usize);
+                    let [a, b, c] = tri.map(|k| snapshot.positions[k]);
+                    let w = barycentric(&sim(at), &a, &b, &c);
+                    tri.iter().zip(w).map(|(&k, w)| snapshot.velocities[k] * w).sum()
+                }
+                FeatureId::Vertex(v) if (v as usize) < snapshot.velocities.len() => snapshot.velocities[v as usize],
+                _ => {
+                    let nearest = (0..snapshot.positions.len())
+                        .min_by(|&a, &b| {
+                            (snapshot.positions[a] - sim(at))
+                                .norm_squared()
+                                .total_cmp(&(snapshot.positions[b] - sim(at)).norm_squared())
+                        })
+                        .unwrap_or(0);
+                    snapshot.velocities.get(nearest).copied().unwrap_or_default()
+                }
+            };
+            out.push(ContactPoint {
+                normal: sim(normal).normalize(),
+                gap,
+                velocity,
+                // Both sides are fracture bodies with the same settings.
+                friction: self.friction,
+                restitution: self.restitution,
+                other: entity.to_bits(),
+                rigid,
+            });
+        }
+    }
+}
+
+/// Barycentric coordinates of `p` projected on triangle `abc` (clamped to it).
+fn barycentric(p: &SimVec3, a: &SimVec3, b: &SimVec3, c: &SimVec3) -> [Real; 3] {
+    let (v0, v1, v2) = (b - a, c - a, p - a);
+    let (d00, d01, d11, d20, d21) = (v0.dot(&v0), v0.dot(&v1), v1.dot(&v1), v2.dot(&v0), v2.dot(&v1));
+    let den = d00 * d11 - d01 * d01;
+    if den.abs() < 1e-300 {
+        return [1.0, 0.0, 0.0];
+    }
+    let v = ((d11 * d20 - d01 * d21) / den).clamp(0.0, 1.0);
+    let w = ((d00 * d21 - d01 * d20) / den).clamp(0.0, 1.0 - v);
+    [1.0 - v - w, v, w]
 }

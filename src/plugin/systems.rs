@@ -223,11 +223,16 @@ pub(crate) struct NoScene<'w, 's> {
 impl NoScene<'_, '_> {
     fn step(
         &mut self,
+        _: Entity,
         body: &mut Body,
         dt: f64,
         _: &crate::sim::contact::ContactSettings,
     ) -> Result<crate::sim::contact::ContactReport, crate::sim::StepError> {
         body.step(dt).map(|_| Default::default())
+    }
+
+    fn owed_sleepers(&self) -> std::iter::Empty<Entity> {
+        std::iter::empty()
     }
 }
 
@@ -256,7 +261,7 @@ pub(crate) fn step_bodies(
         sim.0.set_gravity(gravity);
         let mut failed = false;
         for _ in 0..substeps {
-            match scene.step(&mut sim.0, h, &settings.contact) {
+            match scene.step(entity, &mut sim.0, h, &settings.contact) {
                 Ok(report) => {
                     contact_seconds += report.seconds;
                     timings.contacts += report.contacts;
@@ -286,6 +291,10 @@ pub(crate) fn step_bodies(
         if rest.0 >= settings.sleep_time as f64 {
             commands.entity(entity).insert(Sleeping);
         }
+    }
+    // Bodies asleep that a contact pushed wake to take the impulse.
+    for e in scene.owed_sleepers() {
+        commands.entity(e).try_remove::<Sleeping>();
     }
     let total = started.elapsed().as_secs_f64();
     timings.contact_s += contact_seconds;

@@ -1038,6 +1038,84 @@ impl Body {
             .collect()
     }
 
+    /// The velocities of the embedded surface's vertices, m/s (in the order of
+    /// [`Self::surface_positions`]).
+    pub fn surface_velocities(&self) -> Vec<Vec3> {
+        let s = self.mesh.surface();
+        s.vertex_tet
+            .iter()
+            .zip(&s.vertex_bary)
+            .map(|(&e, w)| {
+                let t = self.mesh.tets()[e as usize];
+                (0..4).map(|k| self.velocity(t[k] as usize) * w[k]).sum()
+            })
+            .collect()
+    }
+
+    /// How the body answers an impulse if it moved rigidly: its mass, centre of mass
+    /// and inertia about it (from the nodes' masses where they are now). Another
+    /// body's contact uses it to share a velocity with this one.
+    pub fn rigid_response(&self) -> contact::RigidResponse {
+        let center = self.center_of_mass();
+        let mut inertia = Mat3::zeros();
+        for i in 0..self.node_count() {
+            let r = self.position(i) - center;
+            inertia += (Mat3::identity() * r.norm_squared() - r * r.transpose()) * self.node_mass[i];
+        }
+        let mass = self.total_mass();
+        contact::RigidResponse {
+            inv_mass: if mass > 0.0 { 1.0 / mass } else { 0.0 },
+            inv_inertia: inertia.try_inverse().unwrap_or_else(Mat3::zeros),
+            center,
+        }
+    }
+
+    /// Applies each `(point, impulse)` (m, N·s) for the next step: to the nodes of
+    /// the element holding the surface vertex nearest to the point, by that vertex's
+    /// barycentric weights (to the nearest node for a body without surface
+    /// triangles); pinned nodes take none. Returns how many found a node to take them.
+    pub fn apply_impulses_at(&mut self, impulses: &[(Vec3, Vec3)]) -> usize {
+        let surface = self.mesh.surface();
+        let by_nodes = surface.vertex_count() == 0;
+        let points = if by_nodes {
+            self.positions()
+        } else {
+            self.surface_positions()
+        };
+        let mut taken = 0;
+        for (point, impulse) in impulses {
+            let Some(v) = (0..points.len()).min_by(|&a, &b| {
+                (points[a] - point)
+                    .norm_squared()
+                    .total_cmp(&(points[b] - point).norm_squared())
+            }) else {
+                return 0;
+            };
+            let (tet, w) = if by_nodes {
+                ([v as u32; 4], [1.0, 0.0, 0.0, 0.0])
+            } else {
+                (self.mesh.tets()[surface.vertex_tet[v] as usize], surface.vertex_bary[v])
+            };
+            let free: Real = (0..4)
+                .filter(|&k| !self.pinned[3 * tet[k] as usize])
+                .map(|k| w[k])
+                .sum();
+            if free <= 0.0 {
+                continue;
+            }
+            for k in 0..4 {
+                let node = tet[k] as usize;
+                if w[k] > 0.0 && !self.pinned[3 * node] {
+                    for d in 0..3 {
+                        self.impulses[3 * node + d] += impulse[d] * w[k] / free;
+                    }
+                }
+            }
+            taken += 1;
+        }
+        taken
+    }
+
     /// The volume the deformed surface encloses, m³, if it is closed and consistently
     /// oriented (see [`crate::sim::EmbeddedSurface::enclosed_volume`]).
     pub fn enclosed_volume(&self) -> Result<Real, crate::sim::mesh::OpenEdge> {

@@ -150,3 +150,129 @@ fn without_rapier_the_bridge_is_off_and_bodies_fall_freely() {
     // 1 s of free fall: 4.9 m.
     assert!(body(&app, e).center_of_mass().y < -4.0);
 }
+
+/// How deep the surface vertices of `a` are inside the closed surface of `b`, m (the
+/// deepest; 0 when none is inside).
+fn penetration(a: &bevy_fracture::sim::Body, b: &bevy_fracture::sim::Body) -> f64 {
+    use bevy_rapier3d::rapier::parry::math::Pose;
+    use bevy_rapier3d::rapier::parry::query::PointQuery;
+    use bevy_rapier3d::rapier::parry::shape::{TriMesh, TriMeshFlags};
+    let glam = |p: &SimVec3| Vec3::new(p.x as f32, p.y as f32, p.z as f32);
+    let vertices = b.surface_positions().iter().map(glam).collect();
+    let mesh = TriMesh::with_flags(vertices, b.mesh().surface().triangles.clone(), TriMeshFlags::ORIENTED).unwrap();
+    a.surface_positions()
+        .iter()
+        .map(|p| {
+            let p = glam(p);
+            if mesh.contains_point(&Pose::IDENTITY, p) {
+                mesh.distance_to_point(&Pose::IDENTITY, p, false) as f64
+            } else {
+                0.0
+            }
+        })
+        .fold(0.0, f64::max)
+}
+
+#[test]
+fn two_bodies_collide_without_passing_through_each_other_and_keep_their_momentum() {
+    // Head-on, no gravity: a 0.2 m cube at +2 m/s meets a 0.3 m cube at −1 m/s.
+    // Corotational elements: the impact turns them a little, and a linear element
+    // swells when it turns, which would read as overlap.
+    let mut app = app(Vec3::ZERO, true);
+    app.world_mut().resource_mut::<FractureSettings>().model = bevy_fracture::sim::ElementModel::Corotational;
+    let material = ElasticMaterial::new(1e7, 0.3, 1000.0);
+    let left = app
+        .world_mut()
+        .spawn((
+            cube(0.2, 3, material).with_velocity(Vec3::new(2.0, 0.0, 0.0)),
+            Transform::from_xyz(-0.3, 0.0, 0.0),
+        ))
+        .id();
+    let right = app
+        .world_mut()
+        .spawn((
+            cube(0.3, 3, material).with_velocity(Vec3::new(-1.0, 0.0, 0.0)),
+            Transform::from_xyz(0.3, 0.0, 0.0),
+        ))
+        .id();
+    app.update();
+    let total = |app: &App| momentum(body(app, left)) + momentum(body(app, right));
+    let energy = |app: &App| body(app, left).kinetic_energy() + body(app, right).kinetic_energy();
+    let (p0, e0) = (total(&app), energy(&app));
+    let mut overlap: f64 = 0.0;
+    for _ in 0..60 {
+        app.update();
+        let (a, b) = (body(&app, left), body(&app, right));
+        overlap = overlap.max(penetration(a, b)).max(penetration(b, a));
+    }
+    // They met (0.35 m apart at 3 m/s closing: within 0.12 s) and stayed apart.
+    assert!(
+        overlap < 0.01 * 0.2,
+        "a vertex went {overlap} m deep into the other body"
+    );
+    let v = |e: Entity| momentum(body(&app, e)).x / body(&app, e).total_mass();
+    assert!(
+        v(left) < 2.0 - 0.5 && v(right) > -1.0 + 0.5,
+        "they did not push each other: {} {}",
+        v(left),
+        v(right)
+    );
+    assert!(
+        v(left) <= v(right) + 1e-3,
+        "still approaching: {} {}",
+        v(left),
+        v(right)
+    );
+    let p1 = total(&app);
+    let scale = 2.0 * body(&app, left).total_mass();
+    assert!((p1 - p0).norm() < 0.02 * scale, "momentum {p0:?} before, {p1:?} after");
+    assert!(
+        energy(&app) <= e0 * 1.001,
+        "kinetic energy grew: {e0} → {}",
+        energy(&app)
+    );
+}
+
+#[test]
+fn a_body_stacked_on_another_rests_on_it() {
+    let mut app = app(Vec3::new(0.0, -9.81, 0.0), true);
+    app.world_mut().spawn((
+        RigidBody::Fixed,
+        Collider::cuboid(5.0, 0.1, 5.0),
+        Transform::from_xyz(0.0, -0.1, 0.0),
+    ));
+    let material = ElasticMaterial::new(1e7, 0.3, 1000.0)
+        .with_damping(bevy_fracture::sim::Damping::Rayleigh { alpha: 0.0, beta: 0.01 });
+    let lower = app
+        .world_mut()
+        .spawn((cube(0.3, 3, material), Transform::from_xyz(0.0, 0.16, 0.0)))
+        .id();
+    let upper = app
+        .world_mut()
+        .spawn((cube(0.2, 3, material), Transform::from_xyz(0.03, 0.5, 0.0)))
+        .id();
+    let low = |b: &bevy_fracture::sim::Body| b.surface_positions().iter().map(|p| p.y).fold(f64::INFINITY, f64::min);
+    let high = |b: &bevy_fracture::sim::Body| {
+        b.surface_positions()
+            .iter()
+            .map(|p| p.y)
+            .fold(f64::NEG_INFINITY, f64::max)
+    };
+    let mut sink: f64 = 0.0;
+    for _ in 0..120 {
+        app.update();
+        sink = sink.max(penetration(body(&app, upper), body(&app, lower)));
+    }
+    assert!(
+        sink < 0.01 * 0.2,
+        "a vertex of the upper body went {sink} m into the lower"
+    );
+    let gap = low(body(&app, upper)) - high(body(&app, lower));
+    assert!(gap < 0.01 * 0.2, "the upper body floats {gap} m above the lower");
+    let ke = body(&app, upper).kinetic_energy();
+    assert!(
+        ke < 1e-6 * body(&app, upper).total_mass()
+            || app.world().get::<bevy_fracture::prelude::Sleeping>(upper).is_some(),
+        "the upper body still moves: {ke} J"
+    );
+}

@@ -91,9 +91,84 @@ fn cross_matrix(r: &Vec3) -> Mat3 {
     Mat3::new(0.0, -r.z, r.y, r.z, 0.0, -r.x, -r.y, r.x, 0.0)
 }
 
+/// Most constraints in one Delassus operator: it is dense (memory and each sweep grow
+/// with the square), so beyond this the most violated are solved and the rest wait
+/// for the next step (reported as unconverged).
+const MAX_CONSTRAINTS: usize = 768;
+
+/// Rounds of adding the constraints the solution violates.
+const ROUNDS: usize = 3;
+
 /// Solves for the contact impulses; `v` holds the unconstrained solution on entry and
-/// the constrained one on return.
+/// the constrained one on return. Only contacts the motion would violate enter the
+/// operator: first those the unconstrained motion violates, then, round by round,
+/// those the solution violates (a body just split along a crack touches its sibling
+/// at every crack vertex, and nearly all of those part).
 pub(crate) fn solve_with_contacts(problem: &Problem, v: &mut [Real], settings: &ContactSettings) -> Solved {
+    let constraints = problem.constraints;
+    let free = v.to_vec();
+    let violation = |c: &NodeConstraint, v: &[Real]| c.target - c.normal.dot(&(v3(v, c.node) - c.velocity));
+    let scale = constraints
+        .iter()
+        .map(|c| c.target.abs().max(violation(c, &free).abs()))
+        .fold(1e-3, Real::max);
+    let mut chosen = vec![false; constraints.len()];
+    let mut out = Solved {
+        impulses: vec![Vec3::zeros(); constraints.len()],
+        passes: 0,
+        iterations: 0,
+        active_nodes: 0,
+        sliding_nodes: 0,
+        unconverged: false,
+        sliding: Vec::new(),
+    };
+    let mut capped = false;
+    for _ in 0..ROUNDS {
+        let mut added = 0;
+        for (c, k) in constraints.iter().enumerate() {
+            if !chosen[c] && violation(k, v) > 1e-6 * scale {
+                chosen[c] = true;
+                added += 1;
+            }
+        }
+        if added == 0 {
+            break;
+        }
+        let mut subset: Vec<usize> = (0..constraints.len()).filter(|&c| chosen[c]).collect();
+        if subset.len() > MAX_CONSTRAINTS {
+            subset.sort_by(|&a, &b| violation(&constraints[b], &free).total_cmp(&violation(&constraints[a], &free)));
+            subset.truncate(MAX_CONSTRAINTS);
+            capped = true;
+        }
+        let picked: Vec<NodeConstraint> = subset.iter().map(|&c| constraints[c]).collect();
+        v.copy_from_slice(&free);
+        let solved = solve_set(
+            &Problem {
+                constraints: &picked,
+                ..*problem
+            },
+            v,
+            settings,
+        );
+        out.impulses.iter_mut().for_each(|j| *j = Vec3::zeros());
+        for (&c, j) in subset.iter().zip(&solved.impulses) {
+            out.impulses[c] = *j;
+        }
+        out.passes += solved.passes;
+        out.iterations += solved.iterations;
+        out.active_nodes = solved.active_nodes;
+        out.sliding_nodes = solved.sliding_nodes;
+        out.unconverged = solved.unconverged || capped;
+        out.sliding = solved.sliding;
+        if capped {
+            break;
+        }
+    }
+    out
+}
+
+/// The Delassus operator and Gauss–Seidel over every constraint of `problem`.
+fn solve_set(problem: &Problem, v: &mut [Real], settings: &ContactSettings) -> Solved {
     let Problem {
         inverse,
         start,

@@ -26,7 +26,13 @@ pub fn material(name: &str) -> ElasticMaterial {
 /// A headless app at `hz` with rapier in `FixedUpdate`, a fixed ground (top at y = 0)
 /// and the torus, tilted 30°, its lowest point `height` m above the ground.
 pub fn app(tets: usize, height: f64, material: ElasticMaterial, hz: f64) -> (App, Entity) {
-    let mut app = super::headless_app_with(FractureSettings::default(), hz, |app| {
+    // Corotational elements: the torus turns as it falls flat, and a linear element
+    // swells (and stresses) when it turns.
+    let settings = FractureSettings {
+        model: bevy_fracture::sim::ElementModel::Corotational,
+        ..Default::default()
+    };
+    let mut app = super::headless_app_with(settings, hz, |app| {
         app.add_plugins((
             TransformPlugin,
             RapierPhysicsPlugin::<NoUserData>::default().in_fixed_schedule(),
@@ -45,11 +51,15 @@ pub fn app(tets: usize, height: f64, material: ElasticMaterial, hz: f64) -> (App
 /// The torus as a body with its transform.
 pub fn body(tets: usize, height: f64, material: ElasticMaterial) -> (FracturableBody, Transform) {
     let torus = mesh::torus(MAJOR, MINOR, Resolution::TargetTets(tets)).expect("a torus mesh");
-    let tilt = 30f32.to_radians();
-    // Lowest point of the tilted torus below its centre.
-    let drop = (MAJOR as f32 * tilt.sin() + MINOR as f32 * tilt.cos()) + height as f32;
+    let tilt = Quat::from_rotation_x(30f32.to_radians());
+    // Lowest node of the tilted torus below its centre.
+    let lowest = -torus
+        .nodes()
+        .iter()
+        .map(|p| (tilt * Vec3::new(p.x as f32, p.y as f32, p.z as f32)).y)
+        .fold(f32::INFINITY, f32::min);
     (
         FracturableBody::new(torus, material),
-        Transform::from_xyz(0.0, drop, 0.0).with_rotation(Quat::from_rotation_x(tilt)),
+        Transform::from_xyz(0.0, lowest + height as f32, 0.0).with_rotation(tilt),
     )
 }

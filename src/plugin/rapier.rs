@@ -384,14 +384,17 @@ pub(crate) struct Snapshot {
     /// The surface as a parry triangle mesh with pseudo-normals (inside tests), built
     /// when another body first comes near; `None` inside when it cannot be built.
     mesh: Option<Option<TriMesh>>,
-    /// How it answers as a free rigid body; `None` when it is supported.
+    /// How it answers as a rigid body (heavier when supported).
     rigid: Option<RigidResponse>,
 }
 
 impl Snapshot {
     /// `supported`: the body rests on something fixed (or sleeps), so a body landing
-    /// on it meets a wall, not a free body to share its velocity with (which would let
-    /// the upper of a stack sink a little every step). Its reaction still reaches it.
+    /// on it meets a nearly immovable one ([`SUPPORTED_MASS_RATIO`] times its mass),
+    /// not a free body to share its velocity with (which let the upper of a stack sink
+    /// a little every step). Never a wall: a piece squeezed between the ground and a
+    /// wall moving down has no solution, and the impulses grew without bound. Its
+    /// reaction still reaches it.
     fn of(body: &crate::sim::Body, supported: bool) -> Self {
         let positions = body.surface_positions();
         let velocities = body.surface_velocities();
@@ -407,7 +410,14 @@ impl Snapshot {
             velocities,
             triangles: body.mesh().surface().triangles.clone(),
             mesh: None,
-            rigid: (!supported).then(|| body.rigid_response()),
+            rigid: Some({
+                let mut r = body.rigid_response();
+                if supported {
+                    r.inv_mass /= SUPPORTED_MASS_RATIO;
+                    r.inv_inertia /= SUPPORTED_MASS_RATIO;
+                }
+                r
+            }),
         }
     }
 
@@ -425,6 +435,10 @@ impl Snapshot {
     }
 }
 
+/// How much heavier a body that rests on something fixed answers another body's
+/// contact than its own mass.
+const SUPPORTED_MASS_RATIO: Real = 1e3;
+
 /// Every body's surface for contact between bodies (refreshed as each body steps)
 /// and the impulses owed to bodies by contacts other bodies resolved.
 #[derive(Resource, Default)]
@@ -435,12 +449,10 @@ pub(crate) struct BodyContacts {
     owed: rustc_hash::FxHashMap<Entity, Vec<(SimVec3, SimVec3)>>,
     /// Bodies that pressed on a fixed or kinematic collider in their last step.
     supported: rustc_hash::FxHashSet<Entity>,
-    /// Pairs split by a crack that has not opened yet: their crack faces coincide,
-    /// so they do not collide until no vertex of either is within the margin of the
-    /// other (the crack has opened).
+    /// Pairs split by a crack that has not opened yet: their crack faces coincide
+    /// (and the fine surfaces of neighbouring pieces can overlap a little), so they
+    /// do not collide until their bounding boxes are apart.
     opening: rustc_hash::FxHashSet<(Entity, Entity)>,
-    /// Opening pairs found still touching this frame.
-    touching: rustc_hash::FxHashSet<(Entity, Entity)>,
 }
 
 fn pair(a: Entity, b: Entity) -> (Entity, Entity) {
@@ -457,17 +469,20 @@ pub(crate) fn snapshot_bodies(
     let contacts = &mut *contacts;
     // Cracks that opened last frame release their pairs; new fragments start
     // touching their parent and whatever their parent was still touching.
-    let touching = std::mem::take(&mut contacts.touching);
-    contacts.opening.retain(|p| touching.contains(p));
-    for (fragment, of) in &born {
+    // Pieces born of one parent in one frame share crack faces with each other too.
+    let born: Vec<(Entity, Entity)> = born.iter().map(|(e, f)| (e, f.parent)).collect();
+    for &(fragment, parent) in &born {
         let inherited: Vec<Entity> = contacts
             .opening
             .iter()
-            .filter_map(|&(a, b)| (a == of.parent).then_some(b).or((b == of.parent).then_some(a)))
+            .filter_map(|&(a, b)| (a == parent).then_some(b).or((b == parent).then_some(a)))
             .collect();
-        contacts.opening.insert(pair(fragment, of.parent));
+        contacts.opening.insert(pair(fragment, parent));
         for other in inherited {
             contacts.opening.insert(pair(fragment, other));
+        }
+        for &(sibling, _) in born.iter().filter(|&&(s, p)| p == parent && s != fragment) {
+            contacts.opening.insert(pair(fragment, sibling));
         }
     }
     contacts.snapshots.clear();
@@ -482,6 +497,15 @@ pub(crate) fn snapshot_bodies(
         let supported = asleep || contacts.supported.contains(&entity);
         contacts.snapshots.push(Snapshot::of(&body.0, supported));
     }
+    // A crack has opened once its two sides' boxes are apart.
+    let (snapshots, index) = (&contacts.snapshots, &contacts.index);
+    contacts.opening.retain(|(a, b)| match (index.get(a), index.get(b)) {
+        (Some(&a), Some(&b)) => {
+            let (a, b) = (&snapshots[a], &snapshots[b]);
+            (0..3).all(|d| a.min[d] <= b.max[d] && b.min[d] <= a.max[d])
+        }
+        _ => false,
+    });
     // What is owed to, or known of, bodies that are gone is dropped.
     let index = &contacts.index;
     contacts.owed.retain(|e, _| index.contains_key(e));
@@ -521,15 +545,18 @@ impl ContactQuery for BodyQuery<'_> {
             let rigid = snapshot.rigid;
             let opening = self.contacts.opening.contains(&pair(self.this, entity));
             let snapshot = &mut self.contacts.snapshots[i];
+            let thinnest = (0..3)
+                .map(|d| snapshot.max[d] - snapshot.min[d])
+                .fold(Real::INFINITY, Real::min);
             let Some(mesh) = snapshot.mesh() else { continue };
             let oriented = mesh.pseudo_normals_if_oriented().is_some();
             let Some((gap, normal, at)) = touch(mesh, &Pose::IDENTITY, glam(from), glam(to), margin, oriented) else {
                 continue;
             };
-            if opening {
-                if gap <= margin {
-                    self.contacts.touching.insert(pair(self.this, entity));
-                }
+            // Deep inside a piece (a tenth of its thinnest extent), the nearest face is
+            // no guide to the way out and pushing along it launched pieces; such
+            // overlaps are left to part by themselves.
+            if opening || -gap > 0.1 * thinnest {
                 continue;
             }
 

@@ -1072,8 +1072,8 @@ impl Body {
 
     /// Applies each `(point, impulse)` (m, N·s) for the next step: to the nodes of
     /// the element holding the surface vertex nearest to the point, by that vertex's
-    /// barycentric weights (to the nearest node for a body without surface
-    /// triangles); pinned nodes take none. Returns how many found a node to take them.
+    /// barycentric weights times the nodes' masses (to the nearest node for a body
+    /// without surface triangles); pinned nodes take none. Returns how many found a node to take them.
     pub fn apply_impulses_at(&mut self, impulses: &[(Vec3, Vec3)]) -> usize {
         let surface = self.mesh.surface();
         let by_nodes = surface.vertex_count() == 0;
@@ -1096,19 +1096,26 @@ impl Body {
             } else {
                 (self.mesh.tets()[surface.vertex_tet[v] as usize], surface.vertex_bary[v])
             };
-            let free: Real = (0..4)
-                .filter(|&k| !self.pinned[3 * tet[k] as usize])
-                .map(|k| w[k])
-                .sum();
-            if free <= 0.0 {
+            // Shares by barycentric weight times node mass: every node of the element
+            // changes speed alike (a nearly void node of a cut element, light and
+            // barely held, would otherwise be launched by its share).
+            let share = |k: usize| {
+                let node = tet[k] as usize;
+                if self.pinned[3 * node] {
+                    0.0
+                } else {
+                    w[k].max(0.0) * self.node_mass[node]
+                }
+            };
+            let total: Real = (0..4).map(share).sum();
+            if total <= 0.0 {
                 continue;
             }
             for k in 0..4 {
                 let node = tet[k] as usize;
-                if w[k] > 0.0 && !self.pinned[3 * node] {
-                    for d in 0..3 {
-                        self.impulses[3 * node + d] += impulse[d] * w[k] / free;
-                    }
+                let part = share(k) / total;
+                for d in 0..3 {
+                    self.impulses[3 * node + d] += impulse[d] * part;
                 }
             }
             taken += 1;

@@ -28,6 +28,8 @@ mod plugin_app;
 mod rapier_contact;
 mod render_scenes;
 mod specular;
+#[cfg(feature = "rapier")]
+mod torus_drop;
 mod tracer;
 mod vibration;
 mod virtual_nodes;

@@ -96,6 +96,10 @@ fn cross_matrix(r: &Vec3) -> Mat3 {
 /// for the next step (reported as unconverged).
 const MAX_CONSTRAINTS: usize = 768;
 
+/// Most velocity change a contact solve may give a node, in units of the fastest
+/// approach or bound (plus 1 m/s).
+const MAX_CHANGE: Real = 4.0;
+
 /// Rounds of adding the constraints the solution violates.
 const ROUNDS: usize = 3;
 
@@ -319,6 +323,23 @@ fn solve_set(problem: &Problem, v: &mut [Real], settings: &ContactSettings) -> S
     }
     inverse(&mut j, 1);
     solves += 1;
+    // A contact only stops, pushes out or bounces: no node's velocity changes by
+    // much more than the fastest approach or bound. Where it would (no solution: a
+    // piece squeezed between two walls closing on it), the impulses are scaled down
+    // to that, so a contact never launches a body.
+    let cap = MAX_CHANGE * scale + 1.0;
+    let largest = j
+        .chunks_exact(3)
+        .map(|d| Vec3::new(d[0], d[1], d[2]).norm())
+        .fold(0.0, Real::max);
+    let mut limited = false;
+    if largest > cap {
+        let s = cap / largest;
+        j.iter_mut().for_each(|x| *x *= s);
+        impulses.iter_mut().for_each(|x| *x *= s);
+        lambda.iter_mut().for_each(|x| *x *= s);
+        limited = true;
+    }
     v.iter_mut().zip(&j).for_each(|(v, dv)| *v += dv);
     let mut active = vec![false; k];
     let mut out_sliding = Vec::new();
@@ -342,7 +363,7 @@ fn solve_set(problem: &Problem, v: &mut [Real], settings: &ContactSettings) -> S
         iterations: solves,
         active_nodes: active.iter().filter(|&&x| x).count(),
         sliding_nodes: out_sliding.len(),
-        unconverged: !converged,
+        unconverged: !converged || limited,
         sliding: out_sliding,
     }
 }

@@ -1027,27 +1027,24 @@ impl Body {
 
     /// Current positions of the embedded surface's vertices, m.
     pub fn surface_positions(&self) -> Vec<Vec3> {
-        let s = self.mesh.surface();
-        s.vertex_tet
-            .iter()
-            .zip(&s.vertex_bary)
-            .map(|(&e, w)| {
-                let t = self.mesh.tets()[e as usize];
-                (0..4).map(|k| self.position(t[k] as usize) * w[k]).sum()
-            })
-            .collect()
+        self.at_surface(&self.positions)
     }
 
     /// The velocities of the embedded surface's vertices, m/s (in the order of
     /// [`Self::surface_positions`]).
     pub fn surface_velocities(&self) -> Vec<Vec3> {
+        self.at_surface(&self.velocities)
+    }
+
+    /// A nodal field (flat, 3 per node) interpolated at the surface's vertices.
+    fn at_surface(&self, flat: &[Real]) -> Vec<Vec3> {
         let s = self.mesh.surface();
         s.vertex_tet
             .iter()
             .zip(&s.vertex_bary)
             .map(|(&e, w)| {
                 let t = self.mesh.tets()[e as usize];
-                (0..4).map(|k| self.velocity(t[k] as usize) * w[k]).sum()
+                (0..4).map(|k| vec3(flat, t[k] as usize) * w[k]).sum()
             })
             .collect()
     }

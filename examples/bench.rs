@@ -608,7 +608,12 @@ fn torus_drop(a: &Args) -> Value {
     let name = get(a, "material", "glass").to_string();
     let steps = num(a, "steps", 240usize);
     let hz = num(a, "hz", 60.0f64);
+    let rigidify = num(a, "rigidify", 1usize) != 0;
     let (mut app, _) = common::torus_drop::app(tets, height, common::torus_drop::material(&name), hz);
+    app.world_mut()
+        .resource_mut::<bevy_fracture::prelude::FractureSettings>()
+        .rigidify
+        .enabled = rigidify;
     let (mut total, mut contact, mut solve, mut fracture) = (vec![], vec![], vec![], vec![]);
     let (mut deepest, mut rest_time) = (0.0f64, None);
     let size = 2.0 * (common::torus_drop::MAJOR + common::torus_drop::MINOR);
@@ -644,11 +649,19 @@ fn torus_drop(a: &Args) -> Value {
     }
     let world = app.world_mut();
     let bodies = world.query::<&SimBody>().iter(world).count();
+    let rigid = world
+        .query::<&bevy_fracture::prelude::RigidFragment>()
+        .iter(world)
+        .count();
+    // The settled scene: the last second's steps.
+    let settled = total[total.len().saturating_sub(hz as usize)..].to_vec();
     json!({
         "scenario": "torus_drop", "tets": tets, "height_m": height, "material": name, "steps": steps,
         "dt_s": 1.0 / hz,
-        "fragments": bodies,
-        "rigid_fragments": 0,
+        "rigidify": rigidify,
+        "fragments": bodies + rigid,
+        "rigid_fragments": rigid,
+        "settled_ms_per_step": median(settled),
         "max_penetration_m": deepest,
         "max_penetration_rel": deepest / size,
         "rest_time_s": rest_time,

@@ -25,7 +25,8 @@ pub mod prelude {
     pub use crate::plugin::{
         ApplyForce, ApplyImpulse, BlastStrength, BodyFracture, BodyFrozen, CrackOpened, Explode, FracturableBody,
         FracturableBodyFromAsset, FractureMesh, FracturePlugins, FractureSettings, FractureSystems, FractureTimings,
-        Fragment, FragmentSplit, Frozen, NodeRegion, PinRegion, SimBody, Sleeping, TetMeshAsset,
+        Fragment, FragmentSplit, Frozen, NodeRegion, PinRegion, RigidFragment, RigidifySettings, SimBody, Sleeping,
+        TetMeshAsset,
     };
     pub use crate::sim::{Body, BodySettings, ElasticMaterial, ElementModel, LinearSolver, MassModel, TetMesh};
 }

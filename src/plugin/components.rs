@@ -49,7 +49,65 @@ pub struct FractureSettings {
     /// bodies' friction and restitution, solver sweeps). Default
     /// [`ContactSettings`]'s.
     pub contact: ContactSettings,
+    /// When relaxed fragments are handed to rapier as rigid bodies (with the `rapier`
+    /// feature and bevy_rapier3d's plugin in the app). Default [`RigidifySettings`]'s.
+    pub rigidify: RigidifySettings,
 }
+
+/// A fragment whose strain energy has stayed low for a while is handed to rapier as a
+/// rigid body (collider: the convex hull of its surface; its mass, centre of mass,
+/// inertia and velocity kept), which costs a rigid body's step instead of an implicit
+/// FEM solve; a sudden change of its velocity (an impact) hands it back to FEM.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RigidifySettings {
+    /// Whether fragments are handed over at all. Default true.
+    pub enabled: bool,
+    /// Strain energy per mass below which a fragment counts as relaxed, J/kg.
+    /// Default 1e-3.
+    pub max_strain_energy: f32,
+    /// How long a fragment must stay relaxed to be handed over, s. Default 0.5.
+    pub relax_time: f32,
+    /// A rigid fragment whose velocity (at its farthest point) changes by more than
+    /// this in one step goes back to FEM (so a hard impact can break it further),
+    /// m/s. Default 1.
+    pub wake_speed_change: f32,
+}
+
+impl Default for RigidifySettings {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            max_strain_energy: 1e-3,
+            relax_time: 0.5,
+            wake_speed_change: 1.0,
+        }
+    }
+}
+
+/// A fragment handed to rapier as a rigid body; it keeps its FEM state (positions
+/// relative to its centre of mass at the hand-over) to come back with.
+#[derive(Component)]
+pub struct RigidFragment {
+    /// The FEM body as it was handed over.
+    pub(crate) body: crate::sim::Body,
+    /// Its centre of mass at the hand-over, m.
+    pub(crate) center: SimVec3,
+    /// Its largest distance from the centre of mass, m.
+    pub(crate) reach: f32,
+    /// The rigid velocity seen last step (linear m/s, angular rad/s).
+    pub(crate) last: (Vec3, Vec3),
+}
+
+impl RigidFragment {
+    /// The mass handed over, kg.
+    pub fn mass(&self) -> f64 {
+        self.body.total_mass()
+    }
+}
+
+/// How long a fragment has been relaxed, s (kept by the plugin).
+#[derive(Component, Debug, Clone, Copy, PartialEq, Default)]
+pub struct RelaxedTime(pub f64);
 
 /// Seconds the fracture systems spent since the resource was last reset (the game or
 /// the benchmark resets it), split by stage, and what contact found.
@@ -81,6 +139,7 @@ impl Default for FractureSettings {
             sleep_time: 0.5,
             crack: CrackCriterion::default(),
             contact: ContactSettings::default(),
+            rigidify: RigidifySettings::default(),
         }
     }
 }

@@ -16,7 +16,7 @@ use bevy::prelude::*;
 pub use components::{
     ApplyForce, ApplyImpulse, BlastStrength, BodyFracture, BodyFrozen, CrackOpened, Explode, FracturableBody,
     FracturableBodyFromAsset, FractureMesh, FractureSettings, FractureTimings, Fragment, FragmentSplit, Frozen,
-    NodeRegion, PinRegion, RestTime, SimBody, Sleeping,
+    NodeRegion, PinRegion, RelaxedTime, RestTime, RigidFragment, RigidifySettings, SimBody, Sleeping,
 };
 pub use loader::{TetMeshAsset, TetMeshLoadError, TetMeshLoader, TetMeshLoaderSettings};
 

@@ -17,7 +17,10 @@ use bevy::ecs::system::SystemParam;
 use bevy::math::bounding::Aabb3d;
 use bevy::prelude::*;
 use bevy_rapier3d::plugin::{PhysicsSet, RapierContextInitialization};
-use bevy_rapier3d::prelude::{ExternalImpulse, QueryFilter, ReadRapierContext};
+use bevy_rapier3d::prelude::{
+    Collider, ColliderMassProperties, ExternalImpulse, MassProperties, QueryFilter, ReadRapierContext, RigidBody,
+    Velocity,
+};
 use bevy_rapier3d::rapier::geometry::ColliderHandle;
 use bevy_rapier3d::rapier::parry::math::Pose;
 use bevy_rapier3d::rapier::parry::query::{PointQuery, Ray};
@@ -48,10 +51,14 @@ impl Plugin for FractureRapierPlugin {
             .add_systems(
                 self.schedule,
                 (
+                    wake_rigid_fragments.in_set(FractureSystems::Sync),
                     snapshot_bodies.in_set(FractureSystems::Contact),
                     apply_rigid_impulses
                         .after(super::systems::step_bodies)
                         .in_set(FractureSystems::Solve),
+                    rigidify_relaxed_fragments
+                        .after(super::systems::fracture_bodies)
+                        .in_set(FractureSystems::Fracture),
                 ),
             );
     }
@@ -364,7 +371,21 @@ impl ContactQuery for SceneQuery<'_, '_, '_> {
 
     fn query(&mut self, from: &SimVec3, to: &SimVec3, margin: Real, out: &mut Vec<ContactPoint>) {
         if let Some(r) = self.rapier.as_mut().filter(|r| !r.candidates.is_empty()) {
+            let first = out.len();
             r.query(from, to, margin, out);
+            // A rigid fragment is a rapier collider; with a relative whose crack has not
+            // opened it does not collide, as between two FEM pieces.
+            let (opening, this) = (&self.bodies.contacts.opening, self.bodies.this);
+            if !opening.is_empty() {
+                let mut k = first;
+                while k < out.len() {
+                    if opening.contains(&pair(this, Entity::from_bits(out[k].other))) {
+                        out.swap_remove(k);
+                    } else {
+                        k += 1;
+                    }
+                }
+            }
         }
         if !self.bodies.candidates.is_empty() {
             self.bodies.query(from, to, margin, out);
@@ -464,9 +485,19 @@ fn pair(a: Entity, b: Entity) -> (Entity, Entity) {
 pub(crate) fn snapshot_bodies(
     bodies: Query<(Entity, &super::SimBody, Has<super::Sleeping>), Without<super::Frozen>>,
     born: Query<(Entity, &super::Fragment), Added<super::Fragment>>,
+    rigid: Query<(Entity, &Transform, &super::RigidFragment)>,
     mut contacts: ResMut<BodyContacts>,
 ) {
     let contacts = &mut *contacts;
+    // Rigid fragments keep their relatives' pairs: a convex hull around a piece still
+    // lying in its crack overlaps the pieces beside it.
+    let rigid_boxes: rustc_hash::FxHashMap<Entity, (SimVec3, SimVec3)> = rigid
+        .iter()
+        .map(|(e, t, f)| {
+            let (c, r) = (sim(t.translation), SimVec3::repeat(f.reach as Real));
+            (e, (c - r, c + r))
+        })
+        .collect();
     // Cracks that opened last frame release their pairs; new fragments start
     // touching their parent and whatever their parent was still touching.
     // Pieces born of one parent in one frame share crack faces with each other too.
@@ -488,7 +519,8 @@ pub(crate) fn snapshot_bodies(
     contacts.snapshots.clear();
     contacts.entities.clear();
     contacts.index.clear();
-    if bodies.iter().len() < 2 {
+    // A lone body with no rigid relatives touches nothing of ours.
+    if bodies.iter().len() < 2 && rigid_boxes.is_empty() {
         return;
     }
     for (entity, body, asleep) in &bodies {
@@ -499,11 +531,14 @@ pub(crate) fn snapshot_bodies(
     }
     // A crack has opened once its two sides' boxes are apart.
     let (snapshots, index) = (&contacts.snapshots, &contacts.index);
-    contacts.opening.retain(|(a, b)| match (index.get(a), index.get(b)) {
-        (Some(&a), Some(&b)) => {
-            let (a, b) = (&snapshots[a], &snapshots[b]);
-            (0..3).all(|d| a.min[d] <= b.max[d] && b.min[d] <= a.max[d])
-        }
+    let bounds = |e: &Entity| {
+        index
+            .get(e)
+            .map(|&i| (snapshots[i].min, snapshots[i].max))
+            .or_else(|| rigid_boxes.get(e).copied())
+    };
+    contacts.opening.retain(|(a, b)| match (bounds(a), bounds(b)) {
+        (Some(a), Some(b)) => (0..3).all(|d| a.0[d] <= b.1[d] && b.0[d] <= a.1[d]),
         _ => false,
     });
     // What is owed to, or known of, bodies that are gone is dropped.
@@ -607,4 +642,159 @@ fn barycentric(p: &SimVec3, a: &SimVec3, b: &SimVec3, c: &SimVec3) -> [Real; 3] 
     let v = ((d11 * d20 - d01 * d21) / den).clamp(0.0, 1.0);
     let w = ((d00 * d21 - d01 * d20) / den).clamp(0.0, 1.0 - v);
     [1.0 - v - w, v, w]
+}
+
+/// A fragment's simulation and how long it has been relaxed.
+type Relaxing<'a> = (Entity, &'a super::SimBody, &'a mut super::RelaxedTime);
+
+/// Hands fragments whose strain energy per mass stayed below
+/// [`super::RigidifySettings::max_strain_energy`] for
+/// [`super::RigidifySettings::relax_time`] to rapier: a dynamic rigid body at the
+/// fragment's centre of mass, the convex hull of its surface as collider, its exact
+/// mass and inertia (principal axes) and its linear and angular momentum.
+pub(crate) fn rigidify_relaxed_fragments(
+    time: Res<Time>,
+    settings: Res<super::FractureSettings>,
+    bridge: Option<Res<RapierBridge>>,
+    mut fragments: Query<Relaxing, (With<super::Fragment>, Without<super::Frozen>)>,
+    mut commands: Commands,
+) {
+    let rules = settings.rigidify;
+    if !rules.enabled || !bridge.is_some_and(|b| b.active) {
+        return;
+    }
+    let dt = time.delta_secs_f64();
+    for (entity, sim, mut relaxed) in &mut fragments {
+        let body = &sim.0;
+        let mass = body.total_mass();
+        if mass <= 0.0 || body.elastic_energy() > rules.max_strain_energy as Real * mass {
+            relaxed.0 = 0.0;
+            continue;
+        }
+        relaxed.0 += dt;
+        if relaxed.0 < rules.relax_time as Real {
+            continue;
+        }
+        let Some(rigid) = rigid_state(body) else { continue };
+        let mut e = commands.entity(entity);
+        e.insert((
+            RigidBody::Dynamic,
+            rigid.collider,
+            ColliderMassProperties::MassProperties(rigid.mass),
+            Velocity {
+                linear: rigid.linvel,
+                angular: rigid.angvel,
+            },
+            Transform::from_translation(glam(&rigid.center)),
+        ))
+        .remove::<super::Sleeping>();
+        relaxed.0 = 0.0;
+        // The body itself moves into the component (taken by a command so the query
+        // keeps its borrow).
+        let center = rigid.center;
+        let (linvel, angvel, reach) = (rigid.linvel, rigid.angvel, rigid.reach);
+        e.queue(move |mut entity: EntityWorldMut| {
+            if let Some(sim) = entity.take::<super::SimBody>() {
+                entity.insert(super::RigidFragment {
+                    body: sim.0,
+                    center,
+                    reach,
+                    last: (linvel, angvel),
+                });
+            }
+        });
+    }
+}
+
+/// A body as a rigid body: collider, mass properties and velocity.
+struct RigidState {
+    collider: Collider,
+    mass: MassProperties,
+    center: SimVec3,
+    linvel: Vec3,
+    angvel: Vec3,
+    reach: f32,
+}
+
+fn rigid_state(body: &crate::sim::Body) -> Option<RigidState> {
+    let center = body.center_of_mass();
+    let mass = body.total_mass();
+    let (mut inertia, mut momentum, mut angular) = (Mat3::zeros(), SimVec3::zeros(), SimVec3::zeros());
+    for i in 0..body.node_count() {
+        let (m, r, v) = (body.node_mass(i), body.position(i) - center, body.velocity(i));
+        inertia += (Mat3::identity() * r.norm_squared() - r * r.transpose()) * m;
+        momentum += v * m;
+        angular += r.cross(&v) * m;
+    }
+    let omega = inertia.try_inverse().map_or(SimVec3::zeros(), |i| i * angular);
+    let points = if body.mesh().surface().vertex_count() > 0 {
+        body.surface_positions()
+    } else {
+        body.positions()
+    };
+    let local: Vec<Vec3> = points.iter().map(|p| glam(&(p - center))).collect();
+    let reach = local.iter().map(|p| p.length()).fold(0.0, f32::max);
+    let collider = Collider::convex_hull(&local)?;
+    // Principal axes (a right-handed frame) and moments.
+    let eig = nalgebra::SymmetricEigen::new(inertia);
+    let mut axes = eig.eigenvectors;
+    if axes.determinant() < 0.0 {
+        axes.column_mut(2).neg_mut();
+    }
+    let frame = nalgebra::UnitQuaternion::from_matrix(&axes);
+    let q = frame.quaternion();
+    Some(RigidState {
+        collider,
+        mass: MassProperties {
+            local_center_of_mass: Vec3::ZERO,
+            mass: mass as f32,
+            principal_inertia_local_frame: Quat::from_xyzw(q.i as f32, q.j as f32, q.k as f32, q.w as f32),
+            principal_inertia: glam(&eig.eigenvalues.map(|x| x.max(0.0))),
+        },
+        center,
+        linvel: glam(&(momentum / mass)),
+        angvel: glam(&omega),
+        reach,
+    })
+}
+
+/// Hands a rigid fragment back to FEM when its velocity at its farthest point jumped
+/// by more than [`super::RigidifySettings::wake_speed_change`] in a step (an impact),
+/// its nodes placed by the rigid motion since the hand-over.
+pub(crate) fn wake_rigid_fragments(
+    settings: Res<super::FractureSettings>,
+    mut rigid: Query<(Entity, &mut super::RigidFragment, &Velocity, &Transform)>,
+    mut commands: Commands,
+) {
+    let limit = settings.rigidify.wake_speed_change;
+    for (entity, mut fragment, velocity, transform) in &mut rigid {
+        let (v0, w0) = fragment.last;
+        let jump = (velocity.linear - v0).length() + (velocity.angular - w0).length() * fragment.reach;
+        fragment.last = (velocity.linear, velocity.angular);
+        if jump <= limit {
+            continue;
+        }
+        let (rotation, t) = (transform.rotation, sim(transform.translation));
+        let r = nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+            rotation.w as Real,
+            rotation.x as Real,
+            rotation.y as Real,
+            rotation.z as Real,
+        ));
+        let (v, w) = (sim(velocity.linear), sim(velocity.angular));
+        let center = fragment.center;
+        commands
+            .entity(entity)
+            .remove::<(RigidBody, Collider, ColliderMassProperties, Velocity)>()
+            .queue(move |mut entity: EntityWorldMut| {
+                let Some(fragment) = entity.take::<super::RigidFragment>() else {
+                    return;
+                };
+                let mut body = fragment.body;
+                let placed: Vec<SimVec3> = body.positions().iter().map(|p| r * (p - center) + t).collect();
+                body.set_positions(|i, _| placed[i]);
+                body.set_velocities(|i, _| v + w.cross(&(placed[i] - t)));
+                entity.insert((super::SimBody(body), super::RestTime(0.0)));
+            });
+    }
 }

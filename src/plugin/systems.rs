@@ -68,7 +68,8 @@ pub(crate) fn create_body(
                 let handle = meshes.add(super::writeback::surface_mesh(&body));
                 e.insert((FractureMesh(handle.clone()), Mesh3d(handle)));
             }
-            e.insert((SimBody(body), RestTime(0.0))).remove::<(Frozen, Sleeping)>();
+            e.insert((SimBody(body), RestTime(0.0), RelaxedTime(0.0)))
+                .remove::<(Frozen, Sleeping)>();
         }
         Err(err) => {
             // A replaced body that fails leaves nothing of the old one behind.
@@ -374,6 +375,7 @@ fn fracture_each(
                 },
                 Transform::from_xyz(com.x as f32, com.y as f32, com.z as f32),
                 RestTime(0.0),
+                RelaxedTime(0.0),
             ));
             if let Some(meshes) = meshes.as_mut() {
                 let handle = meshes.add(super::writeback::surface_mesh(&piece.body));

@@ -276,3 +276,120 @@ fn a_body_stacked_on_another_rests_on_it() {
         "the upper body still moves: {ke} J"
     );
 }
+
+/// A free fragment (as fracture leaves one) of a stiff 0.2 m cube, 8 kg.
+fn fragment(velocity: Vec3, at: Vec3) -> impl Bundle {
+    let body = cube(0.2, 2, ElasticMaterial::new(1e8, 0.3, 1000.0)).with_velocity(velocity);
+    let root = body.mesh.clone();
+    (
+        body,
+        Fragment {
+            parent: Entity::PLACEHOLDER,
+            root_mesh: root,
+        },
+        Transform::from_translation(at),
+    )
+}
+
+#[test]
+fn a_relaxed_fragment_becomes_a_rapier_rigid_body_with_its_mass_and_momentum() {
+    let mut app = app(Vec3::ZERO, true);
+    let e = app
+        .world_mut()
+        .spawn(fragment(Vec3::new(1.0, 0.5, 0.0), Vec3::ZERO))
+        .id();
+    app.update();
+    let (mass, p0) = (body(&app, e).total_mass(), momentum(body(&app, e)));
+    for _ in 0..60 {
+        app.update();
+    }
+    let rigid = app
+        .world()
+        .get::<RigidFragment>(e)
+        .expect("handed to rapier after 0.5 s relaxed");
+    assert!((rigid.mass() - mass).abs() < 1e-12 * mass);
+    assert!(app.world().get::<SimBody>(e).is_none(), "no longer stepped as FEM");
+    let context = app.world_mut().run_system_cached(|c: ReadRapierContext| {
+        let c = c.single().unwrap();
+        c.rigidbody_set
+            .bodies
+            .iter()
+            .map(|(_, rb)| (rb.mass(), rb.linvel()))
+            .next()
+            .unwrap()
+    });
+    let (rapier_mass, v) = context.unwrap();
+    assert!(
+        ((rapier_mass as f64) - mass).abs() < 1e-5 * mass,
+        "rapier mass {rapier_mass} kg, FEM {mass} kg"
+    );
+    let p = SimVec3::new(v.x as f64, v.y as f64, v.z as f64) * mass;
+    assert!((p - p0).norm() < 1e-5 * p0.norm(), "momentum {p0:?} became {p:?}");
+}
+
+/// Drops the fragment 0.3 m onto rapier ground sliding at 1 m/s, with or without the
+/// hand-over (relaxed after 0.05 s, and never woken); returns where its centre of mass
+/// is after 2 s, m.
+fn land(rigidify: bool) -> Vec3 {
+    land_with(rigidify, f32::INFINITY).0
+}
+
+/// [`land`] with a wake threshold; also counts the fragment's returns to FEM.
+fn land_with(rigidify: bool, wake: f32) -> (Vec3, usize) {
+    let mut app = app(Vec3::new(0.0, -9.81, 0.0), true);
+    app.world_mut().resource_mut::<FractureSettings>().rigidify = RigidifySettings {
+        enabled: rigidify,
+        relax_time: 0.05,
+        wake_speed_change: wake,
+        ..Default::default()
+    };
+    app.world_mut().spawn((
+        RigidBody::Fixed,
+        Collider::cuboid(5.0, 0.1, 5.0),
+        Transform::from_xyz(0.0, -0.1, 0.0),
+    ));
+    let e = app
+        .world_mut()
+        .spawn(fragment(Vec3::new(1.0, 0.0, 0.0), Vec3::new(0.0, 0.4, 0.0)))
+        .id();
+    let (mut ever, mut before, mut woken) = (false, false, 0);
+    for _ in 0..120 {
+        app.update();
+        let rigid = app.world().get::<RigidFragment>(e).is_some();
+        if before && !rigid {
+            woken += 1;
+        }
+        before = rigid;
+        ever |= rigid;
+    }
+    assert_eq!(ever, rigidify);
+    let at = match app.world().get::<SimBody>(e) {
+        Some(b) => {
+            let c = b.0.center_of_mass();
+            Vec3::new(c.x as f32, c.y as f32, c.z as f32)
+        }
+        None => app.world().get::<Transform>(e).unwrap().translation,
+    };
+    (at, woken)
+}
+
+#[test]
+fn a_rigidified_fragment_lands_where_the_fem_fragment_would() {
+    let (fem, rigid) = (land(false), land(true));
+    // Both fall 0.3 m (0.25 s, so 0.25 m on at 1 m/s) and stop within centimetres on
+    // landing with μ = 0.5 (FEM: the mean of the body's 0.5 and the collider's 0.5;
+    // rapier: the colliders' average). Measured: 1.9 cm apart, x = 0.237 and 0.256 m.
+    assert!(fem.x > 0.15, "the FEM fragment stopped at {fem}");
+    assert!((fem - rigid).length() < 0.02, "FEM at {fem}, rigid at {rigid}");
+}
+
+#[test]
+fn a_hard_landing_wakes_a_rigid_fragment_back_into_fem_where_it_was() {
+    // Rigid while it falls; landing at 2.4 m/s changes its velocity by more than the
+    // default 1 m/s, so it goes back to FEM (and, relaxed again, to rapier), coming to
+    // rest where the never-rigid one does.
+    let (at, woken) = land_with(true, RigidifySettings::default().wake_speed_change);
+    assert!(woken >= 1, "the landing did not wake it");
+    let fem = land(false);
+    assert!((at - fem).length() < 0.02, "woken one at {at}, FEM at {fem}");
+}

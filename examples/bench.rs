@@ -674,6 +674,70 @@ fn torus_drop(a: &Args) -> Value {
     })
 }
 
+/// Many bodies dropped into a box: `pile --bodies N --cells C --size M --material name
+/// --steps K`.
+#[cfg(feature = "rapier")]
+fn pile(a: &Args) -> Value {
+    use bevy_fracture::prelude::{FractureTimings, RigidFragment, SimBody};
+    let count = num(a, "bodies", 16usize);
+    let cells = num(a, "cells", 3usize);
+    let size = num(a, "size", 0.2f64);
+    let name = get(a, "material", "tough").to_string();
+    let steps = num(a, "steps", 240usize);
+    let hz = num(a, "hz", 60.0f64);
+    let mut app = common::torus_drop::pile(count, size, cells, common::torus_drop::material(&name), hz);
+    let world = app.world_mut();
+    let tets: usize = world
+        .query::<&SimBody>()
+        .iter(world)
+        .map(|b| b.0.mesh().tet_count())
+        .sum();
+    let (mut total, mut contact) = (vec![], vec![]);
+    let (mut deepest, mut rest_time) = (0.0f64, None);
+    for step in 0..steps {
+        *app.world_mut().resource_mut::<FractureTimings>() = FractureTimings::default();
+        let t = Instant::now();
+        app.update();
+        total.push(t.elapsed().as_secs_f64() * 1e3);
+        let world = app.world_mut();
+        contact.push(world.resource::<FractureTimings>().contact_s * 1e3);
+        let (mut ke, mut mass) = (0.0, 0.0);
+        for b in world.query::<&SimBody>().iter(world) {
+            let low =
+                b.0.surface_positions()
+                    .iter()
+                    .map(|p| p.y)
+                    .fold(f64::INFINITY, f64::min);
+            if low.is_finite() {
+                deepest = deepest.max(-low);
+            }
+            ke += b.0.kinetic_energy();
+            mass += b.0.total_mass();
+        }
+        match (ke < 1e-4 * mass.max(1e-300), rest_time) {
+            (true, None) => rest_time = Some((step + 1) as f64 / hz),
+            (false, Some(_)) => rest_time = None,
+            _ => {}
+        }
+    }
+    let world = app.world_mut();
+    let bodies = world.query::<&SimBody>().iter(world).count();
+    let rigid = world.query::<&RigidFragment>().iter(world).count();
+    let settled = total[total.len().saturating_sub(hz as usize)..].to_vec();
+    json!({
+        "scenario": "pile", "bodies": count, "tets": tets, "material": name,
+        "steps": steps, "dt_s": 1.0 / hz,
+        "fragments": bodies + rigid,
+        "rigid_fragments": rigid,
+        "max_penetration_m": deepest,
+        "rest_time_s": rest_time,
+        "ms_per_step": median(total),
+        "settled_ms_per_step": median(settled),
+        "contact_ms": median(contact),
+        "peak_rss_mb": peak_rss_mb(),
+    })
+}
+
 fn main() {
     let argv: Vec<String> = std::env::args().skip(1).collect();
     let Some(scenario) = argv.first() else {
@@ -691,6 +755,8 @@ fn main() {
         "render" => render(&a).into_iter().for_each(emit),
         #[cfg(feature = "rapier")]
         "torus_drop" => emit(torus_drop(&a)),
+        #[cfg(feature = "rapier")]
+        "pile" => emit(pile(&a)),
         "table" => {
             // Each row in its own process, so `peak_rss_mb` is that row's alone.
             let rows: &[&str] = &[

@@ -596,6 +596,32 @@ fn render(a: &Args) -> Vec<Value> {
         .collect()
 }
 
+/// After a step of a scene on the ground (top at y = 0) ending at time `t`, s: the
+/// deepest any body's surface went below it, m, and when the scene came to rest
+/// (kinetic energy below 1e-4 J/kg, and staying there), s.
+#[cfg(feature = "rapier")]
+fn watch_scene(world: &mut bevy::prelude::World, t: f64, deepest: &mut f64, rest_time: &mut Option<f64>) {
+    use bevy_fracture::prelude::SimBody;
+    let (mut ke, mut mass) = (0.0, 0.0);
+    for b in world.query::<&SimBody>().iter(world) {
+        let low =
+            b.0.surface_positions()
+                .iter()
+                .map(|p| p.y)
+                .fold(f64::INFINITY, f64::min);
+        if low.is_finite() {
+            *deepest = deepest.max(-low);
+        }
+        ke += b.0.kinetic_energy();
+        mass += b.0.total_mass();
+    }
+    match (ke < 1e-4 * mass.max(1e-300), *rest_time) {
+        (true, None) => *rest_time = Some(t),
+        (false, Some(_)) => *rest_time = None,
+        _ => {}
+    }
+}
+
 /// A torus dropped on rapier ground (Fig. 1) in the real Bevy + rapier app: per step
 /// wall time split into contact / solve / fracture, fragments, deepest penetration,
 /// when everything came to rest.
@@ -627,25 +653,7 @@ fn torus_drop(a: &Args) -> Value {
         contact.push(tm.contact_s * 1e3);
         solve.push(tm.solve_s * 1e3);
         fracture.push(tm.fracture_s * 1e3);
-        let (mut ke, mut mass) = (0.0, 0.0);
-        for b in world.query::<&SimBody>().iter(world) {
-            let low =
-                b.0.surface_positions()
-                    .iter()
-                    .map(|p| p.y)
-                    .fold(f64::INFINITY, f64::min);
-            if low.is_finite() {
-                deepest = deepest.max(-low);
-            }
-            ke += b.0.kinetic_energy();
-            mass += b.0.total_mass();
-        }
-        // At rest: kinetic energy below 1e-4 J/kg, and it stays there.
-        match (ke < 1e-4 * mass, rest_time) {
-            (true, None) => rest_time = Some((step + 1) as f64 / hz),
-            (false, Some(_)) => rest_time = None,
-            _ => {}
-        }
+        watch_scene(world, (step + 1) as f64 / hz, &mut deepest, &mut rest_time);
     }
     let world = app.world_mut();
     let bodies = world.query::<&SimBody>().iter(world).count();
@@ -701,24 +709,7 @@ fn pile(a: &Args) -> Value {
         total.push(t.elapsed().as_secs_f64() * 1e3);
         let world = app.world_mut();
         contact.push(world.resource::<FractureTimings>().contact_s * 1e3);
-        let (mut ke, mut mass) = (0.0, 0.0);
-        for b in world.query::<&SimBody>().iter(world) {
-            let low =
-                b.0.surface_positions()
-                    .iter()
-                    .map(|p| p.y)
-                    .fold(f64::INFINITY, f64::min);
-            if low.is_finite() {
-                deepest = deepest.max(-low);
-            }
-            ke += b.0.kinetic_energy();
-            mass += b.0.total_mass();
-        }
-        match (ke < 1e-4 * mass.max(1e-300), rest_time) {
-            (true, None) => rest_time = Some((step + 1) as f64 / hz),
-            (false, Some(_)) => rest_time = None,
-            _ => {}
-        }
+        watch_scene(world, (step + 1) as f64 / hz, &mut deepest, &mut rest_time);
     }
     let world = app.world_mut();
     let bodies = world.query::<&SimBody>().iter(world).count();

@@ -406,7 +406,7 @@ pub(crate) struct Snapshot {
     /// when another body first comes near; `None` inside when it cannot be built.
     mesh: Option<Option<TriMesh>>,
     /// How it answers as a rigid body (heavier when supported).
-    rigid: Option<RigidResponse>,
+    rigid: RigidResponse,
 }
 
 impl Snapshot {
@@ -431,14 +431,14 @@ impl Snapshot {
             velocities,
             triangles: body.mesh().surface().triangles.clone(),
             mesh: None,
-            rigid: Some({
+            rigid: {
                 let mut r = body.rigid_response();
                 if supported {
                     r.inv_mass /= SUPPORTED_MASS_RATIO;
                     r.inv_inertia /= SUPPORTED_MASS_RATIO;
                 }
                 r
-            }),
+            },
         }
     }
 
@@ -625,7 +625,7 @@ impl ContactQuery for BodyQuery<'_> {
                 friction: self.friction,
                 restitution: self.restitution,
                 other: entity.to_bits(),
-                rigid,
+                rigid: Some(rigid),
             });
         }
     }

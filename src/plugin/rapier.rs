@@ -719,20 +719,15 @@ struct RigidState {
 fn rigid_state(body: &crate::sim::Body) -> Option<RigidState> {
     let center = body.center_of_mass();
     let mass = body.total_mass();
-    let (mut inertia, mut momentum, mut angular) = (Mat3::zeros(), SimVec3::zeros(), SimVec3::zeros());
+    let inertia = body.inertia();
+    let (mut momentum, mut angular) = (SimVec3::zeros(), SimVec3::zeros());
     for i in 0..body.node_count() {
         let (m, r, v) = (body.node_mass(i), body.position(i) - center, body.velocity(i));
-        inertia += (Mat3::identity() * r.norm_squared() - r * r.transpose()) * m;
         momentum += v * m;
         angular += r.cross(&v) * m;
     }
     let omega = inertia.try_inverse().map_or(SimVec3::zeros(), |i| i * angular);
-    let points = if body.mesh().surface().vertex_count() > 0 {
-        body.surface_positions()
-    } else {
-        body.positions()
-    };
-    let local: Vec<Vec3> = points.iter().map(|p| glam(&(p - center))).collect();
+    let local: Vec<Vec3> = body.contact_points().iter().map(|p| glam(&(p - center))).collect();
     let reach = local.iter().map(|p| p.length()).fold(0.0, f32::max);
     let collider = Collider::convex_hull(&local)?;
     // Principal axes (a right-handed frame) and moments.

@@ -785,28 +785,11 @@ impl Body {
         cs: &ContactSettings,
     ) -> ContactReport {
         let mut report = ContactReport::default();
-        let surface = self.mesh.surface();
-        let tets = self.mesh.tets();
-        // The contact points: the surface's vertices, each a convex combination of its
-        // element's nodes; a body without surface triangles (a shard of material that
-        // no surface reaches) touches by its nodes, so it cannot fall through the world.
-        let by_nodes = surface.vertex_count() == 0;
-        let element = |vtx: usize| -> ([u32; 4], [Real; 4]) {
-            if by_nodes {
-                ([vtx as u32; 4], [1.0, 0.0, 0.0, 0.0])
-            } else {
-                (tets[surface.vertex_tet[vtx] as usize], surface.vertex_bary[vtx])
-            }
-        };
         let at = |flat: &[Real], vtx: usize| -> Vec3 {
-            let (t, w) = element(vtx);
+            let (t, w) = self.contact_element(vtx);
             (0..4).map(|k| vec3(flat, t[k] as usize) * w[k]).sum()
         };
-        let count = if by_nodes {
-            self.node_count()
-        } else {
-            surface.vertex_count()
-        };
+        let count = self.contact_point_count();
         let (mut from, mut to) = (Vec::with_capacity(count), Vec::with_capacity(count));
         let (mut lo, mut hi) = (Vec3::repeat(Real::INFINITY), Vec3::repeat(Real::NEG_INFINITY));
         for vtx in 0..count {
@@ -833,7 +816,7 @@ impl Body {
                 continue;
             }
             let v0 = at(&self.velocities, vtx);
-            let (t, w) = element(vtx);
+            let (t, w) = self.contact_element(vtx);
             for cp in &found {
                 report.contacts += 1;
                 report.max_penetration = report.max_penetration.max(-cp.gap);
@@ -1053,17 +1036,52 @@ impl Body {
     /// and inertia about it (from the nodes' masses where they are now). Another
     /// body's contact uses it to share a velocity with this one.
     pub fn rigid_response(&self) -> contact::RigidResponse {
-        let center = self.center_of_mass();
-        let mut inertia = Mat3::zeros();
-        for i in 0..self.node_count() {
-            let r = self.position(i) - center;
-            inertia += (Mat3::identity() * r.norm_squared() - r * r.transpose()) * self.node_mass[i];
-        }
         let mass = self.total_mass();
         contact::RigidResponse {
             inv_mass: if mass > 0.0 { 1.0 / mass } else { 0.0 },
-            inv_inertia: inertia.try_inverse().unwrap_or_else(Mat3::zeros),
-            center,
+            inv_inertia: self.inertia().try_inverse().unwrap_or_else(Mat3::zeros),
+            center: self.center_of_mass(),
+        }
+    }
+
+    /// The inertia tensor about the centre of mass from the nodes' masses where they
+    /// are now, kg·m².
+    pub fn inertia(&self) -> Mat3 {
+        let center = self.center_of_mass();
+        (0..self.node_count())
+            .map(|i| {
+                let r = self.position(i) - center;
+                (Mat3::identity() * r.norm_squared() - r * r.transpose()) * self.node_mass[i]
+            })
+            .sum()
+    }
+
+    /// Where the body touches things: the embedded surface's vertices or, for a body
+    /// without surface triangles (a shard of material no surface reaches, so it cannot
+    /// fall through the world), its nodes, m.
+    pub fn contact_points(&self) -> Vec<Vec3> {
+        if self.mesh.surface().vertex_count() == 0 {
+            self.positions()
+        } else {
+            self.surface_positions()
+        }
+    }
+
+    fn contact_point_count(&self) -> usize {
+        match self.mesh.surface().vertex_count() {
+            0 => self.node_count(),
+            n => n,
+        }
+    }
+
+    /// The nodes a contact point (see [`Self::contact_points`]) is a convex
+    /// combination of, and its weights.
+    fn contact_element(&self, i: usize) -> ([u32; 4], [Real; 4]) {
+        let surface = self.mesh.surface();
+        if surface.vertex_count() == 0 {
+            ([i as u32; 4], [1.0, 0.0, 0.0, 0.0])
+        } else {
+            (self.mesh.tets()[surface.vertex_tet[i] as usize], surface.vertex_bary[i])
         }
     }
 
@@ -1072,13 +1090,7 @@ impl Body {
     /// barycentric weights times the nodes' masses (to the nearest node for a body
     /// without surface triangles); pinned nodes take none. Returns how many found a node to take them.
     pub fn apply_impulses_at(&mut self, impulses: &[(Vec3, Vec3)]) -> usize {
-        let surface = self.mesh.surface();
-        let by_nodes = surface.vertex_count() == 0;
-        let points = if by_nodes {
-            self.positions()
-        } else {
-            self.surface_positions()
-        };
+        let points = self.contact_points();
         let mut taken = 0;
         for (point, impulse) in impulses {
             let Some(v) = (0..points.len()).min_by(|&a, &b| {
@@ -1088,11 +1100,7 @@ impl Body {
             }) else {
                 return 0;
             };
-            let (tet, w) = if by_nodes {
-                ([v as u32; 4], [1.0, 0.0, 0.0, 0.0])
-            } else {
-                (self.mesh.tets()[surface.vertex_tet[v] as usize], surface.vertex_bary[v])
-            };
+            let (tet, w) = self.contact_element(v);
             // Shares by barycentric weight times node mass: every node of the element
             // changes speed alike (a nearly void node of a cut element, light and
             // barely held, would otherwise be launched by its share).

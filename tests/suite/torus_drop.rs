@@ -73,12 +73,7 @@ fn bodies(app: &mut App) -> Vec<(Entity, f64, f64, f64)> {
 }
 
 fn lowest(b: &bevy_fracture::sim::Body) -> f64 {
-    let points = if b.mesh().surface().vertex_count() > 0 {
-        b.surface_positions()
-    } else {
-        b.positions()
-    };
-    points.iter().map(|p| p.y).fold(f64::INFINITY, f64::min)
+    b.contact_points().iter().map(|p| p.y).fold(f64::INFINITY, f64::min)
 }
 
 /// Runs `seconds`; returns the deepest any body went below the ground, m.

@@ -700,7 +700,7 @@ fn pile(a: &Args) -> Value {
         .iter(world)
         .map(|b| b.0.mesh().tet_count())
         .sum();
-    let (mut total, mut contact) = (vec![], vec![]);
+    let (mut total, mut contact, mut overlap) = (vec![], vec![], vec![]);
     let (mut deepest, mut rest_time) = (0.0f64, None);
     for step in 0..steps {
         *app.world_mut().resource_mut::<FractureTimings>() = FractureTimings::default();
@@ -708,19 +708,24 @@ fn pile(a: &Args) -> Value {
         app.update();
         total.push(t.elapsed().as_secs_f64() * 1e3);
         let world = app.world_mut();
-        contact.push(world.resource::<FractureTimings>().contact_s * 1e3);
+        let timings = world.resource::<FractureTimings>();
+        contact.push(timings.contact_s * 1e3);
+        overlap.push(timings.max_penetration_m);
         watch_scene(world, (step + 1) as f64 / hz, &mut deepest, &mut rest_time);
     }
     let world = app.world_mut();
     let bodies = world.query::<&SimBody>().iter(world).count();
     let rigid = world.query::<&RigidFragment>().iter(world).count();
-    let settled = total[total.len().saturating_sub(hz as usize)..].to_vec();
+    let last = total.len().saturating_sub(hz as usize);
+    let settled = total[last..].to_vec();
     json!({
         "scenario": "pile", "bodies": count, "tets": tets, "material": name,
         "steps": steps, "dt_s": 1.0 / hz,
         "fragments": bodies + rigid,
         "rigid_fragments": rigid,
         "max_penetration_m": deepest,
+        "max_contact_depth_m": overlap.iter().copied().fold(0.0, f64::max),
+        "settled_contact_depth_m": overlap[last..].iter().copied().fold(0.0, f64::max),
         "rest_time_s": rest_time,
         "ms_per_step": median(total),
         "settled_ms_per_step": median(settled),

@@ -1,11 +1,13 @@
 //! The rapier bridge: bodies and fragments collide with the game's rapier colliders.
 //!
 //! Nothing here adds rapier to the app. When the game has added bevy_rapier3d's
-//! `RapierPhysicsPlugin`, every awake [`SimBody`] is stepped with contact
-//! ([`crate::sim::Body::step_with_contacts`]): its surface's motion is swept against
-//! the colliders that rapier's broad phase finds in the body's swept box, and the
-//! impulses the contacts apply come back to dynamic rigid bodies as rapier
-//! `ExternalImpulse`s (two-way coupling; fixed and kinematic colliders are walls).
+//! `RapierPhysicsPlugin`, the awake [`SimBody`]s are stepped together with contact
+//! ([`SceneContact::step_all`]): each surface's motion is swept against the colliders
+//! that rapier's broad phase finds in the body's swept box and against the other
+//! bodies' surfaces, one contact solve takes every body at once (a pile is solved as
+//! one), and the impulses the contacts apply come back to dynamic rigid bodies as
+//! rapier `ExternalImpulse`s (two-way coupling; fixed and kinematic colliders are
+//! walls).
 //!
 //! Ordering: in the schedule the fracture step runs in, [`FractureSystems::Sync`]
 //! runs after rapier's `PhysicsSet::Writeback`, so a fixed step sees the rigid bodies
@@ -27,7 +29,7 @@ use bevy_rapier3d::rapier::parry::query::{PointQuery, Ray};
 use bevy_rapier3d::rapier::parry::shape::{FeatureId, Shape, TriMesh, TriMeshFlags};
 
 use super::FractureSystems;
-use crate::sim::contact::{ContactPoint, ContactQuery, RigidResponse};
+use crate::sim::contact::{BodyPoint, ContactPoint, ContactQuery, PARTNER_NODES, RigidResponse};
 use crate::sim::{Mat3, Real, Vec3 as SimVec3};
 
 /// Connects fracture bodies to rapier when the game has added `RapierPhysicsPlugin`
@@ -100,76 +102,157 @@ fn sim(v: Vec3) -> SimVec3 {
 }
 
 impl SceneContact<'_, '_> {
-    /// Steps `body` by `dt` with contact against the scene's colliders when the bridge
-    /// is active (else without contact); impulses owed to dynamic rigid bodies are
-    /// queued for [`apply_rigid_impulses`].
-    pub(crate) fn step(
+    /// Steps every body of `bodies` by `dt` together, with contact against the
+    /// scene's colliders (when the bridge is active) and against each other: one
+    /// contact solve over all of them (see [`crate::sim::contact`]), so a pile is
+    /// solved as one. Bodies not being stepped (asleep) are fixed obstacles; those a
+    /// contact pushes hard enough are woken ([`Self::woken`]). Impulses owed to
+    /// dynamic rigid bodies are queued for [`apply_rigid_impulses`]. Returns each
+    /// body's contact report, or why its step failed (its state then unchanged).
+    pub(crate) fn step_all(
         &mut self,
-        entity: Entity,
-        body: &mut crate::sim::Body,
+        bodies: &mut [(Entity, &mut crate::sim::Body)],
         dt: Real,
         settings: &crate::sim::contact::ContactSettings,
-    ) -> Result<crate::sim::contact::ContactReport, crate::sim::StepError> {
-        // Impulses other bodies' contacts owe this one.
-        if let Some(owed) = self.bodies.owed.remove(&entity) {
-            body.apply_impulses_at(&owed);
+    ) -> Vec<Result<crate::sim::contact::ContactReport, crate::sim::StepError>> {
+        use crate::sim::contact::{ContactReport, Gathered};
+        let mut predicted: Vec<Result<crate::sim::body::Predicted, crate::sim::StepError>> =
+            bodies.iter_mut().map(|(_, body)| body.predict(dt)).collect();
+        // The bodies in the solve, and each one's index in it.
+        let solving: Vec<usize> = (0..bodies.len()).filter(|&i| predicted[i].is_ok()).collect();
+        self.bodies.solving.clear();
+        for (k, &i) in solving.iter().enumerate() {
+            let entity = bodies[i].0;
+            self.bodies.solving.insert(entity, k);
+            // Others sweep against where this one is heading.
+            if let (Some(&s), Ok(p)) = (self.bodies.index.get(&entity), &predicted[i]) {
+                self.bodies.snapshots[s].shift = mean_velocity(bodies[i].1, &p.v) * dt;
+            }
         }
+        let started = std::time::Instant::now();
         let active = self.bridge.as_ref().is_some_and(|b| b.active);
         let context = active.then(|| self.context.single().ok()).flatten();
-        let mut query = SceneQuery {
-            rapier: context.as_ref().map(|context| RapierQuery {
-                context,
-                candidates: Vec::new(),
-            }),
-            bodies: BodyQuery {
-                contacts: &mut self.bodies,
-                this: entity,
-                candidates: Vec::new(),
-                friction: settings.friction,
-                restitution: settings.restitution,
-            },
-        };
-        let (_, report) = body.step_with_contacts(dt, &mut query, settings)?;
-        let mut supported = false;
-        for j in &report.impulses {
-            let other = Entity::from_bits(j.other);
-            if self.bodies.index.contains_key(&other) {
-                // The other body takes the opposite impulse in its step (this frame if
-                // it has not stepped yet, else the next).
-                self.bodies.owed.entry(other).or_default().push((j.point, -j.impulse));
-                continue;
-            }
-            let Some(context) = context.as_ref() else { continue };
-            let Some(parent) = context.colliders.collider_parent(context.rigidbody_set, other) else {
-                continue;
+        let mut gathered = Gathered::default();
+        let mut reports = vec![ContactReport::default(); bodies.len()];
+        for (k, &i) in solving.iter().enumerate() {
+            let mut query = SceneQuery {
+                rapier: context.as_ref().map(|context| RapierQuery {
+                    context,
+                    candidates: Vec::new(),
+                    this: bodies[i].0,
+                }),
+                bodies: BodyQuery {
+                    contacts: &mut self.bodies,
+                    this: bodies[i].0,
+                    candidates: Vec::new(),
+                    friction: settings.friction,
+                    restitution: settings.restitution,
+                },
             };
-            let handle = context.rigidbody_set.entity2body().get(&parent).copied();
-            if handle
-                .and_then(|h| context.rigidbody_set.bodies.get(h))
-                .is_some_and(|rb| rb.is_dynamic())
-            {
-                self.pending.0.push((parent, -j.impulse, j.point));
-            } else {
-                supported = true;
+            let Ok(p) = &predicted[i] else { continue };
+            reports[i] = bodies[i]
+                .1
+                .gather_contacts(k, dt, &p.v, &mut query, settings, &mut gathered);
+        }
+        if !gathered.constraints.is_empty() {
+            let refs: Vec<&crate::sim::Body> = solving.iter().map(|&i| &*bodies[i].1).collect();
+            let mut vs: Vec<&mut [Real]> = predicted
+                .iter_mut()
+                .filter_map(|p| p.as_mut().ok().map(|p| &mut p.v[..]))
+                .collect();
+            let solved = crate::sim::contact::solve_with_contacts(
+                &crate::sim::contact::Problem {
+                    bodies: &refs,
+                    constraints: &gathered.constraints,
+                    others: &gathered.others,
+                },
+                &mut vs,
+                settings,
+            );
+            let mut sliding = solved.sliding.clone();
+            for (k, &i) in solving.iter().enumerate() {
+                reports[i].add_solved(&solved, k);
+                let p = predicted[i].as_mut().expect("in the solve");
+                p.sliding = std::mem::take(&mut sliding[k]);
+                let body = &*bodies[i].1;
+                reports[i].impulses = gathered.impulses(
+                    &solved.impulses,
+                    |c| c.body == k,
+                    |c| body.node_position(c.node) + SimVec3::from_column_slice(&p.v[3 * c.node..3 * c.node + 3]) * dt,
+                );
+            }
+            // Dynamic rigid bodies take the reactions; sleeping bodies pushed harder
+            // than holding up what rests on them wake.
+            let mut pushed: rustc_hash::FxHashMap<Entity, SimVec3> = Default::default();
+            for report in &reports {
+                for j in &report.impulses {
+                    let other = Entity::from_bits(j.other);
+                    if self.bodies.index.contains_key(&other) {
+                        if !self.bodies.solving.contains_key(&other) {
+                            *pushed.entry(other).or_default() -= j.impulse;
+                        }
+                        continue;
+                    }
+                    let Some(context) = context.as_ref() else { continue };
+                    let Some(parent) = context.colliders.collider_parent(context.rigidbody_set, other) else {
+                        continue;
+                    };
+                    let handle = context.rigidbody_set.entity2body().get(&parent).copied();
+                    if handle
+                        .and_then(|h| context.rigidbody_set.bodies.get(h))
+                        .is_some_and(|rb| rb.is_dynamic())
+                    {
+                        self.pending.0.push((parent, -j.impulse, j.point));
+                    }
+                }
+            }
+            let gravity = solving
+                .iter()
+                .map(|&i| bodies[i].1.settings().gravity.norm())
+                .fold(0.0, Real::max);
+            for (entity, impulse) in pushed {
+                let mass = self.bodies.snapshots[self.bodies.index[&entity]].mass;
+                if impulse.norm() > WAKE_SUPPORT * mass * gravity * dt {
+                    self.bodies.woken.insert(entity);
+                }
             }
         }
-        if supported {
-            self.bodies.supported.insert(entity);
-        } else {
-            self.bodies.supported.remove(&entity);
+        let seconds = started.elapsed().as_secs_f64() / solving.len().max(1) as f64;
+        let mut out = Vec::with_capacity(bodies.len());
+        for ((i, p), mut report) in predicted.into_iter().enumerate().zip(reports) {
+            report.seconds = seconds;
+            let (entity, body) = &mut bodies[i];
+            out.push(p.and_then(|p| body.commit(dt, p)).map(|_| report));
+            // Others stepping later (the next substep) see where it went.
+            if let Some(&s) = self.bodies.index.get(entity) {
+                self.bodies.snapshots[s] = Snapshot::of(body);
+            }
         }
-        // Others stepping after this body see where it went.
-        if let Some(&i) = self.bodies.index.get(&entity) {
-            self.bodies.snapshots[i] = Snapshot::of(body, supported);
-        }
-        Ok(report)
+        out
     }
 
-    /// Bodies whose contacts this step owe an impulse and that are not being stepped
-    /// (asleep): the caller wakes them.
-    pub(crate) fn owed_sleepers(&self) -> impl Iterator<Item = Entity> + '_ {
-        self.bodies.owed.keys().copied()
+    /// Sleeping bodies this step's contacts pushed hard enough to wake: the caller
+    /// wakes them.
+    pub(crate) fn woken(&mut self) -> impl Iterator<Item = Entity> + '_ {
+        self.bodies.woken.drain()
     }
+}
+
+/// A sleeping body wakes when a contact's impulse on it in one step exceeds this
+/// many times its own weight over the step (what holding a body of its mass up
+/// takes): a body resting on it does not wake it, one landing on it does.
+const WAKE_SUPPORT: Real = 2.0;
+
+/// Mass-weighted mean of a body's flat nodal velocities `v`, m/s.
+fn mean_velocity(body: &crate::sim::Body, v: &[Real]) -> SimVec3 {
+    let mass = body.total_mass();
+    if mass <= 0.0 {
+        return SimVec3::zeros();
+    }
+    (0..body.node_count())
+        .map(|i| SimVec3::from_column_slice(&v[3 * i..3 * i + 3]) * body.node_mass(i))
+        .sum::<SimVec3>()
+        / mass
 }
 
 /// Hands the impulses of this step's contacts to rapier (as `ExternalImpulse`s, which
@@ -218,6 +301,9 @@ pub(crate) fn apply_rigid_impulses(
 struct RapierQuery<'a, 'c> {
     context: &'a bevy_rapier3d::plugin::RapierContext<'c>,
     candidates: Vec<ColliderHandle>,
+    /// The body asking: a rigid fragment just woken back into FEM is still in
+    /// rapier's sets until rapier's next step, and must not touch itself.
+    this: Entity,
 }
 
 /// What a vertex moving from `p0` to `p1` touches on `shape` at `pose`: the gap at
@@ -299,7 +385,11 @@ impl ContactQuery for RapierQuery<'_, '_> {
                 qp.intersect_aabb_conservative(aabb).collect()
             });
         let map = self.context.colliders.entity2collider();
-        self.candidates = entities.iter().filter_map(|e| map.get(e).copied()).collect();
+        self.candidates = entities
+            .iter()
+            .filter(|&&e| e != self.this)
+            .filter_map(|e| map.get(e).copied())
+            .collect();
         !self.candidates.is_empty()
     }
 
@@ -351,6 +441,7 @@ impl ContactQuery for RapierQuery<'_, '_> {
                 restitution: collider.restitution() as Real,
                 other: entity.to_bits(),
                 rigid,
+                partner: None,
             });
         }
     }
@@ -398,27 +489,23 @@ pub(crate) struct Snapshot {
     /// Bounds of the surface (or the nodes), m.
     min: SimVec3,
     max: SimVec3,
-    /// Surface vertices, m, and their velocities, m/s.
+    /// Surface vertices, m, and the nodes (with weights) each is a sum of.
     positions: Vec<SimVec3>,
-    velocities: Vec<SimVec3>,
+    elements: Vec<([u32; 4], [Real; 4])>,
     triangles: Vec<[u32; 3]>,
     /// The surface as a parry triangle mesh with pseudo-normals (inside tests), built
     /// when another body first comes near; `None` inside when it cannot be built.
     mesh: Option<Option<TriMesh>>,
-    /// How it answers as a rigid body (heavier when supported).
-    rigid: RigidResponse,
+    /// How far it moves in the step being solved (its mean), m: others sweep
+    /// against that.
+    shift: SimVec3,
+    /// kg.
+    mass: Real,
 }
 
 impl Snapshot {
-    /// `supported`: the body rests on something fixed (or sleeps), so a body landing
-    /// on it meets a nearly immovable one ([`SUPPORTED_MASS_RATIO`] times its mass),
-    /// not a free body to share its velocity with (which let the upper of a stack sink
-    /// a little every step). Never a wall: a piece squeezed between the ground and a
-    /// wall moving down has no solution, and the impulses grew without bound. Its
-    /// reaction still reaches it.
-    fn of(body: &crate::sim::Body, supported: bool) -> Self {
+    fn of(body: &crate::sim::Body) -> Self {
         let positions = body.surface_positions();
-        let velocities = body.surface_velocities();
         let (mut min, mut max) = (SimVec3::repeat(Real::INFINITY), SimVec3::repeat(Real::NEG_INFINITY));
         for p in &positions {
             min = min.inf(p);
@@ -428,17 +515,11 @@ impl Snapshot {
             min,
             max,
             positions,
-            velocities,
+            elements: body.surface_elements(),
             triangles: body.mesh().surface().triangles.clone(),
             mesh: None,
-            rigid: {
-                let mut r = body.rigid_response();
-                if supported {
-                    r.inv_mass /= SUPPORTED_MASS_RATIO;
-                    r.inv_inertia /= SUPPORTED_MASS_RATIO;
-                }
-                r
-            },
+            shift: SimVec3::zeros(),
+            mass: body.total_mass(),
         }
     }
 
@@ -454,22 +535,52 @@ impl Snapshot {
         }
         self.mesh.as_ref().and_then(|m| m.as_ref())
     }
+
+    /// The point of surface vertices `vertices` with weights `w` as a weighted sum of
+    /// the body's nodes.
+    fn point(&self, body: usize, vertices: &[(usize, Real)]) -> BodyPoint {
+        let mut p = BodyPoint {
+            body,
+            nodes: [0; PARTNER_NODES],
+            weights: [0.0; PARTNER_NODES],
+            len: 0,
+        };
+        for &(vertex, wv) in vertices {
+            let (tet, wt) = self.elements[vertex];
+            for k in 0..4 {
+                let w = wv * wt[k];
+                if w <= 0.0 {
+                    continue;
+                }
+                match p.nodes[..p.len].iter().position(|&n| n == tet[k]) {
+                    Some(i) => p.weights[i] += w,
+                    None if p.len < PARTNER_NODES => {
+                        p.nodes[p.len] = tet[k];
+                        p.weights[p.len] = w;
+                        p.len += 1;
+                    }
+                    None => {}
+                }
+            }
+        }
+        let total: Real = p.weights[..p.len].iter().sum();
+        if total > 0.0 {
+            p.weights[..p.len].iter_mut().for_each(|w| *w /= total);
+        }
+        p
+    }
 }
 
-/// How much heavier a body that rests on something fixed answers another body's
-/// contact than its own mass.
-const SUPPORTED_MASS_RATIO: Real = 1e3;
-
-/// Every body's surface for contact between bodies (refreshed as each body steps)
-/// and the impulses owed to bodies by contacts other bodies resolved.
+/// Every body's surface for contact between bodies (refreshed as each body steps).
 #[derive(Resource, Default)]
 pub(crate) struct BodyContacts {
     snapshots: Vec<Snapshot>,
     entities: Vec<Entity>,
     index: rustc_hash::FxHashMap<Entity, usize>,
-    owed: rustc_hash::FxHashMap<Entity, Vec<(SimVec3, SimVec3)>>,
-    /// Bodies that pressed on a fixed or kinematic collider in their last step.
-    supported: rustc_hash::FxHashSet<Entity>,
+    /// The bodies of this step's solve and their indices in it.
+    solving: rustc_hash::FxHashMap<Entity, usize>,
+    /// Sleeping bodies this step's contacts woke.
+    woken: rustc_hash::FxHashSet<Entity>,
     /// Pairs split by a crack that has not opened yet: their crack faces coincide
     /// (and the fine surfaces of neighbouring pieces can overlap a little), so they
     /// do not collide until their bounding boxes are apart.
@@ -483,7 +594,7 @@ fn pair(a: Entity, b: Entity) -> (Entity, Entity) {
 /// Takes every body's surface before the solve (asleep ones too: they are obstacles
 /// for the awake).
 pub(crate) fn snapshot_bodies(
-    bodies: Query<(Entity, &super::SimBody, Has<super::Sleeping>), Without<super::Frozen>>,
+    bodies: Query<(Entity, &super::SimBody), Without<super::Frozen>>,
     born: Query<(Entity, &super::Fragment), Added<super::Fragment>>,
     rigid: Query<(Entity, &Transform, &super::RigidFragment)>,
     mut contacts: ResMut<BodyContacts>,
@@ -523,11 +634,10 @@ pub(crate) fn snapshot_bodies(
     if bodies.iter().len() < 2 && rigid_boxes.is_empty() {
         return;
     }
-    for (entity, body, asleep) in &bodies {
+    for (entity, body) in &bodies {
         contacts.index.insert(entity, contacts.snapshots.len());
         contacts.entities.push(entity);
-        let supported = asleep || contacts.supported.contains(&entity);
-        contacts.snapshots.push(Snapshot::of(&body.0, supported));
+        contacts.snapshots.push(Snapshot::of(&body.0));
     }
     // A crack has opened once its two sides' boxes are apart.
     let (snapshots, index) = (&contacts.snapshots, &contacts.index);
@@ -541,10 +651,6 @@ pub(crate) fn snapshot_bodies(
         (Some(a), Some(b)) => (0..3).all(|d| a.0[d] <= b.1[d] && b.0[d] <= a.1[d]),
         _ => false,
     });
-    // What is owed to, or known of, bodies that are gone is dropped.
-    let index = &contacts.index;
-    contacts.owed.retain(|e, _| index.contains_key(e));
-    contacts.supported.retain(|e| index.contains_key(e));
 }
 
 /// A [`ContactQuery`] answered by the other bodies' surfaces.
@@ -570,42 +676,47 @@ impl ContactQuery for BodyQuery<'_> {
     }
 
     fn query(&mut self, from: &SimVec3, to: &SimVec3, margin: Real, out: &mut Vec<ContactPoint>) {
-        let reach = (to - from).norm() + margin;
         for &i in &self.candidates {
             let entity = self.contacts.entities[i];
+            if self.contacts.opening.contains(&pair(self.this, entity)) {
+                continue;
+            }
+            // Swept relative to the other body's own motion this step.
+            let partner = self.contacts.solving.get(&entity).copied();
             let snapshot = &mut self.contacts.snapshots[i];
+            let to = to - snapshot.shift;
+            let reach = (to - from).norm() + margin;
             if (0..3).any(|d| from[d] < snapshot.min[d] - reach || from[d] > snapshot.max[d] + reach) {
                 continue;
             }
-            let rigid = snapshot.rigid;
-            let opening = self.contacts.opening.contains(&pair(self.this, entity));
-            let snapshot = &mut self.contacts.snapshots[i];
             let thinnest = (0..3)
                 .map(|d| snapshot.max[d] - snapshot.min[d])
                 .fold(Real::INFINITY, Real::min);
             let Some(mesh) = snapshot.mesh() else { continue };
             let oriented = mesh.pseudo_normals_if_oriented().is_some();
-            let Some((gap, normal, at)) = touch(mesh, &Pose::IDENTITY, glam(from), glam(to), margin, oriented) else {
+            let Some((gap, normal, at)) = touch(mesh, &Pose::IDENTITY, glam(from), glam(&to), margin, oriented) else {
                 continue;
             };
             // Deep inside a piece (a tenth of its thinnest extent), the nearest face is
             // no guide to the way out and pushing along it launched pieces; such
             // overlaps are left to part by themselves.
-            if opening || -gap > 0.1 * thinnest {
+            if -gap > 0.1 * thinnest {
                 continue;
             }
-
-            // The other surface's velocity where it is touched: its nearest triangle's,
-            // by barycentric weights.
+            // Where the other surface is touched, as its nodes: the nearest triangle's
+            // vertices by barycentric weights. A body in the solve moves with the
+            // solution; a sleeping one is a fixed obstacle.
             let (_, feature) = mesh.project_local_point_and_get_feature(at);
-            let velocity = match feature {
+            let partner = partner.map(|body| match feature {
                 FeatureId::Face(t) if (t as usize) < snapshot.triangles.len() => {
                     let tri = snapshot.triangles[t as usize].map(|k| k as usize);
                     let [a, b, c] = tri.map(|k| snapshot.positions[k]);
                     let w = barycentric(&sim(at), &a, &b, &c);
-                    tri.iter().zip(w).map(|(&k, w)| snapshot.velocities[k] * w).sum()
+                    snapshot.point(body, &[(tri[0], w[0]), (tri[1], w[1]), (tri[2], w[2])])
                 }
-                FeatureId::Vertex(v) if (v as usize) < snapshot.velocities.len() => snapshot.velocities[v as usize],
+                FeatureId::Vertex(v) if (v as usize) < snapshot.positions.len() => {
+                    snapshot.point(body, &[(v as usize, 1.0)])
+                }
                 _ => {
                     let nearest = (0..snapshot.positions.len())
                         .min_by(|&a, &b| {
@@ -614,18 +725,19 @@ impl ContactQuery for BodyQuery<'_> {
                                 .total_cmp(&(snapshot.positions[b] - sim(at)).norm_squared())
                         })
                         .unwrap_or(0);
-                    snapshot.velocities.get(nearest).copied().unwrap_or_default()
+                    snapshot.point(body, &[(nearest, 1.0)])
                 }
-            };
+            });
             out.push(ContactPoint {
                 normal: sim(normal).normalize(),
                 gap,
-                velocity,
+                velocity: SimVec3::zeros(),
                 // Both sides are fracture bodies with the same settings.
                 friction: self.friction,
                 restitution: self.restitution,
                 other: entity.to_bits(),
-                rigid: Some(rigid),
+                rigid: None,
+                partner,
             });
         }
     }

@@ -222,17 +222,19 @@ pub(crate) struct NoScene<'w, 's> {
 
 #[cfg(not(feature = "rapier"))]
 impl NoScene<'_, '_> {
-    fn step(
+    fn step_all(
         &mut self,
-        _: Entity,
-        body: &mut Body,
+        bodies: &mut [(Entity, &mut Body)],
         dt: f64,
         _: &crate::sim::contact::ContactSettings,
-    ) -> Result<crate::sim::contact::ContactReport, crate::sim::StepError> {
-        body.step(dt).map(|_| Default::default())
+    ) -> Vec<Result<crate::sim::contact::ContactReport, crate::sim::StepError>> {
+        bodies
+            .iter_mut()
+            .map(|(_, body)| body.step(dt).map(|_| Default::default()))
+            .collect()
     }
 
-    fn owed_sleepers(&self) -> std::iter::Empty<Entity> {
+    fn woken(&mut self) -> std::iter::Empty<Entity> {
         std::iter::empty()
     }
 }
@@ -258,24 +260,39 @@ pub(crate) fn step_bodies(
     let gravity = to_sim(settings.gravity);
     let started = std::time::Instant::now();
     let mut contact_seconds = 0.0;
-    for (entity, mut sim, mut rest) in &mut bodies {
+    let mut awake: Vec<(Entity, Mut<SimBody>, Mut<RestTime>)> = bodies.iter_mut().collect();
+    for (_, sim, _) in &mut awake {
         sim.0.set_gravity(gravity);
-        let mut failed = false;
-        for _ in 0..substeps {
-            match scene.step(entity, &mut sim.0, h, &settings.contact) {
+    }
+    let mut failed = vec![false; awake.len()];
+    for _ in 0..substeps {
+        // Every awake body in one contact solve (bodies touching each other are
+        // solved together); one that failed is out of the later substeps.
+        let stepping: Vec<usize> = (0..awake.len()).filter(|&i| !failed[i]).collect();
+        let mut batch: Vec<(Entity, &mut Body)> = awake
+            .iter_mut()
+            .enumerate()
+            .filter(|(i, _)| !failed[*i])
+            .map(|(_, (entity, sim, _))| (*entity, &mut sim.0))
+            .collect();
+        let results = scene.step_all(&mut batch, h, &settings.contact);
+        drop(batch);
+        for (i, result) in stepping.into_iter().zip(results) {
+            match result {
                 Ok(report) => {
                     contact_seconds += report.seconds;
                     timings.contacts += report.contacts;
                     timings.max_penetration_m = timings.max_penetration_m.max(report.max_penetration);
                 }
                 Err(err) => {
-                    freeze(entity, format!("step failed: {err}"), &mut frozen, &mut commands);
-                    failed = true;
-                    break;
+                    freeze(awake[i].0, format!("step failed: {err}"), &mut frozen, &mut commands);
+                    failed[i] = true;
                 }
             }
         }
-        if failed {
+    }
+    for (i, (entity, sim, rest)) in awake.iter_mut().enumerate() {
+        if failed[i] {
             continue;
         }
         let v2 = sim
@@ -290,11 +307,11 @@ pub(crate) fn step_bodies(
             0.0
         };
         if rest.0 >= settings.sleep_time as f64 {
-            commands.entity(entity).insert(Sleeping);
+            commands.entity(*entity).insert(Sleeping);
         }
     }
-    // Bodies asleep that a contact pushed wake to take the impulse.
-    for e in scene.owed_sleepers() {
+    // Bodies asleep that a contact pushed hard wake.
+    for e in scene.woken() {
         commands.entity(e).try_remove::<Sleeping>();
     }
     let total = started.elapsed().as_secs_f64();

@@ -6,6 +6,15 @@
 //! with `J` the impulses applied since the last step. (The paper prints `K p`; the
 //! elastic force is `K (p − x)`.)
 //!
+//! With corotational elements and no pinned node, `p' = p + Δt v'` is taken for the
+//! deformation only: the body's rigid part (its mean velocity and angular velocity
+//! `ω = I⁻¹ L`) moves the nodes by the exact rotation `exp(Δt ω)`. The linear update
+//! stretches a spinning body by `(ω Δt)²/2` per step, which in a stiff material is a
+//! real stress (a glass cube pivoting on a corner at 1/60 s reached 5·10⁸ Pa) and
+//! cracked bodies that only turned. Above half a radian per step the turn is not
+//! resolved by the step (a kick bending the body reads as a fast spin) and the
+//! linear update is kept.
+//!
 //! # Degrees of freedom
 //! The state is three components per node, node-major (`[p0x, p0y, p0z, p1x, …]`), and
 //! every matrix is a node-block [`SymMatrix`] on one pattern. The system is assembled
@@ -18,7 +27,7 @@ use std::sync::Arc;
 use nalgebra::UnitQuaternion;
 
 use crate::sim::contact::{
-    self, ContactImpulse, ContactQuery, ContactReport, ContactSettings, NodeConstraint, solve_with_contacts,
+    self, ContactQuery, ContactReport, ContactSettings, Gathered, NodeConstraint, solve_with_contacts,
 };
 use crate::sim::fem::{
     BlockPattern, ElementModel, ElementShape, FillOrdering, LinearSolver, MassModel, SolveError, SymMatrix,
@@ -94,6 +103,23 @@ const REUSE_ITERATIONS: usize = 8;
 /// linearly implicit step's own truncation error (measured: 4 iterations median on a
 /// swinging 10K-element torus, 3× faster than refactoring every step).
 const REUSE_TOLERANCE: Real = 1e-8;
+
+/// Most rotation per step, rad, that [`Body::commit`] moves a corotational body by
+/// exactly (see the module docs).
+const MAX_TURN: Real = 0.5;
+
+/// A step's motion before contact ([`Body::predict`]) and what [`Body::commit`]
+/// keeps of it.
+pub(crate) struct Predicted {
+    /// Velocities of the implicit step without contact, m/s (flat); contact adjusts
+    /// them before the commit.
+    pub(crate) v: Vec<Real>,
+    rotations: Option<Vec<UnitQuaternion<Real>>>,
+    pub(crate) stats: StepStats,
+    /// Nodes that slid under contact this step, with the direction of their kinetic
+    /// impulse.
+    pub(crate) sliding: Vec<(usize, Vec3)>,
+}
 
 struct System {
     dt: Real,
@@ -654,7 +680,7 @@ impl Body {
     /// Advances the body by `dt` seconds with one implicit Euler step. On error the
     /// state (positions, velocities, pending forces and impulses) is unchanged.
     pub fn step(&mut self, dt: Real) -> Result<StepStats, StepError> {
-        self.step_inner(dt, None).map(|(stats, _)| stats)
+        self.step_inner(dt)
     }
 
     /// Like [`Body::step`], with contact: the surface's unconstrained motion is swept
@@ -668,14 +694,42 @@ impl Body {
         query: &mut dyn ContactQuery,
         settings: &ContactSettings,
     ) -> Result<(StepStats, ContactReport), StepError> {
-        self.step_inner(dt, Some((query, settings)))
+        let mut predicted = self.predict(dt)?;
+        let started = std::time::Instant::now();
+        let mut gathered = Gathered::default();
+        let mut report = self.gather_contacts(0, dt, &predicted.v, query, settings, &mut gathered);
+        // Alone in the solve: a partner body is not here to take part.
+        for c in &mut gathered.constraints {
+            c.partner = None;
+        }
+        if !gathered.constraints.is_empty() {
+            let bodies = [&*self];
+            let solved = solve_with_contacts(
+                &contact::Problem {
+                    bodies: &bodies,
+                    constraints: &gathered.constraints,
+                    others: &gathered.others,
+                },
+                &mut [&mut predicted.v[..]],
+                settings,
+            );
+            report.add_solved(&solved, 0);
+            predicted.sliding = solved.sliding.into_iter().next().unwrap_or_default();
+            report.impulses = gathered.impulses(
+                &solved.impulses,
+                |_| true,
+                |c| vec3(&self.positions, c.node) + vec3(&predicted.v, c.node) * dt,
+            );
+        }
+        report.seconds = started.elapsed().as_secs_f64();
+        let stats = self.commit(dt, predicted)?;
+        Ok((stats, report))
     }
 
-    fn step_inner(
-        &mut self,
-        dt: Real,
-        contact: Option<(&mut dyn ContactQuery, &ContactSettings)>,
-    ) -> Result<(StepStats, ContactReport), StepError> {
+    /// The first half of a step: the implicit Euler solution without contact (the
+    /// system refactored when it changed). Nothing of the body's state changes until
+    /// [`Self::commit`].
+    pub(crate) fn predict(&mut self, dt: Real) -> Result<Predicted, StepError> {
         if !(dt.is_finite() && dt > 0.0) {
             return Err(StepError::InvalidTimeStep(dt));
         }
@@ -749,40 +803,127 @@ impl Body {
                 stats.iterations = system.solver.solve(&system.a, &rhs, &mut v)?;
             }
         }
-        let mut report = match contact {
-            Some((query, settings)) => {
-                let started = std::time::Instant::now();
-                let mut report = self.resolve_contacts(dt, &mut v, query, settings);
-                report.seconds = started.elapsed().as_secs_f64();
-                report
-            }
-            None => ContactReport::default(),
+        Ok(Predicted {
+            v,
+            rotations,
+            stats,
+            sliding: Vec::new(),
+        })
+    }
+
+    /// The second half of a step: takes `predicted`'s velocities (adjusted by
+    /// contact) and moves the nodes by them. Fails, changing nothing, when they are
+    /// not finite.
+    pub(crate) fn commit(&mut self, dt: Real, predicted: Predicted) -> Result<StepStats, StepError> {
+        let Predicted {
+            v,
+            rotations,
+            stats,
+            sliding,
+        } = predicted;
+        let (p, v, turn) = match self.settings.model {
+            ElementModel::Corotational if !self.pinned.iter().any(|&p| p) => self.rotated_update(dt, v),
+            _ => (
+                self.positions.iter().zip(&v).map(|(p, v)| p + dt * v).collect(),
+                v,
+                UnitQuaternion::identity(),
+            ),
         };
-        let sliding = std::mem::take(&mut report.sliding);
-        let p: Vec<Real> = self.positions.iter().zip(&v).map(|(p, v)| p + dt * v).collect();
         if !v.iter().chain(&p).all(|x| x.is_finite()) {
             return Err(StepError::NonFinite);
         }
         self.velocities = v;
         self.positions = p;
         if let Some(rot) = rotations {
-            self.rotations = rot;
+            // The elements turned with the body: the next step's rotation extraction
+            // starts from there.
+            self.rotations = rot.into_iter().map(|q| turn * q).collect();
         }
         self.forces.iter_mut().for_each(|f| *f = 0.0);
         self.impulses.iter_mut().for_each(|f| *f = 0.0);
         self.time += dt;
         self.sliding = sliding.into_iter().collect();
-        Ok((stats, report))
+        Ok(stats)
+    }
+
+    /// Positions after a step with velocities `v`: the linear step taken in the frame
+    /// that turns with the body's angular velocity, then turned by its exact rotation
+    /// (see the module docs); velocities relative to the centre of mass turn with it.
+    /// Linear momentum and kinetic energy are kept.
+    fn rotated_update(&self, dt: Real, mut v: Vec<Real>) -> (Vec<Real>, Vec<Real>, UnitQuaternion<Real>) {
+        let n = self.node_count();
+        let mass = self.total_mass();
+        let linear = |p: &[Real], v: &[Real]| p.iter().zip(v).map(|(p, v)| p + dt * v).collect();
+        if mass <= 0.0 {
+            return (linear(&self.positions, &v), v, UnitQuaternion::identity());
+        }
+        let center = self.center_of_mass();
+        let (mut momentum, mut angular) = (Vec3::zeros(), Vec3::zeros());
+        for i in 0..n {
+            let m = self.node_mass[i];
+            let vi = vec3(&v, i);
+            momentum += vi * m;
+            angular += (vec3(&self.positions, i) - center).cross(&vi) * m;
+        }
+        let velocity = momentum / mass;
+        let Some(inverse) = self.inertia().try_inverse() else {
+            return (linear(&self.positions, &v), v, UnitQuaternion::identity());
+        };
+        let omega = inverse * angular;
+        // Beyond this the step does not resolve the turn (a kick that bends the body
+        // reads as a fast spin): the linear update, which damps it, is the safer.
+        if omega.norm() * dt > MAX_TURN {
+            return (linear(&self.positions, &v), v, UnitQuaternion::identity());
+        }
+        let turn = UnitQuaternion::new(omega * dt);
+        let moved = center + velocity * dt;
+        let mut p = vec![0.0; 3 * n];
+        for i in 0..n {
+            let r = vec3(&self.positions, i) - center;
+            // The linear step in the frame turning with the body, then turned.
+            let relative = vec3(&v, i) - velocity;
+            let deformation = relative - omega.cross(&r);
+            let at = moved + turn * (r + deformation * dt);
+            let vel = velocity + turn * relative;
+            p[3 * i..3 * i + 3].copy_from_slice(at.as_slice());
+            v[3 * i..3 * i + 3].copy_from_slice(vel.as_slice());
+        }
+        (p, v, turn)
+    }
+
+    fn step_inner(&mut self, dt: Real) -> Result<StepStats, StepError> {
+        let predicted = self.predict(dt)?;
+        self.commit(dt, predicted)
+    }
+
+    /// The inverse of the step's system applied to `columns` column-major
+    /// right-hand sides in `x`.
+    pub(crate) fn inverse_columns(&self, x: &mut [Real], columns: usize) {
+        let system = self.system.as_ref().expect("the step built its system");
+        system.solver.inverse_columns(&system.a, x, columns);
+    }
+
+    /// Where a node is, m.
+    pub(crate) fn node_position(&self, node: usize) -> Vec3 {
+        vec3(&self.positions, node)
+    }
+
+    /// A node's sliding direction in the previous step, if it slid.
+    pub(crate) fn sliding_direction(&self, node: usize) -> Option<Vec3> {
+        self.sliding.get(&node).copied()
     }
 
     /// Finds the contacts of the surface's motion under `v` (the unconstrained
-    /// solution) and adds their impulses' response to `v` (see [`crate::sim::contact`]).
-    fn resolve_contacts(
+    /// solution) and adds them to `out` as constraints of body `index` of a solve
+    /// (see [`crate::sim::contact`]); returns the report's counts.
+    pub(crate) fn gather_contacts(
         &self,
+        index: usize,
         dt: Real,
-        v: &mut [Real],
+        v: &[Real],
         query: &mut dyn ContactQuery,
         cs: &ContactSettings,
+        out: &mut Gathered,
     ) -> ContactReport {
         let mut report = ContactReport::default();
         let at = |flat: &[Real], vtx: usize| -> Vec3 {
@@ -803,10 +944,6 @@ impl Body {
         if count == 0 || !query.begin(&(lo - Vec3::repeat(cs.margin)), &(hi + Vec3::repeat(cs.margin))) {
             return report;
         }
-        let mut constraints: Vec<NodeConstraint> = Vec::new();
-        let mut others: Vec<contact::Other> = Vec::new();
-        let mut keys: Vec<u64> = Vec::new();
-        let mut other_index = rustc_hash::FxHashMap::<u64, usize>::default();
         let mut slot = rustc_hash::FxHashMap::<(usize, usize), usize>::default();
         let mut found = Vec::new();
         for vtx in 0..count {
@@ -820,11 +957,7 @@ impl Body {
             for cp in &found {
                 report.contacts += 1;
                 report.max_penetration = report.max_penetration.max(-cp.gap);
-                let o = *other_index.entry(cp.other).or_insert_with(|| {
-                    others.push(contact::Other { rigid: cp.rigid });
-                    keys.push(cp.other);
-                    keys.len() - 1
-                });
+                let o = out.other(cp);
                 let mu = 0.5 * (cs.friction + cp.friction);
                 let e = 0.5 * (cs.restitution + cp.restitution);
                 let approach = cp.normal.dot(&(v0 - cp.velocity));
@@ -839,6 +972,12 @@ impl Body {
                     Real::NEG_INFINITY
                 };
                 let target = closing.max(bounce);
+                let partner = cp.partner.map(|p| contact::Partner {
+                    body: p.body,
+                    nodes: p.nodes,
+                    weights: p.weights,
+                    len: p.len,
+                });
                 // The vertex is a convex combination of its element's nodes: holding
                 // each of them to the bound holds the vertex to it.
                 for k in 0..4 {
@@ -847,56 +986,29 @@ impl Body {
                         continue;
                     }
                     let c = NodeConstraint {
+                        body: index,
                         node,
                         normal: cp.normal,
                         target,
                         velocity: cp.velocity,
                         other: o,
+                        partner,
                         mu_static: mu,
                         mu_kinetic: mu * cs.kinetic_ratio,
                     };
                     match slot.entry((node, o)) {
                         std::collections::hash_map::Entry::Occupied(s) => {
-                            let old = &mut constraints[*s.get()];
+                            let old = &mut out.constraints[*s.get()];
                             if target > old.target {
                                 *old = c;
                             }
                         }
                         std::collections::hash_map::Entry::Vacant(s) => {
-                            s.insert(constraints.len());
-                            constraints.push(c);
+                            s.insert(out.constraints.len());
+                            out.constraints.push(c);
                         }
                     }
                 }
-            }
-        }
-        if constraints.is_empty() {
-            return report;
-        }
-        let system = self.system.as_ref().expect("the step built its system");
-        let end = |node: usize| vec3(&self.positions, node);
-        let problem = contact::Problem {
-            inverse: &|x: &mut [Real], columns: usize| system.solver.inverse_columns(&system.a, x, columns),
-            start: &self.velocities,
-            constraints: &constraints,
-            others: &others,
-            points: &end,
-            sliding: &|node| self.sliding.get(&node).copied(),
-        };
-        let solved = solve_with_contacts(&problem, v, cs);
-        report.passes = solved.passes;
-        report.iterations = solved.iterations;
-        report.active_nodes = solved.active_nodes;
-        report.sliding_nodes = solved.sliding_nodes;
-        report.unconverged = solved.unconverged;
-        report.sliding = solved.sliding;
-        for (c, j) in constraints.iter().zip(&solved.impulses) {
-            if j.norm_squared() > 0.0 {
-                report.impulses.push(ContactImpulse {
-                    other: keys[c.other],
-                    point: vec3(&self.positions, c.node) + vec3(v, c.node) * dt,
-                    impulse: *j,
-                });
             }
         }
         report
@@ -1054,6 +1166,14 @@ impl Body {
                 (Mat3::identity() * r.norm_squared() - r * r.transpose()) * self.node_mass[i]
             })
             .sum()
+    }
+
+    /// Per surface vertex, the nodes it is a convex combination of and their
+    /// weights (in the order of [`Self::surface_positions`]).
+    pub fn surface_elements(&self) -> Vec<([u32; 4], [Real; 4])> {
+        (0..self.mesh.surface().vertex_count())
+            .map(|i| self.contact_element(i))
+            .collect()
     }
 
     /// Where the body touches things: the embedded surface's vertices or, for a body

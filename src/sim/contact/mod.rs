@@ -19,7 +19,11 @@
 
 mod solve;
 
-pub(crate) use solve::{NodeConstraint, Other, Problem, solve_with_contacts};
+pub(crate) use solve::{NodeConstraint, Other, Partner, Problem, Solved, solve_with_contacts};
+
+/// Most nodes a point of another body's surface is a weighted sum of (a triangle's
+/// three vertices, each inside an element of four nodes).
+pub const PARTNER_NODES: usize = 12;
 
 use crate::sim::{Mat3, Real, Vec3};
 
@@ -47,6 +51,66 @@ pub struct ContactPoint {
     /// coupling that conserves momentum and does not pump energy into light bodies).
     /// `None` for fixed and kinematic objects (infinite mass).
     pub rigid: Option<RigidResponse>,
+    /// When the other object is another deformable body solved together with this
+    /// one (the plugin's body–body contact): the point of its surface touched, as a
+    /// weighted sum of its nodes. A query for a single body leaves it `None`.
+    pub partner: Option<BodyPoint>,
+}
+
+/// A point of another body's surface as a weighted sum of its nodes (see
+/// [`ContactPoint::partner`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BodyPoint {
+    /// The other body's index among the bodies solved together.
+    pub body: usize,
+    /// Its nodes (the first `len`).
+    pub nodes: [u32; PARTNER_NODES],
+    /// Their weights (summing to 1).
+    pub weights: [Real; PARTNER_NODES],
+    /// How many of `nodes` are used.
+    pub len: usize,
+}
+
+/// The constraints of one contact solve as bodies' queries find them, with the
+/// other objects they touch.
+#[derive(Default)]
+pub(crate) struct Gathered {
+    pub constraints: Vec<NodeConstraint>,
+    pub others: Vec<Other>,
+    /// Each other object's caller key ([`ContactPoint::other`]).
+    pub keys: Vec<u64>,
+    index: rustc_hash::FxHashMap<u64, usize>,
+}
+
+impl Gathered {
+    /// The index of the other object `cp` touches (added when new).
+    pub fn other(&mut self, cp: &ContactPoint) -> usize {
+        *self.index.entry(cp.other).or_insert_with(|| {
+            self.others.push(Other { rigid: cp.rigid });
+            self.keys.push(cp.other);
+            self.keys.len() - 1
+        })
+    }
+
+    /// The solved impulses as the report's list, for the constraints `keep` selects,
+    /// each placed at `point(constraint)`.
+    pub fn impulses(
+        &self,
+        solved: &[Vec3],
+        keep: impl Fn(&NodeConstraint) -> bool,
+        point: impl Fn(&NodeConstraint) -> Vec3,
+    ) -> Vec<ContactImpulse> {
+        self.constraints
+            .iter()
+            .zip(solved)
+            .filter(|(c, j)| j.norm_squared() > 0.0 && keep(c))
+            .map(|(c, j)| ContactImpulse {
+                other: self.keys[c.other],
+                point: point(c),
+                impulse: *j,
+            })
+            .collect()
+    }
 }
 
 /// How a free rigid body responds to an impulse `J` at a point `p`:
@@ -164,7 +228,17 @@ pub struct ContactReport {
     pub unconverged: bool,
     /// Seconds spent on queries and the constrained solve.
     pub seconds: f64,
-    pub(crate) sliding: Vec<(usize, Vec3)>,
+}
+
+impl ContactReport {
+    /// Takes what the solve did for body `body`.
+    pub(crate) fn add_solved(&mut self, solved: &Solved, body: usize) {
+        self.passes = solved.passes;
+        self.iterations = solved.iterations;
+        self.active_nodes = solved.active_nodes[body];
+        self.sliding_nodes = solved.sliding[body].len();
+        self.unconverged = solved.unconverged;
+    }
 }
 
 /// An analytic obstacle of a [`StaticScene`].
@@ -307,6 +381,7 @@ impl ContactQuery for StaticScene {
                 restitution: *restitution,
                 other: k as u64,
                 rigid: None,
+                partner: None,
             });
         }
     }

@@ -1,8 +1,8 @@
-//! The constrained implicit solve: the contacts' Delassus operator from the body's own
-//! inverse, a projected Gauss–Seidel over it with Coulomb cones, and the velocity
-//! shared with free rigid bodies.
+//! The constrained implicit solve: the contacts' Delassus operator from each body's
+//! own inverse, a projected Gauss–Seidel over it with Coulomb cones, shared by every
+//! body that touches another, and the velocity shared with free rigid bodies.
 //!
-//! With `v₀` the unconstrained solution of `A v = b`, contact impulses `J` give
+//! With `v₀` a body's unconstrained solution of `A v = b`, contact impulses `J` give
 //! `v = v₀ + A⁻¹ J`. On the contact nodes' degrees of freedom that is
 //! `u = u₀ + W λ` with `W = C A⁻¹ Cᵀ` (plus each rigid other's own response), the
 //! operator rigid-body engines call the Delassus matrix; every contact's impulse `λ`
@@ -12,23 +12,43 @@
 //! complementarity problem's, so a stiff body held at several points is not forced
 //! into shape (an active-set solve of the full system could, and pumped energy into
 //! small stiff fragments), and each sweep only lowers the contact energy.
+//!
+//! A contact between two deformable bodies pushes a node of one against a point of
+//! the other's surface (a weighted sum of its nodes): its row of `W` takes both
+//! bodies' inverses, so every body of a pile is solved at once and the impulse one
+//! body takes is exactly the reaction the other gives (no lagged reactions, no guess
+//! at how heavy the other answers).
 
-use super::{ContactSettings, RigidResponse};
-use crate::sim::{Mat3, Real, Vec3};
+use super::{ContactSettings, PARTNER_NODES, RigidResponse};
+use crate::sim::{Body, Mat3, Real, Vec3};
 
-/// One contact of one node with one other object:
+/// A point of another body in the same solve: `Σ weights[i] · v(nodes[i])`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Partner {
+    /// The other body's index in the solve.
+    pub body: usize,
+    pub nodes: [u32; PARTNER_NODES],
+    pub weights: [Real; PARTNER_NODES],
+    pub len: usize,
+}
+
+/// One contact of one node of one body with one other object:
 /// `n · (v_node − v_other) ≥ target`.
 #[derive(Debug, Clone, Copy)]
 pub(crate) struct NodeConstraint {
+    /// The body's index in the solve.
+    pub body: usize,
     pub node: usize,
     pub normal: Vec3,
     /// Lower bound of the relative normal velocity, m/s (closes the gap, pushes out a
     /// penetration, or bounces).
     pub target: Real,
-    /// The other surface's velocity at the contact, m/s.
+    /// The other surface's velocity at the contact, m/s (besides a partner's nodes).
     pub velocity: Vec3,
     /// Index of the other object in the solve's list.
     pub other: usize,
+    /// When the other object is a body of the same solve: where it is touched.
+    pub partner: Option<Partner>,
     pub mu_static: Real,
     pub mu_kinetic: Real,
 }
@@ -39,34 +59,28 @@ pub(crate) struct Other {
     pub rigid: Option<RigidResponse>,
 }
 
-/// The outcome: per constraint, the impulse it applied to its node (N·s).
+/// The bodies and constraints of one constrained solve.
+pub(crate) struct Problem<'a> {
+    pub bodies: &'a [&'a Body],
+    pub constraints: &'a [NodeConstraint],
+    pub others: &'a [Other],
+}
+
+/// The outcome: per constraint, the impulse it applied to its node (N·s; a partner
+/// took the opposite, shared by its weights).
 pub(crate) struct Solved {
     pub impulses: Vec<Vec3>,
     /// Gauss–Seidel sweeps.
     pub passes: usize,
-    /// Right-hand sides solved with the body's inverse (Delassus columns and the
-    /// final correction).
+    /// Right-hand sides solved with the bodies' inverses (Delassus columns and the
+    /// final corrections).
     pub iterations: usize,
-    pub active_nodes: usize,
-    pub sliding_nodes: usize,
+    /// Per body: nodes constrained, nodes sliding.
+    pub active_nodes: Vec<usize>,
     pub unconverged: bool,
-    /// Nodes sliding at the end, with the direction of their kinetic impulse: the
-    /// next step rubs them with the kinetic coefficient.
-    pub sliding: Vec<(usize, Vec3)>,
-}
-
-/// The system and the constraints of one constrained solve.
-pub(crate) struct Problem<'a> {
-    /// Overwrites `columns` column-major right-hand sides with `A⁻¹` applied to them.
-    pub inverse: &'a dyn Fn(&mut [Real], usize),
-    /// Velocities at the start of the step.
-    pub start: &'a [Real],
-    pub constraints: &'a [NodeConstraint],
-    pub others: &'a [Other],
-    /// A node's position (where impulses on rigid others act).
-    pub points: &'a dyn Fn(usize) -> Vec3,
-    /// A node's sliding direction in the previous step, if it slid.
-    pub sliding: &'a dyn Fn(usize) -> Option<Vec3>,
+    /// Per body, nodes sliding at the end, with the direction of their kinetic
+    /// impulse: the next step rubs them with the kinetic coefficient.
+    pub sliding: Vec<Vec<(usize, Vec3)>>,
 }
 
 /// Tangential speeds below this, m/s, count as not sliding.
@@ -87,13 +101,9 @@ fn basis(n: &Vec3) -> Mat3 {
     Mat3::from_rows(&[n.transpose(), t1.transpose(), t2.transpose()])
 }
 
-fn cross_matrix(r: &Vec3) -> Mat3 {
-    Mat3::new(0.0, -r.z, r.y, r.z, 0.0, -r.x, -r.y, r.x, 0.0)
-}
-
-/// Most constraints in one Delassus operator: it is dense (memory and each sweep grow
-/// with the square), so beyond this the most violated are solved and the rest wait
-/// for the next step (reported as unconverged).
+/// Most constraints touching one body in one solve: its operator is dense (memory
+/// and each sweep grow with the square), so beyond this the most violated are solved
+/// and the rest wait for the next step (reported as unconverged).
 const MAX_CONSTRAINTS: usize = 768;
 
 /// Most velocity change a contact solve may give a node, in units of the fastest
@@ -103,28 +113,46 @@ const MAX_CHANGE: Real = 4.0;
 /// Rounds of adding the constraints the solution violates.
 const ROUNDS: usize = 3;
 
-/// Solves for the contact impulses; `v` holds the unconstrained solution on entry and
-/// the constrained one on return. Only contacts the motion would violate enter the
-/// operator: first those the unconstrained motion violates, then, round by round,
-/// those the solution violates (a body just split along a crack touches its sibling
-/// at every crack vertex, and nearly all of those part).
-pub(crate) fn solve_with_contacts(problem: &Problem, v: &mut [Real], settings: &ContactSettings) -> Solved {
+/// The nodes (with signed weights) whose velocities a constraint's relative velocity
+/// is made of: its own node (+1) and its partner's (−weight).
+fn entries(c: &NodeConstraint) -> impl Iterator<Item = (usize, usize, Real)> + '_ {
+    let own = std::iter::once((c.body, c.node, 1.0));
+    let partner = c
+        .partner
+        .iter()
+        .flat_map(|p| (0..p.len).map(move |i| (p.body, p.nodes[i] as usize, -p.weights[i])));
+    own.chain(partner)
+}
+
+/// A constraint's relative velocity `v_node − v_partner − v_other` under `v`.
+fn relative(c: &NodeConstraint, v: &[&mut [Real]]) -> Vec3 {
+    entries(c).map(|(b, node, s)| v3(v[b], node) * s).sum::<Vec3>() - c.velocity
+}
+
+/// Solves for the contact impulses; `v` holds each body's unconstrained solution on
+/// entry and the constrained one on return. Only contacts the motion would violate
+/// enter the operator: first those the unconstrained motion violates, then, round by
+/// round, those the solution violates (a body just split along a crack touches its
+/// sibling at every crack vertex, and nearly all of those part).
+pub(crate) fn solve_with_contacts(problem: &Problem, v: &mut [&mut [Real]], settings: &ContactSettings) -> Solved {
     let constraints = problem.constraints;
-    let free = v.to_vec();
-    let violation = |c: &NodeConstraint, v: &[Real]| c.target - c.normal.dot(&(v3(v, c.node) - c.velocity));
+    let bodies = problem.bodies.len();
+    let free: Vec<Vec<Real>> = v.iter().map(|v| v.to_vec()).collect();
+    let violation = |c: &NodeConstraint, v: &[&mut [Real]]| c.target - c.normal.dot(&relative(c, v));
+    let initial: Vec<Real> = constraints.iter().map(|c| violation(c, v)).collect();
     let scale = constraints
         .iter()
-        .map(|c| c.target.abs().max(violation(c, &free).abs()))
+        .zip(&initial)
+        .map(|(c, x)| c.target.abs().max(x.abs()))
         .fold(1e-3, Real::max);
     let mut chosen = vec![false; constraints.len()];
     let mut out = Solved {
         impulses: vec![Vec3::zeros(); constraints.len()],
         passes: 0,
         iterations: 0,
-        active_nodes: 0,
-        sliding_nodes: 0,
+        active_nodes: vec![0; bodies],
         unconverged: false,
-        sliding: Vec::new(),
+        sliding: vec![Vec::new(); bodies],
     };
     let mut capped = false;
     for _ in 0..ROUNDS {
@@ -139,13 +167,35 @@ pub(crate) fn solve_with_contacts(problem: &Problem, v: &mut [Real], settings: &
             break;
         }
         let mut subset: Vec<usize> = (0..constraints.len()).filter(|&c| chosen[c]).collect();
-        if subset.len() > MAX_CONSTRAINTS {
-            subset.sort_by(|&a, &b| violation(&constraints[b], &free).total_cmp(&violation(&constraints[a], &free)));
-            subset.truncate(MAX_CONSTRAINTS);
+        // Each body's operator is dense: at most MAX_CONSTRAINTS touch one body, the
+        // most violated first.
+        let touched = |c: usize| {
+            let own = constraints[c].body;
+            let partner = constraints[c].partner.map(|p| p.body).filter(|&b| b != own);
+            std::iter::once(own).chain(partner)
+        };
+        let mut per_body = vec![0usize; bodies];
+        for &c in &subset {
+            touched(c).for_each(|b| per_body[b] += 1);
+        }
+        if per_body.iter().any(|&n| n > MAX_CONSTRAINTS) {
+            subset.sort_by(|&a, &b| initial[b].total_cmp(&initial[a]));
+            per_body.iter_mut().for_each(|n| *n = 0);
+            subset.retain(|&c| {
+                let touched: Vec<usize> = touched(c).collect();
+                let fits = touched.iter().all(|&b| per_body[b] < MAX_CONSTRAINTS);
+                if fits {
+                    touched.iter().for_each(|&b| per_body[b] += 1);
+                }
+                fits
+            });
+            subset.sort_unstable();
             capped = true;
         }
         let picked: Vec<NodeConstraint> = subset.iter().map(|&c| constraints[c]).collect();
-        v.copy_from_slice(&free);
+        for (v, free) in v.iter_mut().zip(&free) {
+            v.copy_from_slice(free);
+        }
         let solved = solve_set(
             &Problem {
                 constraints: &picked,
@@ -161,7 +211,6 @@ pub(crate) fn solve_with_contacts(problem: &Problem, v: &mut [Real], settings: &
         out.passes += solved.passes;
         out.iterations += solved.iterations;
         out.active_nodes = solved.active_nodes;
-        out.sliding_nodes = solved.sliding_nodes;
         out.unconverged = solved.unconverged || capped;
         out.sliding = solved.sliding;
         if capped {
@@ -171,103 +220,185 @@ pub(crate) fn solve_with_contacts(problem: &Problem, v: &mut [Real], settings: &
     out
 }
 
-/// The Delassus operator and Gauss–Seidel over every constraint of `problem`.
-fn solve_set(problem: &Problem, v: &mut [Real], settings: &ContactSettings) -> Solved {
-    let Problem {
-        inverse,
-        start,
-        constraints,
-        others,
-        points,
-        sliding,
-    } = *problem;
-    let n = v.len();
-    let m = constraints.len();
-    // The contact nodes and their slots in the Delassus block.
-    let mut nodes: Vec<usize> = Vec::new();
-    let mut slot_of = rustc_hash::FxHashMap::<usize, usize>::default();
-    let slots: Vec<usize> = constraints
-        .iter()
-        .map(|k| {
-            *slot_of.entry(k.node).or_insert_with(|| {
-                nodes.push(k.node);
-                nodes.len() - 1
-            })
-        })
-        .collect();
-    let k = nodes.len();
-    // G = (A⁻¹) restricted to the contact nodes' degrees of freedom, 3k × 3k.
-    let mut g = vec![0.0; 9 * k * k];
-    let mut solves = 0;
-    let mut columns = vec![0.0; n * CHUNK.min(3 * k)];
-    for first in (0..3 * k).step_by(CHUNK) {
-        let count = CHUNK.min(3 * k - first);
-        let block = &mut columns[..n * count];
-        block.iter_mut().for_each(|x| *x = 0.0);
-        for c in 0..count {
-            let dof = 3 * nodes[(first + c) / 3] + (first + c) % 3;
-            block[c * n + dof] = 1.0;
-        }
-        inverse(block, count);
-        solves += count;
-        for c in 0..count {
-            for (row, &node) in nodes.iter().enumerate() {
-                for d in 0..3 {
-                    g[(first + c) * 3 * k + 3 * row + d] = block[c * n + 3 * node + d];
+/// One body's share of the operator: its contact nodes and `A⁻¹` restricted to them.
+struct Block {
+    slot_of: rustc_hash::FxHashMap<usize, usize>,
+    /// Column-major 3k × 3k.
+    g: Vec<Real>,
+    k: usize,
+}
+
+impl Block {
+    fn build(body: &Body, nodes: Vec<usize>, n: usize) -> (Self, usize) {
+        let k = nodes.len();
+        let slot_of = nodes.iter().enumerate().map(|(s, &node)| (node, s)).collect();
+        let mut g = vec![0.0; 9 * k * k];
+        let mut solves = 0;
+        let mut columns = vec![0.0; n * CHUNK.min(3 * k)];
+        for first in (0..3 * k).step_by(CHUNK) {
+            let count = CHUNK.min(3 * k - first);
+            let block = &mut columns[..n * count];
+            block.iter_mut().for_each(|x| *x = 0.0);
+            for c in 0..count {
+                let dof = 3 * nodes[(first + c) / 3] + (first + c) % 3;
+                block[c * n + dof] = 1.0;
+            }
+            body.inverse_columns(block, count);
+            solves += count;
+            for c in 0..count {
+                for (row, &node) in nodes.iter().enumerate() {
+                    for d in 0..3 {
+                        g[(first + c) * 3 * k + 3 * row + d] = block[c * n + 3 * node + d];
+                    }
                 }
             }
         }
+        (Self { slot_of, g, k }, solves)
     }
-    let g_block = |a: usize, b: usize| -> Mat3 {
-        // Column-major 3k × 3k: entry (row, col) at col * 3k + row.
-        Mat3::from_fn(|i, j| g[(3 * b + j) * 3 * k + 3 * a + i])
-    };
-    // Per constraint: its basis, the rigid other's lever arm, the Delassus blocks.
+}
+
+/// How one constraint's impulse moves one body: the velocity change at each of the
+/// body's contact slots per unit impulse in the constraint's basis (3k × 3,
+/// column-major), and where the constraint's own nodes sit among those slots.
+struct Response {
+    body: usize,
+    columns: Vec<Real>,
+    /// (slot, signed weight) of the constraint's nodes in this body.
+    taps: Vec<(usize, Real)>,
+}
+
+/// The Delassus operator and Gauss–Seidel over every constraint of `problem`.
+fn solve_set(problem: &Problem, v: &mut [&mut [Real]], settings: &ContactSettings) -> Solved {
+    let Problem {
+        bodies,
+        constraints,
+        others,
+    } = *problem;
+    let m = constraints.len();
+    // Each body's contact nodes, its own or a partner's.
+    let mut nodes: Vec<Vec<usize>> = vec![Vec::new(); bodies.len()];
+    let mut seen = rustc_hash::FxHashSet::<(usize, usize)>::default();
+    for c in constraints {
+        for (b, node, _) in entries(c) {
+            if seen.insert((b, node)) {
+                nodes[b].push(node);
+            }
+        }
+    }
+    let mut solves = 0;
+    let blocks: Vec<Block> = nodes
+        .into_iter()
+        .enumerate()
+        .map(|(b, nodes)| {
+            let (block, s) = Block::build(bodies[b], nodes, v[b].len());
+            solves += s;
+            block
+        })
+        .collect();
     let bases: Vec<Mat3> = constraints.iter().map(|c| basis(&c.normal)).collect();
+    // Lever arms of rigid others.
     let arms: Vec<Vec3> = constraints
         .iter()
         .map(|c| {
             others[c.other]
                 .rigid
-                .map_or(Vec3::zeros(), |r| points(c.node) - r.center)
+                .map_or(Vec3::zeros(), |r| bodies[c.body].node_position(c.node) - r.center)
         })
         .collect();
-    let mut w = vec![Mat3::zeros(); m * m];
-    for a in 0..m {
-        for b in 0..m {
-            let mut block = g_block(slots[a], slots[b]);
-            if constraints[a].other == constraints[b].other
-                && let Some(r) = others[constraints[a].other].rigid
-            {
-                // The rigid other moves by −λ: its point velocity shifts by
-                // −(M⁻¹ + [r_a]ₓᵀ I⁻¹ [r_b]ₓ) λ, so the relative velocity by +.
-                let (ra, rb) = (cross_matrix(&arms[a]), cross_matrix(&arms[b]));
-                block += Mat3::identity() * r.inv_mass + ra.transpose() * r.inv_inertia * rb;
-            }
-            w[a * m + b] = bases[a] * block * bases[b].transpose();
-        }
-    }
-    // Free relative velocities in each contact's basis, and each cone's radius.
-    let mut u: Vec<Vec3> = constraints
+    // Per constraint, its response in each body it touches.
+    let responses: Vec<Vec<Response>> = constraints
         .iter()
         .zip(&bases)
-        .map(|(c, b)| b * (v3(v, c.node) - c.velocity))
+        .map(|(c, basis)| {
+            let mut out: Vec<Response> = Vec::new();
+            for (b, node, s) in entries(c) {
+                let block = &blocks[b];
+                let slot = block.slot_of[&node];
+                let r = match out.iter().position(|r| r.body == b) {
+                    Some(i) => &mut out[i],
+                    None => {
+                        out.push(Response {
+                            body: b,
+                            columns: vec![0.0; 9 * block.k],
+                            taps: Vec::new(),
+                        });
+                        out.last_mut().expect("just pushed")
+                    }
+                };
+                r.taps.push((slot, s));
+                // columns[:, j] += s · G[:, slot block] · basisᵀ[:, j]
+                let k3 = 3 * block.k;
+                for j in 0..3 {
+                    let e = basis.row(j);
+                    for d in 0..3 {
+                        let w = s * e[d];
+                        if w == 0.0 {
+                            continue;
+                        }
+                        let col = &block.g[(3 * slot + d) * k3..(3 * slot + d + 1) * k3];
+                        for (x, g) in r.columns[j * k3..(j + 1) * k3].iter_mut().zip(col) {
+                            *x += w * g;
+                        }
+                    }
+                }
+            }
+            out
+        })
         .collect();
+    // Velocity changes so far: per body at its contact slots, per rigid other.
+    let mut du: Vec<Vec<Real>> = blocks.iter().map(|b| vec![0.0; 3 * b.k]).collect();
+    let mut rigid_dv = vec![(Vec3::zeros(), Vec3::zeros()); others.len()];
+    // A constraint's relative velocity in its basis.
+    let velocity = |a: usize, du: &[Vec<Real>], rigid_dv: &[(Vec3, Vec3)], v: &[&mut [Real]]| -> Vec3 {
+        let c = &constraints[a];
+        let mut u = relative(c, v);
+        for r in &responses[a] {
+            for &(slot, s) in &r.taps {
+                u += v3(&du[r.body], slot) * s;
+            }
+        }
+        if others[c.other].rigid.is_some() {
+            let (dv, dw) = rigid_dv[c.other];
+            u -= dv + dw.cross(&arms[a]);
+        }
+        bases[a] * u
+    };
+    // Diagonal blocks of W in each constraint's basis.
+    let diagonal: Vec<Mat3> = (0..m)
+        .map(|a| {
+            let c = &constraints[a];
+            let mut w = Mat3::zeros();
+            for r in &responses[a] {
+                let k3 = 3 * blocks[r.body].k;
+                for &(slot, s) in &r.taps {
+                    // Rows of the tap's velocity change per unit λ_j, into the basis.
+                    let dv = Mat3::from_fn(|i, j| r.columns[j * k3 + 3 * slot + i]);
+                    w += bases[a] * dv * s;
+                }
+            }
+            if let Some(rb) = others[c.other].rigid {
+                let x = cross(&arms[a]);
+                w += bases[a]
+                    * (Mat3::identity() * rb.inv_mass + x.transpose() * rb.inv_inertia * x)
+                    * bases[a].transpose();
+            }
+            w
+        })
+        .collect();
+    let starts: Vec<&[Real]> = bodies.iter().map(|b| b.velocities_flat()).collect();
     let mu: Vec<Real> = constraints
         .iter()
         .zip(&bases)
         .map(|(c, b)| {
-            let was = b * (v3(start, c.node) - c.velocity);
-            let slid = sliding(c.node).is_some() || was.yz().norm() > SLIP_SPEED;
+            let was = b * (entries(c).map(|(k, node, s)| v3(starts[k], node) * s).sum::<Vec3>() - c.velocity);
+            let slid = bodies[c.body].sliding_direction(c.node).is_some() || was.yz().norm() > SLIP_SPEED;
             if slid { c.mu_kinetic } else { c.mu_static }
         })
         .collect();
     let mut lambda = vec![Vec3::zeros(); m];
     // Velocities the sweeps are measured against: the bounds and the free approach.
-    let scale = constraints
-        .iter()
-        .zip(&u)
-        .map(|(c, u)| c.target.abs().max(u.norm()))
+    let scale = (0..m)
+        .map(|a| constraints[a].target.abs().max(velocity(a, &du, &rigid_dv, v).norm()))
         .fold(1e-3, Real::max);
     let mut converged = false;
     let mut sweeps = 0;
@@ -275,16 +406,17 @@ fn solve_set(problem: &Problem, v: &mut [Real], settings: &ContactSettings) -> S
         sweeps += 1;
         let mut largest: Real = 0.0;
         for a in 0..m {
-            let waa = &w[a * m + a];
+            let waa = &diagonal[a];
+            let u = velocity(a, &du, &rigid_dv, v);
             let old = lambda[a];
             let target = constraints[a].target;
             // Normal first: hold n · u at the target without pulling.
             let mut new = old;
             if waa[(0, 0)] > 0.0 {
-                new.x = (old.x - (u[a].x - target) / waa[(0, 0)]).max(0.0);
+                new.x = (old.x - (u.x - target) / waa[(0, 0)]).max(0.0);
             }
             // Then stop the slide, inside the cone.
-            let tangential = u[a].yz() + (waa.fixed_view::<2, 1>(1, 0) * (new.x - old.x));
+            let tangential = u.yz() + (waa.fixed_view::<2, 1>(1, 0) * (new.x - old.x));
             let wtt = waa.fixed_view::<2, 2>(1, 1).into_owned();
             let step = wtt
                 .try_inverse()
@@ -301,9 +433,17 @@ fn solve_set(problem: &Problem, v: &mut [Real], settings: &ContactSettings) -> S
                 continue;
             }
             lambda[a] = new;
-            for b in 0..m {
-                u[b] += w[b * m + a] * delta;
-            }
+            apply(
+                a,
+                &delta,
+                &responses[a],
+                &mut du,
+                &mut rigid_dv,
+                constraints,
+                others,
+                &bases,
+                &arms,
+            );
             // Velocity change this update made at its own contact, m/s.
             largest = largest.max((waa * delta).norm());
         }
@@ -312,58 +452,132 @@ fn solve_set(problem: &Problem, v: &mut [Real], settings: &ContactSettings) -> S
             break;
         }
     }
-    // v = v₀ + A⁻¹ J with J the nodes' impulses.
-    let mut impulses = vec![Vec3::zeros(); m];
-    let mut j = vec![0.0; n];
-    for (a, c) in constraints.iter().enumerate() {
-        impulses[a] = bases[a].transpose() * lambda[a];
-        for d in 0..3 {
-            j[3 * c.node + d] += impulses[a][d];
+    // v = v₀ + A⁻¹ J per body, with J its nodes' impulses.
+    let mut impulses: Vec<Vec3> = (0..m).map(|a| bases[a].transpose() * lambda[a]).collect();
+    let mut changes = body_changes(constraints, &impulses, v);
+    solves += changes.iter().filter(|j| j.is_some()).count();
+    corrections(bodies, &mut changes);
+    // A contact only stops, pushes out or bounces: no node's velocity changes by much
+    // more than the fastest approach or bound. Where it would (no solution: a piece
+    // squeezed between two walls closing on it), the impulses of the bodies concerned
+    // are scaled down to that, so a contact never launches a body.
+    let cap = MAX_CHANGE * scale + 1.0;
+    let shrink: Vec<Real> = changes
+        .iter()
+        .map(|dv| {
+            let largest = dv.as_ref().map_or(0.0, |dv| {
+                dv.chunks_exact(3)
+                    .map(|d| Vec3::new(d[0], d[1], d[2]).norm())
+                    .fold(0.0, Real::max)
+            });
+            if largest > cap { cap / largest } else { 1.0 }
+        })
+        .collect();
+    let limited = shrink.iter().any(|&s| s < 1.0);
+    if limited {
+        for (a, c) in constraints.iter().enumerate() {
+            let s = entries(c).map(|(b, _, _)| shrink[b]).fold(1.0, Real::min);
+            impulses[a] *= s;
+            lambda[a] *= s;
+        }
+        changes = body_changes(constraints, &impulses, v);
+        solves += changes.iter().filter(|j| j.is_some()).count();
+        corrections(bodies, &mut changes);
+    }
+    for (v, dv) in v.iter_mut().zip(&changes) {
+        if let Some(dv) = dv {
+            v.iter_mut().zip(dv).for_each(|(v, dv)| *v += dv);
         }
     }
-    inverse(&mut j, 1);
-    solves += 1;
-    // A contact only stops, pushes out or bounces: no node's velocity changes by
-    // much more than the fastest approach or bound. Where it would (no solution: a
-    // piece squeezed between two walls closing on it), the impulses are scaled down
-    // to that, so a contact never launches a body.
-    let cap = MAX_CHANGE * scale + 1.0;
-    let largest = j
-        .chunks_exact(3)
-        .map(|d| Vec3::new(d[0], d[1], d[2]).norm())
-        .fold(0.0, Real::max);
-    let mut limited = false;
-    if largest > cap {
-        let s = cap / largest;
-        j.iter_mut().for_each(|x| *x *= s);
-        impulses.iter_mut().for_each(|x| *x *= s);
-        lambda.iter_mut().for_each(|x| *x *= s);
-        limited = true;
-    }
-    v.iter_mut().zip(&j).for_each(|(v, dv)| *v += dv);
-    let mut active = vec![false; k];
-    let mut out_sliding = Vec::new();
+    let mut active = vec![rustc_hash::FxHashSet::<usize>::default(); bodies.len()];
+    let mut out_sliding = vec![Vec::new(); bodies.len()];
     for (a, c) in constraints.iter().enumerate() {
         if lambda[a].x <= 0.0 {
             continue;
         }
-        active[slots[a]] = true;
+        active[c.body].insert(c.node);
         let t = lambda[a].yz();
-        let slide = u[a].yz();
+        let slide = velocity(a, &du, &rigid_dv, v).yz();
         if slide.norm() > SLIP_SPEED && t.norm() > 0.0 {
             let dir = bases[a].transpose() * Vec3::new(0.0, t.x, t.y);
-            out_sliding.push((c.node, dir.normalize()));
+            out_sliding[c.body].push((c.node, dir.normalize()));
         }
     }
-    out_sliding.sort_by_key(|s| s.0);
-    out_sliding.dedup_by_key(|s| s.0);
+    for s in &mut out_sliding {
+        s.sort_by_key(|s: &(usize, Vec3)| s.0);
+        s.dedup_by_key(|s| s.0);
+    }
     Solved {
         impulses,
         passes: sweeps,
         iterations: solves,
-        active_nodes: active.iter().filter(|&&x| x).count(),
-        sliding_nodes: out_sliding.len(),
+        active_nodes: active.iter().map(|a| a.len()).collect(),
         unconverged: !converged || limited,
         sliding: out_sliding,
     }
+}
+
+/// Adds the effect of a change `delta` (in the constraint's basis) of constraint
+/// `a`'s impulse to the bodies' and rigid others' velocity changes.
+#[allow(clippy::too_many_arguments)]
+fn apply(
+    a: usize,
+    delta: &Vec3,
+    responses: &[Response],
+    du: &mut [Vec<Real>],
+    rigid_dv: &mut [(Vec3, Vec3)],
+    constraints: &[NodeConstraint],
+    others: &[Other],
+    bases: &[Mat3],
+    arms: &[Vec3],
+) {
+    for r in responses {
+        let k3 = du[r.body].len();
+        for j in 0..3 {
+            if delta[j] == 0.0 {
+                continue;
+            }
+            for (x, c) in du[r.body].iter_mut().zip(&r.columns[j * k3..(j + 1) * k3]) {
+                *x += delta[j] * c;
+            }
+        }
+    }
+    let c = &constraints[a];
+    if let Some(rb) = others[c.other].rigid {
+        // The rigid other takes the opposite impulse.
+        let j = bases[a].transpose() * delta;
+        rigid_dv[c.other].0 -= j * rb.inv_mass;
+        rigid_dv[c.other].1 -= rb.inv_inertia * arms[a].cross(&j);
+    }
+}
+
+/// Per body, the nodal impulse vector of the constraints' impulses (`None` for a body
+/// no constraint touches).
+fn body_changes(constraints: &[NodeConstraint], impulses: &[Vec3], v: &[&mut [Real]]) -> Vec<Option<Vec<Real>>> {
+    let mut out: Vec<Option<Vec<Real>>> = vec![None; v.len()];
+    for (c, j) in constraints.iter().zip(impulses) {
+        if j.norm_squared() == 0.0 {
+            continue;
+        }
+        for (b, node, s) in entries(c) {
+            let x = out[b].get_or_insert_with(|| vec![0.0; v[b].len()]);
+            for d in 0..3 {
+                x[3 * node + d] += s * j[d];
+            }
+        }
+    }
+    out
+}
+
+/// Turns each body's nodal impulses into its velocity change, `A⁻¹ J`.
+fn corrections(bodies: &[&Body], changes: &mut [Option<Vec<Real>>]) {
+    for (body, j) in bodies.iter().zip(changes.iter_mut()) {
+        if let Some(j) = j {
+            body.inverse_columns(j, 1);
+        }
+    }
+}
+
+fn cross(r: &Vec3) -> Mat3 {
+    Mat3::new(0.0, -r.z, r.y, r.z, 0.0, -r.x, -r.y, r.x, 0.0)
 }

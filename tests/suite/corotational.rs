@@ -152,3 +152,47 @@ fn corotational_steps_reusing_an_old_factor_match_a_fresh_solve() {
         }
     }
 }
+
+/// A stiff free body spinning at a game time step (glass, 0.2 m cube, ω = 12 rad/s,
+/// Δt = 1/60 s: 0.2 rad per step, as a cube tipping over its corner turns) keeps its
+/// shape: the step turns it by its exact rotation, so the stress stays at the
+/// centrifugal level ρω²L² ≈ 1e4 Pa. Moved along straight lines instead
+/// (p' = p + Δt v), it is stretched by (ωΔt)²/2 = 2 % every step: 10⁹ Pa in glass,
+/// which cracked cubes that only tumbled.
+#[test]
+fn a_stiff_body_spinning_at_a_game_time_step_keeps_its_shape_and_its_spin() {
+    let settings = BodySettings {
+        model: ElementModel::Corotational,
+        gravity: Vec3::zeros(),
+        ..Default::default()
+    };
+    let mesh = bevy_fracture::sim::mesh::box_lattice(Vec3::repeat(-0.1), Vec3::repeat(0.1), [3; 3]).unwrap();
+    let glass = ElasticMaterial::new(70e9, 0.22, 2500.0);
+    let mut body = Body::new(mesh, glass, settings).unwrap();
+    let omega = Vec3::new(0.3, 1.0, 0.2).normalize() * 12.0;
+    body.set_velocities(|_, x| omega.cross(x));
+    let (k0, dt) = (body.kinetic_energy(), 1.0 / 60.0);
+    let corner = body.position(0);
+    let mut peak: f64 = 0.0;
+    for _ in 0..60 {
+        body.step(dt).unwrap();
+        let stress = (0..body.mesh().tet_count())
+            .map(|e| body.principal_stress(e).0.abs())
+            .fold(0.0, f64::max);
+        peak = peak.max(stress);
+    }
+    let centrifugal = 2500.0 * 144.0 * 0.17 * 0.17;
+    assert!(
+        peak < 10.0 * centrifugal,
+        "peak stress {peak:e} Pa vs centrifugal {centrifugal:e} Pa"
+    );
+    let k1 = body.kinetic_energy();
+    assert!((k1 / k0 - 1.0).abs() < 0.01, "kinetic energy {k0} → {k1} J");
+    // It turned by ω t about its centre: the corner is where the rotation puts it.
+    let expected = Rotation3::new(omega * 1.0) * corner;
+    let at = body.position(0) - body.center_of_mass();
+    assert!(
+        (at - expected).norm() < 0.01 * 0.2,
+        "corner at {at:?}, rotation puts it at {expected:?}"
+    );
+}

@@ -693,7 +693,12 @@ fn pile(a: &Args) -> Value {
     let name = get(a, "material", "tough").to_string();
     let steps = num(a, "steps", 240usize);
     let hz = num(a, "hz", 60.0f64);
+    let edges = num(a, "edges", 1usize) != 0;
     let mut app = common::torus_drop::pile(count, size, cells, common::torus_drop::material(&name), hz);
+    app.world_mut()
+        .resource_mut::<bevy_fracture::prelude::FractureSettings>()
+        .contact
+        .edge_points = edges;
     let world = app.world_mut();
     let tets: usize = world
         .query::<&SimBody>()
@@ -719,7 +724,7 @@ fn pile(a: &Args) -> Value {
     let last = total.len().saturating_sub(hz as usize);
     let settled = total[last..].to_vec();
     json!({
-        "scenario": "pile", "bodies": count, "tets": tets, "material": name,
+        "scenario": "pile", "bodies": count, "tets": tets, "material": name, "edge_points": edges,
         "steps": steps, "dt_s": 1.0 / hz,
         "fragments": bodies + rigid,
         "rigid_fragments": rigid,

@@ -130,6 +130,7 @@ impl SceneContact<'_, '_> {
             }
         }
         let started = std::time::Instant::now();
+        self.bodies.wake_overlapped(2.0 * settings.margin);
         let active = self.bridge.as_ref().is_some_and(|b| b.active);
         let context = active.then(|| self.context.single().ok()).flatten();
         let mut gathered = Gathered::default();
@@ -587,6 +588,50 @@ pub(crate) struct BodyContacts {
     opening: rustc_hash::FxHashSet<(Entity, Entity)>,
 }
 
+impl BodyContacts {
+    /// Marks for waking every sleeping body with a surface vertex deeper than `depth`
+    /// inside a body of this step's solve: a sleeping body is a fixed obstacle whose
+    /// own vertices are not tested, so an edge of the other cutting into its face
+    /// between vertices would go on sinking unseen.
+    fn wake_overlapped(&mut self, depth: Real) {
+        let overlaps = |a: &Snapshot, b: &Snapshot| (0..3).all(|d| a.min[d] <= b.max[d] && b.min[d] <= a.max[d]);
+        for i in 0..self.snapshots.len() {
+            let sleeper = self.entities[i];
+            if self.solving.contains_key(&sleeper) {
+                continue;
+            }
+            for j in 0..self.snapshots.len() {
+                let other = self.entities[j];
+                if !self.solving.contains_key(&other)
+                    || self.opening.contains(&pair(sleeper, other))
+                    || !overlaps(&self.snapshots[i], &self.snapshots[j])
+                {
+                    continue;
+                }
+                let (lo, hi) = (self.snapshots[j].min, self.snapshots[j].max);
+                let inside: Vec<Vec3> = self.snapshots[i]
+                    .positions
+                    .iter()
+                    .filter(|p| (0..3).all(|d| p[d] >= lo[d] && p[d] <= hi[d]))
+                    .map(glam)
+                    .collect();
+                let Some(mesh) = self.snapshots[j].mesh() else { continue };
+                if mesh.pseudo_normals_if_oriented().is_none() {
+                    continue;
+                }
+                let deep = inside.iter().any(|&p| {
+                    mesh.contains_point(&Pose::IDENTITY, p)
+                        && mesh.distance_to_point(&Pose::IDENTITY, p, false) as Real > depth
+                });
+                if deep {
+                    self.woken.insert(sleeper);
+                    break;
+                }
+            }
+        }
+    }
+}
+
 fn pair(a: Entity, b: Entity) -> (Entity, Entity) {
     if a < b { (a, b) } else { (b, a) }
 }
@@ -702,6 +747,12 @@ impl ContactQuery for BodyQuery<'_> {
             // overlaps are left to part by themselves.
             if -gap > 0.1 * thinnest {
                 continue;
+            }
+            // A sleeping body is a fixed obstacle and only this side's vertices see
+            // the overlap (an edge cutting into its face between vertices is not
+            // seen): one found inside it wakes it, so both sides are tested.
+            if partner.is_none() && -gap > 2.0 * margin {
+                self.contacts.woken.insert(entity);
             }
             // Where the other surface is touched, as its nodes: the nearest triangle's
             // vertices by barycentric weights. A body in the solve moves with the

@@ -104,6 +104,10 @@ const REUSE_ITERATIONS: usize = 8;
 /// swinging 10K-element torus, 3× faster than refactoring every step).
 const REUSE_TOLERANCE: Real = 1e-8;
 
+/// Most nodes a contact sample is a combination of (an edge midpoint: two vertices,
+/// each inside an element of four).
+const SAMPLE_NODES: usize = 8;
+
 /// Most rotation per step, rad, that [`Body::commit`] moves a corotational body by
 /// exactly (see the module docs).
 const MAX_TURN: Real = 0.5;
@@ -926,16 +930,17 @@ impl Body {
         out: &mut Gathered,
     ) -> ContactReport {
         let mut report = ContactReport::default();
-        let at = |flat: &[Real], vtx: usize| -> Vec3 {
-            let (t, w) = self.contact_element(vtx);
-            (0..4).map(|k| vec3(flat, t[k] as usize) * w[k]).sum()
+        let points = self.contact_samples(cs.edge_points);
+        let at = |flat: &[Real], point: usize| -> Vec3 {
+            let (t, w) = &points[point];
+            (0..SAMPLE_NODES).map(|k| vec3(flat, t[k] as usize) * w[k]).sum()
         };
-        let count = self.contact_point_count();
+        let count = points.len();
         let (mut from, mut to) = (Vec::with_capacity(count), Vec::with_capacity(count));
         let (mut lo, mut hi) = (Vec3::repeat(Real::INFINITY), Vec3::repeat(Real::NEG_INFINITY));
-        for vtx in 0..count {
-            let f = at(&self.positions, vtx);
-            let t = f + at(v, vtx) * dt;
+        for point in 0..count {
+            let f = at(&self.positions, point);
+            let t = f + at(v, point) * dt;
             lo = lo.inf(&f).inf(&t);
             hi = hi.sup(&f).sup(&t);
             from.push(f);
@@ -953,7 +958,7 @@ impl Body {
                 continue;
             }
             let v0 = at(&self.velocities, vtx);
-            let (t, w) = self.contact_element(vtx);
+            let (t, w) = points[vtx];
             for cp in &found {
                 report.contacts += 1;
                 report.max_penetration = report.max_penetration.max(-cp.gap);
@@ -978,9 +983,9 @@ impl Body {
                     weights: p.weights,
                     len: p.len,
                 });
-                // The vertex is a convex combination of its element's nodes: holding
-                // each of them to the bound holds the vertex to it.
-                for k in 0..4 {
+                // The point is a convex combination of nodes: holding each of them
+                // to the bound holds the point to it.
+                for k in 0..SAMPLE_NODES {
                     let node = t[k] as usize;
                     if w[k] <= 1e-9 || self.pinned[3 * node] {
                         continue;
@@ -1185,6 +1190,40 @@ impl Body {
         } else {
             self.surface_positions()
         }
+    }
+
+    /// Where contact is tested, as convex combinations of nodes: the contact points
+    /// ([`Self::contact_points`]) and, with `edges`, the midpoint of every surface
+    /// edge (an edge cutting into another body's face between its vertices is seen).
+    fn contact_samples(&self, edges: bool) -> Vec<([u32; SAMPLE_NODES], [Real; SAMPLE_NODES])> {
+        let pad = |(t, w): ([u32; 4], [Real; 4])| {
+            let (mut nodes, mut weights) = ([t[0]; SAMPLE_NODES], [0.0; SAMPLE_NODES]);
+            nodes[..4].copy_from_slice(&t);
+            weights[..4].copy_from_slice(&w);
+            (nodes, weights)
+        };
+        let mut out: Vec<_> = (0..self.contact_point_count())
+            .map(|i| pad(self.contact_element(i)))
+            .collect();
+        let surface = self.mesh.surface();
+        if edges && surface.vertex_count() > 0 {
+            let mut seen = rustc_hash::FxHashSet::<(u32, u32)>::default();
+            for tri in &surface.triangles {
+                for (a, b) in [(tri[0], tri[1]), (tri[1], tri[2]), (tri[2], tri[0])] {
+                    if !seen.insert((a.min(b), a.max(b))) {
+                        continue;
+                    }
+                    let ((ta, wa), (tb, wb)) = (self.contact_element(a as usize), self.contact_element(b as usize));
+                    let (mut nodes, mut weights) = ([0; SAMPLE_NODES], [0.0; SAMPLE_NODES]);
+                    for k in 0..4 {
+                        (nodes[k], weights[k]) = (ta[k], 0.5 * wa[k]);
+                        (nodes[4 + k], weights[4 + k]) = (tb[k], 0.5 * wb[k]);
+                    }
+                    out.push((nodes, weights));
+                }
+            }
+        }
+        out
     }
 
     fn contact_point_count(&self) -> usize {

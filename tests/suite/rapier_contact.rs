@@ -393,3 +393,80 @@ fn a_hard_landing_wakes_a_rigid_fragment_back_into_fem_where_it_was() {
     let fem = land(false);
     assert!((at - fem).length() < 0.02, "woken one at {at}, FEM at {fem}");
 }
+
+/// Eight stiff cubes (glass stiffness, 50× its strength) dropped in two tilted layers
+/// into a walled 1 m box pile up, tumble onto each other and come to rest: none is
+/// launched (a body's speed never exceeds its fall speed), none cracks (the impacts
+/// are far below 2 GPa), nothing ends inside the ground or inside another cube by
+/// more than 1 % of its size. All bodies are in one contact solve, so each takes
+/// exactly the reaction it gives; solved one by one against neighbours standing in as
+/// rigid bodies, such a pile flung cubes at 10–20 m/s.
+#[test]
+fn a_pile_of_stiff_cubes_settles_without_launching_cracking_or_overlapping() {
+    let mut app = app(Vec3::new(0.0, -9.81, 0.0), true);
+    app.world_mut().resource_mut::<FractureSettings>().model = bevy_fracture::sim::ElementModel::Corotational;
+    app.world_mut().spawn((
+        RigidBody::Fixed,
+        Collider::cuboid(5.0, 0.1, 5.0),
+        Transform::from_xyz(0.0, -0.1, 0.0),
+    ));
+    for (x, z) in [(0.55, 0.0), (-0.55, 0.0), (0.0, 0.55), (0.0, -0.55)] {
+        let (hx, hz) = if x != 0.0 { (0.05, 0.6) } else { (0.6, 0.05) };
+        app.world_mut().spawn((
+            RigidBody::Fixed,
+            Collider::cuboid(hx, 0.5, hz),
+            Transform::from_xyz(x, 0.5, z),
+        ));
+    }
+    let (size, tough) = (0.2, ElasticMaterial::new(70e9, 0.22, 2500.0).with_fracture_stress(2e9));
+    let mut cubes = Vec::new();
+    for i in 0..8 {
+        let (layer, k) = (i / 4, i % 4);
+        let x = if k % 2 == 0 { -0.2 } else { 0.2 } + 0.03 * layer as f32;
+        let z = if k < 2 { -0.2 } else { 0.2 };
+        let y = 0.5 + 0.4 * layer as f32;
+        let tilt = Quat::from_euler(EulerRot::XYZ, 0.3 + 0.2 * k as f32, 0.1 * i as f32, 0.4);
+        let e = app
+            .world_mut()
+            .spawn((cube(size, 2, tough), Transform::from_xyz(x, y, z).with_rotation(tilt)))
+            .id();
+        cubes.push(e);
+    }
+    // The top layer falls at most 0.9 m: 4.2 m/s.
+    let fall = (2.0f64 * 9.81 * 0.9).sqrt();
+    let mut fastest: f64 = 0.0;
+    for _ in 0..240 {
+        app.update();
+        for &e in &cubes {
+            let b = body(&app, e);
+            fastest = fastest.max(momentum(b).norm() / b.total_mass());
+        }
+    }
+    let world = app.world_mut();
+    let bodies = world.query::<&SimBody>().iter(world).count() + world.query::<&RigidFragment>().iter(world).count();
+    assert_eq!(bodies, 8, "a cube cracked");
+    assert!(
+        fastest < fall + 0.5,
+        "a cube was launched at {fastest} m/s (falls at {fall})"
+    );
+    let low = cubes
+        .iter()
+        .flat_map(|&e| body(&app, e).surface_positions())
+        .map(|p| p.y)
+        .fold(f64::INFINITY, f64::min);
+    assert!(low > -0.01 * size, "a cube is {} m inside the ground", -low);
+    let mut overlap: f64 = 0.0;
+    for &a in &cubes {
+        for &b in &cubes {
+            if a != b {
+                overlap = overlap.max(penetration(body(&app, a), body(&app, b)));
+            }
+        }
+    }
+    assert!(overlap < 0.01 * size, "a cube is {overlap} m inside another");
+    let (ke, mass): (f64, f64) = cubes
+        .iter()
+        .map(|&e| (body(&app, e).kinetic_energy(), body(&app, e).total_mass()))
+        .fold((0.0, 0.0), |(k, m), (a, b)| (k + a, m + b));
+    assert!(ke < 1e-4 * mass, "still moving after 4 s: {ke} J");
+}

@@ -167,6 +167,11 @@ pub struct ContactSettings {
     pub restitution: Real,
     /// Approach speeds below this do not bounce, m/s. Default 0.5 (no jitter at rest).
     pub bounce_threshold: Real,
+    /// Also test the midpoint of every surface edge, not only the vertices: a
+    /// coarse body's edge can cut into another body's face between that face's
+    /// vertices and sink unseen. Default `true`; costs about four times the queries
+    /// of vertices alone (see the README's contact rows for the measured effect).
+    pub edge_points: bool,
     /// Fastest speed at which a vertex found inside a surface is pushed back out, m/s.
     /// Default 2. (Penetration is removed over a few steps rather than in one violent
     /// kick.)
@@ -188,6 +193,7 @@ impl Default for ContactSettings {
             kinetic_ratio: 1.0,
             restitution: 0.0,
             bounce_threshold: 0.5,
+            edge_points: true,
             max_push_speed: 2.0,
             tolerance: 1e-6,
             max_iterations: 200,

@@ -1,6 +1,8 @@
-//! A glass torus dropped on the ground shatters (the paper's Fig. 1): the contact
-//! forces of the impact, solved inside the implicit step against rapier's ground
-//! collider, overstress the glass where it lands and the crack runs through it.
+//! A glass torus dropped on the ground, to shatter as in the paper's Fig. 1: the
+//! contact forces of the impact, solved inside the implicit step against rapier's
+//! ground collider, stress the glass where it lands. At a game time step (1/60 s)
+//! the implicit step spreads the impact over the whole step and the glass does not
+//! reach its strength yet (README, Known limits); the example reports what happened.
 //!
 //! `cargo run --release --features viewer --example torus_shatter` opens a window when
 //! there is a display; otherwise it runs headless and reports what happened.

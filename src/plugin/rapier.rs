@@ -222,14 +222,19 @@ impl SceneContact<'_, '_> {
         let mut out = Vec::with_capacity(bodies.len());
         for ((i, p), mut report) in predicted.into_iter().enumerate().zip(reports) {
             report.seconds = seconds;
-            let (entity, body) = &mut bodies[i];
-            out.push(p.and_then(|p| body.commit(dt, p)).map(|_| report));
-            // Others stepping later (the next substep) see where it went.
+            out.push(p.and_then(|p| bodies[i].1.commit(dt, p)).map(|_| report));
+        }
+        out
+    }
+
+    /// Retakes the surfaces of `bodies` (between substeps: the next one's contacts
+    /// see where this one left them).
+    pub(crate) fn refresh(&mut self, bodies: &[(Entity, &mut crate::sim::Body)]) {
+        for (entity, body) in bodies {
             if let Some(&s) = self.bodies.index.get(entity) {
                 self.bodies.snapshots[s] = Snapshot::of(body);
             }
         }
-        out
     }
 
     /// Sleeping bodies this step's contacts pushed hard enough to wake: the caller
@@ -572,7 +577,8 @@ impl Snapshot {
     }
 }
 
-/// Every body's surface for contact between bodies (refreshed as each body steps).
+/// Every body's surface for contact between bodies (taken before the step, retaken
+/// between substeps).
 #[derive(Resource, Default)]
 pub(crate) struct BodyContacts {
     snapshots: Vec<Snapshot>,

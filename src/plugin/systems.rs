@@ -237,6 +237,8 @@ impl NoScene<'_, '_> {
     fn woken(&mut self) -> std::iter::Empty<Entity> {
         std::iter::empty()
     }
+
+    fn refresh(&mut self, _: &[(Entity, &mut Body)]) {}
 }
 
 /// One implicit Euler step (or `substeps` of them) per body, with contact against the
@@ -265,7 +267,7 @@ pub(crate) fn step_bodies(
         sim.0.set_gravity(gravity);
     }
     let mut failed = vec![false; awake.len()];
-    for _ in 0..substeps {
+    for substep in 0..substeps {
         // Every awake body in one contact solve (bodies touching each other are
         // solved together); one that failed is out of the later substeps.
         let stepping: Vec<usize> = (0..awake.len()).filter(|&i| !failed[i]).collect();
@@ -276,7 +278,10 @@ pub(crate) fn step_bodies(
             .map(|(_, (entity, sim, _))| (*entity, &mut sim.0))
             .collect();
         let results = scene.step_all(&mut batch, h, &settings.contact);
-        drop(batch);
+        if substep + 1 < substeps {
+            // The next substep's contacts see where this one left the bodies.
+            scene.refresh(&batch);
+        }
         for (i, result) in stepping.into_iter().zip(results) {
             match result {
                 Ok(report) => {

@@ -1149,18 +1149,6 @@ impl Body {
             .collect()
     }
 
-    /// How the body answers an impulse if it moved rigidly: its mass, centre of mass
-    /// and inertia about it (from the nodes' masses where they are now). Another
-    /// body's contact uses it to share a velocity with this one.
-    pub fn rigid_response(&self) -> contact::RigidResponse {
-        let mass = self.total_mass();
-        contact::RigidResponse {
-            inv_mass: if mass > 0.0 { 1.0 / mass } else { 0.0 },
-            inv_inertia: self.inertia().try_inverse().unwrap_or_else(Mat3::zeros),
-            center: self.center_of_mass(),
-        }
-    }
-
     /// The inertia tensor about the centre of mass from the nodes' masses where they
     /// are now, kg·m².
     pub fn inertia(&self) -> Mat3 {

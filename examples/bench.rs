@@ -721,6 +721,10 @@ fn pile(a: &Args) -> Value {
     let world = app.world_mut();
     let bodies = world.query::<&SimBody>().iter(world).count();
     let rigid = world.query::<&RigidFragment>().iter(world).count();
+    let asleep = world
+        .query_filtered::<(), bevy::prelude::With<bevy_fracture::prelude::Sleeping>>()
+        .iter(world)
+        .count();
     let last = total.len().saturating_sub(hz as usize);
     let settled = total[last..].to_vec();
     json!({
@@ -728,6 +732,7 @@ fn pile(a: &Args) -> Value {
         "steps": steps, "dt_s": 1.0 / hz,
         "fragments": bodies + rigid,
         "rigid_fragments": rigid,
+        "asleep": asleep,
         "max_penetration_m": deepest,
         "max_contact_depth_m": overlap.iter().copied().fold(0.0, f64::max),
         "settled_contact_depth_m": overlap[last..].iter().copied().fold(0.0, f64::max),

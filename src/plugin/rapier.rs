@@ -135,6 +135,7 @@ impl SceneContact<'_, '_> {
         let context = active.then(|| self.context.single().ok()).flatten();
         let mut gathered = Gathered::default();
         let mut reports = vec![ContactReport::default(); bodies.len()];
+        let mut node_impulses: Vec<Vec<(usize, SimVec3)>> = vec![Vec::new(); solving.len()];
         for (k, &i) in solving.iter().enumerate() {
             let mut query = SceneQuery {
                 rapier: context.as_ref().map(|context| RapierQuery {
@@ -170,6 +171,9 @@ impl SceneContact<'_, '_> {
                 &mut vs,
                 settings,
             );
+            node_impulses = (0..solving.len())
+                .map(|k| gathered.node_impulses(&solved.impulses, k))
+                .collect();
             let mut sliding = solved.sliding.clone();
             for (k, &i) in solving.iter().enumerate() {
                 reports[i].add_solved(&solved, k);
@@ -222,7 +226,20 @@ impl SceneContact<'_, '_> {
         let mut out = Vec::with_capacity(bodies.len());
         for ((i, p), mut report) in predicted.into_iter().enumerate().zip(reports) {
             report.seconds = seconds;
-            out.push(p.and_then(|p| bodies[i].1.commit(dt, p)).map(|_| report));
+            let body = &mut *bodies[i].1;
+            let committed = p.and_then(|p| body.commit(dt, p));
+            // The stress of an impact at its own time scale, for the fracture step.
+            let analysed = match (
+                committed,
+                settings.impact.duration(),
+                solving.iter().position(|&s| s == i),
+            ) {
+                (Ok(_), Some(duration), Some(k)) => body
+                    .impact_after_contact(&node_impulses[k], settings.bounce_threshold, duration)
+                    .map(|_| ()),
+                (result, _, _) => result.map(|_| ()),
+            };
+            out.push(analysed.map(|_| report));
         }
         out
     }

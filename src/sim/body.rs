@@ -155,6 +155,9 @@ pub struct Body {
     /// Nodes that slid on a contact in the last step, with their kinetic impulse's
     /// direction (friction's warm start).
     sliding: rustc_hash::FxHashMap<usize, Vec3>,
+    /// Stress of the last step's impact (see [`Body::analyse_impact`]), Pa per
+    /// element, part of [`Body::element_stress`] until the next step.
+    impact: Option<Vec<Mat3>>,
 }
 
 fn to_flat(v: &[Vec3]) -> Vec<Real> {
@@ -206,6 +209,7 @@ impl Body {
             symbolic: None,
             time: 0.0,
             sliding: Default::default(),
+            impact: None,
         };
         body.assemble_material();
         Ok(body)
@@ -702,6 +706,7 @@ impl Body {
         let started = std::time::Instant::now();
         let mut gathered = Gathered::default();
         let mut report = self.gather_contacts(0, dt, &predicted.v, query, settings, &mut gathered);
+        let mut report_impulses = Vec::new();
         // Alone in the solve: a partner body is not here to take part.
         for c in &mut gathered.constraints {
             c.partner = None;
@@ -718,6 +723,7 @@ impl Body {
                 settings,
             );
             report.add_solved(&solved, 0);
+            report_impulses = solved.impulses.clone();
             predicted.sliding = solved.sliding.into_iter().next().unwrap_or_default();
             report.impulses = gathered.impulses(
                 &solved.impulses,
@@ -725,8 +731,12 @@ impl Body {
                 |c| vec3(&self.positions, c.node) + vec3(&predicted.v, c.node) * dt,
             );
         }
+        let impulses = gathered.node_impulses(&report_impulses, 0);
         report.seconds = started.elapsed().as_secs_f64();
         let stats = self.commit(dt, predicted)?;
+        if let Some(duration) = settings.impact.duration() {
+            self.impact_after_contact(&impulses, settings.bounce_threshold, duration)?;
+        }
         Ok((stats, report))
     }
 
@@ -739,6 +749,7 @@ impl Body {
         }
         let n = self.dof_count();
         let mut stats = StepStats::default();
+        self.impact = None;
         let rotations = match self.settings.model {
             ElementModel::Linear => None,
             ElementModel::Corotational => {
@@ -910,6 +921,86 @@ impl Body {
     /// Where a node is, m.
     pub(crate) fn node_position(&self, node: usize) -> Vec3 {
         vec3(&self.positions, node)
+    }
+
+    /// The stress an impact causes at its own time scale. At a game's time step the
+    /// implicit step spreads a collision over the whole step, and a stiff body never
+    /// feels the stress of the real impact, which lasts about the time an elastic wave
+    /// takes to cross the body and back (2L/c for a bar striking a wall). This
+    /// delivers the step's contact `impulses` (node, N·s) in one implicit step of that
+    /// `duration` (s) from rest, `(M + τ C + τ² K) w = J`, and takes the stress of its
+    /// displacement `τ w`; until the next step [`Self::element_stress`] (and so the
+    /// fracture criterion) includes it. One extra factorisation of the system at `τ`.
+    pub fn analyse_impact(&mut self, impulses: &[(usize, Vec3)], duration: Real) -> Result<(), StepError> {
+        if !(duration.is_finite() && duration > 0.0) {
+            return Err(StepError::InvalidTimeStep(duration));
+        }
+        let a = self.system_matrix(duration);
+        if self.settings.solver == LinearSolver::Direct && self.symbolic.is_none() {
+            // Builds the symbolic analysis (and a system the next step rebuilds).
+            self.build_system(duration, a.clone())?;
+            self.system = None;
+        }
+        let solver = SystemSolver::new(&a, self.settings.solver, self.symbolic.as_ref())?;
+        let mut rhs = vec![0.0; self.dof_count()];
+        for (node, j) in impulses {
+            for d in 0..3 {
+                if !self.pinned[3 * node + d] {
+                    rhs[3 * node + d] += j[d];
+                }
+            }
+        }
+        let mut w = vec![0.0; rhs.len()];
+        solver.solve(&a, &rhs, &mut w)?;
+        let (lambda, mu) = (self.material.lambda(), self.material.mu());
+        let stress = (0..self.mesh.tet_count())
+            .map(|e| {
+                let t = self.mesh.tets()[e];
+                let r = match self.settings.model {
+                    ElementModel::Linear => Mat3::identity(),
+                    ElementModel::Corotational => self.rotations[e].to_rotation_matrix().into_inner(),
+                };
+                let mut grad_u = Mat3::zeros();
+                for k in 0..4 {
+                    grad_u += vec3(&w, t[k] as usize) * duration * (r * self.shapes[e].grads[k]).transpose();
+                }
+                let eps = (grad_u + grad_u.transpose()) * 0.5;
+                Mat3::identity() * (lambda * eps.trace()) + eps * (2.0 * mu)
+            })
+            .collect();
+        self.impact = Some(stress);
+        Ok(())
+    }
+
+    /// How long an impact along `direction` lasts in this body, s: the time a bar
+    /// wave (c = √(E/ρ)) takes to cross the body's extent along it and back, 2L/c.
+    pub fn impact_duration(&self, direction: &Vec3) -> Real {
+        let n = direction.try_normalize(1e-300).unwrap_or_else(Vec3::y);
+        let (lo, hi) = (0..self.node_count())
+            .map(|i| self.position(i).dot(&n))
+            .fold((Real::INFINITY, Real::NEG_INFINITY), |(a, b), x| (a.min(x), b.max(x)));
+        let c = (self.material.youngs_modulus / self.material.density).sqrt();
+        2.0 * (hi - lo).max(0.0) / c
+    }
+
+    /// After a step: when its contact `impulses` (node, N·s) would change the body's
+    /// speed by more than `threshold` m/s (an impact, not a resting contact), the
+    /// impact's stress ([`Self::analyse_impact`]) at `duration` or, if `None`, at
+    /// [`Self::impact_duration`] along the impulses. Returns whether it analysed.
+    pub(crate) fn impact_after_contact(
+        &mut self,
+        impulses: &[(usize, Vec3)],
+        threshold: Real,
+        duration: Option<Real>,
+    ) -> Result<bool, StepError> {
+        let net: Vec3 = impulses.iter().map(|(_, j)| j).sum();
+        let size: Real = impulses.iter().map(|(_, j)| j.norm()).sum();
+        if size <= threshold * self.total_mass() {
+            return Ok(false);
+        }
+        let duration = duration.unwrap_or_else(|| self.impact_duration(&net));
+        self.analyse_impact(impulses, duration)?;
+        Ok(true)
     }
 
     /// A node's sliding direction in the previous step, if it slid.
@@ -1116,7 +1207,8 @@ impl Body {
                 q.to_rotation_matrix().into_inner()
             }
         };
-        self.corotated_stress(e, &t, &r, lambda, mu)
+        let impact = self.impact.as_ref().map_or(Mat3::zeros(), |s| s[e]);
+        self.corotated_stress(e, &t, &r, lambda, mu) + impact
     }
 
     /// Largest principal stress τ_max of element `e`, Pa, and its direction n_max

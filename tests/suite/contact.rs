@@ -260,3 +260,66 @@ fn a_shard_without_surface_triangles_lands_on_its_nodes_instead_of_falling_throu
     assert!(low.abs() < 2e-4, "lowest node at {low} m after 1.5 s");
     assert!(body.kinetic_energy() < 1e-6 * body.total_mass());
 }
+
+/// A glass bar striking a rigid wall end-on (1 m, E = 70 GPa, ν = 0, 2 m/s, at
+/// Δt = 1/60 s), `cells` elements along it: the peak compressive stress after the
+/// impact step, and the stress an elastic impact gives, ρ c Δv (1D wave theory, Δv the
+/// speed the contact took away).
+fn bar_impact(cells: usize, impact: bevy_fracture::sim::contact::ImpactStress) -> (f64, f64) {
+    let mesh = box_lattice(Vec3::zeros(), Vec3::new(1.0, 0.1, 0.1), [cells, 2, 2]).unwrap();
+    let glass = ElasticMaterial::new(70e9, 0.0, 2500.0);
+    let settings = BodySettings {
+        model: bevy_fracture::sim::ElementModel::Corotational,
+        gravity: Vec3::zeros(),
+        ..Default::default()
+    };
+    let mut bar = Body::new(mesh, glass, settings).unwrap();
+    bar.set_positions(|_, p| p + Vec3::new(0.002, 0.0, 0.0));
+    bar.set_velocities(|_, _| Vec3::new(-2.0, 0.0, 0.0));
+    let mut wall = StaticScene::default().with(
+        Obstacle::HalfSpace {
+            point: Vec3::zeros(),
+            normal: Vec3::x(),
+        },
+        0.0,
+        0.0,
+    );
+    let cs = ContactSettings {
+        impact,
+        ..Default::default()
+    };
+    let (_, report) = bar.step_with_contacts(1.0 / 60.0, &mut wall, &cs).unwrap();
+    let dv = report.impulses.iter().map(|j| j.impulse.x).sum::<f64>() / bar.total_mass();
+    let peak = (0..bar.mesh().tet_count())
+        .map(|e| -bar.element_stress(e)[(0, 0)])
+        .fold(0.0, f64::max);
+    (peak, 2500.0 * (70e9f64 / 2500.0).sqrt() * dv)
+}
+
+/// At a game's time step the implicit step spreads an impact over 1/60 s, and a
+/// stiff body never feels the real impact's stress (a glass torus dropped 1 m did not
+/// crack). Analysed over the impact's own duration, 2L/c, the contact impulse gives
+/// the bar the 1D impact stress ρ c Δv at its struck end, converging under
+/// refinement (measured 0.69 at 20 elements, 0.94 at 80); the step alone gives
+/// 1.5 % of it.
+#[test]
+fn an_impact_analysed_at_its_own_time_scale_gives_the_elastic_impact_stress() {
+    use bevy_fracture::sim::contact::ImpactStress;
+    let (coarse, reference) = bar_impact(20, ImpactStress::ElasticWave);
+    let (fine, _) = bar_impact(80, ImpactStress::ElasticWave);
+    let (off, _) = bar_impact(20, ImpactStress::Off);
+    eprintln!("ρcΔv {reference:.3e} Pa: 20 cells {coarse:.3e}, 80 cells {fine:.3e}, off {off:.3e}");
+    assert!(
+        (fine / reference - 1.0).abs() < 0.1,
+        "80 cells: {fine:e} vs {reference:e} Pa"
+    );
+    assert!(
+        (coarse / reference - 1.0).abs() < 0.35,
+        "20 cells: {coarse:e} vs {reference:e} Pa"
+    );
+    assert!(
+        (fine - reference).abs() < (coarse - reference).abs(),
+        "converges under refinement"
+    );
+    assert!(off < 0.05 * reference, "the step alone: {off:e} Pa");
+}

@@ -2,8 +2,9 @@
 //! torus (major radius 0.5 m, minor 0.2 m, about 2,000 tetrahedra, tilted 30°) dropped
 //! 1 m onto rapier ground at the game's 60 Hz. Tough, it bounces intact; soft, it
 //! deforms and recovers. Nothing ends below the ground by more than 1 % of its size,
-//! and it comes to rest. (Glass shatters in the `torus_drop` benchmark; its test is
-//! not here yet: see the README's known limits.)
+//! and it comes to rest. Glass shatters: the impact's stress, analysed at the
+//! impact's own time scale, exceeds its strength (at the game's step alone it does
+//! not).
 
 use std::time::Duration;
 
@@ -150,4 +151,75 @@ fn a_soft_torus_deforms_on_impact_and_recovers_its_shape() {
     );
     assert!(deepest < 0.01 * SIZE, "went {deepest} m below the ground");
     assert!(at_rest(&mut app), "not at rest 4 s after the drop");
+}
+
+/// Total mass of the scene's bodies, FEM and rigid, kg.
+fn total_mass(app: &mut App) -> f64 {
+    let world = app.world_mut();
+    let fem: f64 = world.query::<&SimBody>().iter(world).map(|b| b.0.total_mass()).sum();
+    let rigid: f64 = world.query::<&RigidFragment>().iter(world).map(|f| f.mass()).sum();
+    fem + rigid
+}
+
+fn count(app: &mut App) -> usize {
+    let world = app.world_mut();
+    world.query::<&SimBody>().iter(world).count() + world.query::<&RigidFragment>().iter(world).count()
+}
+
+#[test]
+fn a_glass_torus_dropped_1_m_shatters_and_its_pieces_come_to_rest_on_the_ground() {
+    let hz = 60.0;
+    // At the game's step alone the implicit step spreads the impact over 1/60 s and
+    // the glass never reaches its strength.
+    let (mut app, _) = drop(ElasticMaterial::glass(), hz, 0.0);
+    app.world_mut().resource_mut::<FractureSettings>().contact.impact = bevy_fracture::sim::contact::ImpactStress::Off;
+    run(&mut app, hz, 1.0, |_| {});
+    assert_eq!(count(&mut app), 1, "broke without the impact analysis");
+    // Analysed over the impact's own duration (2L/c), the landing cracks it.
+    let (mut app, _) = drop(ElasticMaterial::glass(), hz, 0.0);
+    let mass = total_mass(&mut app);
+    // Pieces with a surface, by their surface (a "void shard" — a sliver of lattice
+    // outside the embedded surface that fracture gives a little material, issue 3 —
+    // is born with nodes wherever the lattice was, below the ground too, and is
+    // counted apart).
+    let mut deepest: f64 = 0.0;
+    let mut void: f64 = 0.0;
+    run(&mut app, hz, 2.5, |app| {
+        let world = app.world_mut();
+        for b in world.query::<&SimBody>().iter(world) {
+            if b.0.mesh().surface().triangles.is_empty() {
+                continue;
+            }
+            let low =
+                b.0.surface_positions()
+                    .iter()
+                    .map(|p| p.y)
+                    .fold(f64::INFINITY, f64::min);
+            deepest = deepest.max(-low);
+        }
+    });
+    let world = app.world_mut();
+    for b in world.query::<&SimBody>().iter(world) {
+        if b.0.mesh().surface().triangles.is_empty() {
+            void += b.0.total_mass();
+        }
+    }
+    let pieces = count(&mut app);
+    assert!(pieces >= 3, "shattered into only {pieces} bodies");
+    let after = total_mass(&mut app);
+    assert!((after - mass).abs() < 1e-9 * mass, "mass {mass} → {after} kg");
+    assert!(void < 1e-3 * mass, "void shards hold {void} kg of {mass}");
+    assert!(deepest < 0.01 * SIZE, "a piece went {deepest} m below the ground");
+    let world = app.world_mut();
+    let moving: Vec<f64> = world
+        .query::<(&SimBody, Has<bevy_fracture::prelude::Sleeping>)>()
+        .iter(world)
+        .filter(|(b, asleep)| !asleep && !b.0.mesh().surface().triangles.is_empty())
+        .map(|(b, _)| b.0.kinetic_energy() / b.0.total_mass())
+        .filter(|&ke| ke >= 1e-4)
+        .collect();
+    assert!(
+        moving.is_empty(),
+        "pieces still moving 2.5 s after the drop: {moving:?} J/kg"
+    );
 }

@@ -92,6 +92,16 @@ impl Gathered {
         })
     }
 
+    /// The solved impulses of body `body`'s constraints on its nodes, N·s.
+    pub fn node_impulses(&self, solved: &[Vec3], body: usize) -> Vec<(usize, Vec3)> {
+        self.constraints
+            .iter()
+            .zip(solved)
+            .filter(|(c, j)| c.body == body && j.norm_squared() > 0.0)
+            .map(|(c, j)| (c.node, *j))
+            .collect()
+    }
+
     /// The solved impulses as the report's list, for the constraints `keep` selects,
     /// each placed at `point(constraint)`.
     pub fn impulses(
@@ -172,6 +182,9 @@ pub struct ContactSettings {
     /// vertices and sink unseen. Default `true`; costs about four times the queries
     /// of vertices alone (see the README's contact rows for the measured effect).
     pub edge_points: bool,
+    /// How the stress of an impact (contact impulses changing the body's speed by more
+    /// than `bounce_threshold`) is found. Default [`ImpactStress::ElasticWave`].
+    pub impact: ImpactStress,
     /// Fastest speed at which a vertex found inside a surface is pushed back out, m/s.
     /// Default 2. (Penetration is removed over a few steps rather than in one violent
     /// kick.)
@@ -194,9 +207,36 @@ impl Default for ContactSettings {
             restitution: 0.0,
             bounce_threshold: 0.5,
             edge_points: true,
+            impact: ImpactStress::ElasticWave,
             max_push_speed: 2.0,
             tolerance: 1e-6,
             max_iterations: 200,
+        }
+    }
+}
+
+/// How a step finds the stress of an impact (see
+/// [`crate::sim::Body::analyse_impact`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum ImpactStress {
+    /// Only the stress the step itself builds: at a game's time step the implicit
+    /// step spreads a collision over the whole step, far below a real impact's stress.
+    Off,
+    /// The contact impulses delivered over the impact's own duration, the time an
+    /// elastic bar wave takes to cross the body along the impulse and back (2L/c).
+    ElasticWave,
+    /// The contact impulses delivered over this many seconds.
+    Duration(Real),
+}
+
+impl ImpactStress {
+    /// The duration to analyse at (`None`: the body's own 2L/c), or `None` inside
+    /// when off.
+    pub(crate) fn duration(&self) -> Option<Option<Real>> {
+        match *self {
+            ImpactStress::Off => None,
+            ImpactStress::ElasticWave => Some(None),
+            ImpactStress::Duration(t) => Some(Some(t)),
         }
     }
 }

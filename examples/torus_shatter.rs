@@ -1,8 +1,7 @@
-//! A glass torus dropped on the ground, to shatter as in the paper's Fig. 1: the
-//! contact forces of the impact, solved inside the implicit step against rapier's
-//! ground collider, stress the glass where it lands. At a game time step (1/60 s)
-//! the implicit step spreads the impact over the whole step and the glass does not
-//! reach its strength yet (README, Known limits); the example reports what happened.
+//! A glass torus dropped on the ground shatters (the paper's Fig. 1): the contact
+//! impulse of the landing, solved inside the implicit step against rapier's ground
+//! collider and analysed over the impact's own duration (`ContactSettings::impact`),
+//! overstresses the glass where it lands and the crack runs through it.
 //!
 //! `cargo run --release --features viewer --example torus_shatter` opens a window when
 //! there is a display; otherwise it runs headless and reports what happened.
@@ -73,12 +72,14 @@ fn headless() {
         })
         .collect();
     let lowest = bodies.iter().map(|b| b.1).fold(f64::INFINITY, f64::min);
+    // Pieces at rest are handed to rapier as rigid bodies.
+    let rigid = world.query::<&RigidFragment>().iter(world).count();
     match first_crack {
         Some(t) => eprintln!(
-            "the {} torus ({} tets) hit the ground and cracked at t = {t:.2} s: {} bodies after 3 s",
+            "the {} torus ({} tets) hit the ground and cracked at t = {t:.2} s: {} bodies after 3 s ({rigid} of them rigid)",
             o.material,
             o.tets,
-            bodies.len()
+            bodies.len() + rigid
         ),
         None => eprintln!("the {} torus ({} tets) did not break", o.material, o.tets),
     }

@@ -249,7 +249,8 @@ impl SceneContact<'_, '_> {
     pub(crate) fn refresh(&mut self, bodies: &[(Entity, &mut crate::sim::Body)]) {
         for (entity, body) in bodies {
             if let Some(&s) = self.bodies.index.get(entity) {
-                self.bodies.snapshots[s] = Snapshot::of(body);
+                let cache = self.bodies.snapshots[s].cache.take();
+                self.bodies.snapshots[s] = Snapshot::of(body, cache);
             }
         }
     }
@@ -517,8 +518,12 @@ pub(crate) struct Snapshot {
     elements: Vec<([u32; 4], [Real; 4])>,
     triangles: Vec<[u32; 3]>,
     /// The surface as a parry triangle mesh with pseudo-normals (inside tests), built
-    /// when another body first comes near; `None` inside when it cannot be built.
-    mesh: Option<Option<TriMesh>>,
+    /// when another body first comes near and kept from frame to frame while the
+    /// surface only moves rigidly.
+    cache: Option<SurfaceMesh>,
+    /// Where the cached mesh is now (resolved when first asked; `Some(None)` when no
+    /// mesh can be built).
+    pose: Option<Option<Pose>>,
     /// How far it moves in the step being solved (its mean), m: others sweep
     /// against that.
     shift: SimVec3,
@@ -526,8 +531,59 @@ pub(crate) struct Snapshot {
     mass: Real,
 }
 
+/// A body's surface as a parry mesh, in the placement it was built in.
+struct SurfaceMesh {
+    mesh: TriMesh,
+    triangles: Vec<[u32; 3]>,
+    /// The surface vertices it was built from, m, and their mean.
+    reference: Vec<SimVec3>,
+    center: SimVec3,
+}
+
+/// Farthest a surface vertex may be from where the rigid motion that best fits the
+/// whole surface puts it for the cached mesh to stand for the surface, m (a tenth of
+/// the default contact margin).
+const MESH_REUSE_TOLERANCE: Real = 1e-4;
+
+impl SurfaceMesh {
+    /// The rigid motion taking `reference` onto `positions` (Kabsch), if every vertex
+    /// lands within [`MESH_REUSE_TOLERANCE`] of where it is.
+    fn fit(&self, positions: &[SimVec3]) -> Option<Pose> {
+        if positions.len() != self.reference.len() || positions.is_empty() {
+            return None;
+        }
+        let center = positions.iter().sum::<SimVec3>() / positions.len() as Real;
+        let h: Mat3 = self
+            .reference
+            .iter()
+            .zip(positions)
+            .map(|(a, b)| (a - self.center) * (b - center).transpose())
+            .sum();
+        let svd = h.svd(true, true);
+        let (u, v_t) = (svd.u?, svd.v_t?);
+        let mut v = v_t.transpose();
+        if (v * u.transpose()).determinant() < 0.0 {
+            let flipped = -v.column(2);
+            v.set_column(2, &flipped);
+        }
+        let r = v * u.transpose();
+        let fits = self
+            .reference
+            .iter()
+            .zip(positions)
+            .all(|(a, b)| (r * (a - self.center) + center - b).norm() <= MESH_REUSE_TOLERANCE);
+        if !fits {
+            return None;
+        }
+        let q = nalgebra::UnitQuaternion::from_matrix(&r);
+        let rotation = Quat::from_xyzw(q.i as f32, q.j as f32, q.k as f32, q.w as f32).normalize();
+        let translation = center - r * self.center;
+        Some(Pose::from_parts(glam(&translation), rotation))
+    }
+}
+
 impl Snapshot {
-    fn of(body: &crate::sim::Body) -> Self {
+    fn of(body: &crate::sim::Body, cache: Option<SurfaceMesh>) -> Self {
         let positions = body.surface_positions();
         let (mut min, mut max) = (SimVec3::repeat(Real::INFINITY), SimVec3::repeat(Real::NEG_INFINITY));
         for p in &positions {
@@ -540,23 +596,47 @@ impl Snapshot {
             positions,
             elements: body.surface_elements(),
             triangles: body.mesh().surface().triangles.clone(),
-            mesh: None,
+            cache,
+            pose: None,
             shift: SimVec3::zeros(),
             mass: body.total_mass(),
         }
     }
 
-    fn mesh(&mut self) -> Option<&TriMesh> {
-        if self.mesh.is_none() {
-            let vertices: Vec<Vec3> = self.positions.iter().map(glam).collect();
-            let built = (!self.triangles.is_empty()).then(|| {
-                TriMesh::with_flags(vertices.clone(), self.triangles.clone(), TriMeshFlags::ORIENTED)
-                    .or_else(|_| TriMesh::new(vertices, self.triangles.clone()))
-                    .ok()
+    /// The surface as a parry mesh and where it is: last frame's mesh moved rigidly
+    /// when the surface only moved rigidly since, else built anew.
+    fn mesh(&mut self) -> Option<(&TriMesh, Pose)> {
+        if self.pose.is_none() {
+            let kept = self
+                .cache
+                .as_ref()
+                .filter(|c| c.triangles == self.triangles)
+                .and_then(|c| c.fit(&self.positions));
+            self.pose = Some(match kept {
+                Some(pose) => Some(pose),
+                None => {
+                    let vertices: Vec<Vec3> = self.positions.iter().map(glam).collect();
+                    let built = (!self.triangles.is_empty())
+                        .then(|| {
+                            TriMesh::with_flags(vertices.clone(), self.triangles.clone(), TriMeshFlags::ORIENTED)
+                                .or_else(|_| TriMesh::new(vertices, self.triangles.clone()))
+                                .ok()
+                        })
+                        .flatten();
+                    self.cache = built.map(|mesh| SurfaceMesh {
+                        mesh,
+                        triangles: self.triangles.clone(),
+                        reference: self.positions.clone(),
+                        center: self.positions.iter().sum::<SimVec3>() / self.positions.len().max(1) as Real,
+                    });
+                    self.cache.as_ref().map(|_| Pose::IDENTITY)
+                }
             });
-            self.mesh = Some(built.flatten());
         }
-        self.mesh.as_ref().and_then(|m| m.as_ref())
+        match (self.pose, self.cache.as_ref()) {
+            (Some(Some(pose)), Some(cache)) => Some((&cache.mesh, pose)),
+            _ => None,
+        }
     }
 
     /// The point of surface vertices `vertices` with weights `w` as a weighted sum of
@@ -638,14 +718,15 @@ impl BodyContacts {
                     .filter(|p| (0..3).all(|d| p[d] >= lo[d] && p[d] <= hi[d]))
                     .map(glam)
                     .collect();
-                let Some(mesh) = self.snapshots[j].mesh() else { continue };
+                let Some((mesh, pose)) = self.snapshots[j].mesh() else {
+                    continue;
+                };
                 if mesh.pseudo_normals_if_oriented().is_none() {
                     continue;
                 }
-                let deep = inside.iter().any(|&p| {
-                    mesh.contains_point(&Pose::IDENTITY, p)
-                        && mesh.distance_to_point(&Pose::IDENTITY, p, false) as Real > depth
-                });
+                let deep = inside
+                    .iter()
+                    .any(|&p| mesh.contains_point(&pose, p) && mesh.distance_to_point(&pose, p, false) as Real > depth);
                 if deep {
                     self.woken.insert(sleeper);
                     break;
@@ -695,8 +776,13 @@ pub(crate) fn snapshot_bodies(
             contacts.opening.insert(pair(fragment, sibling));
         }
     }
-    contacts.snapshots.clear();
-    contacts.entities.clear();
+    // Last frame's meshes, for bodies whose surface only moved rigidly since.
+    let mut meshes: rustc_hash::FxHashMap<Entity, SurfaceMesh> = contacts
+        .entities
+        .drain(..)
+        .zip(contacts.snapshots.drain(..))
+        .filter_map(|(e, s)| s.cache.map(|c| (e, c)))
+        .collect();
     contacts.index.clear();
     // A lone body with no rigid relatives touches nothing of ours.
     if bodies.iter().len() < 2 && rigid_boxes.is_empty() {
@@ -705,7 +791,7 @@ pub(crate) fn snapshot_bodies(
     for (entity, body) in &bodies {
         contacts.index.insert(entity, contacts.snapshots.len());
         contacts.entities.push(entity);
-        contacts.snapshots.push(Snapshot::of(&body.0));
+        contacts.snapshots.push(Snapshot::of(&body.0, meshes.remove(&entity)));
     }
     // A crack has opened once its two sides' boxes are apart.
     let (snapshots, index) = (&contacts.snapshots, &contacts.index);
@@ -760,9 +846,9 @@ impl ContactQuery for BodyQuery<'_> {
             let thinnest = (0..3)
                 .map(|d| snapshot.max[d] - snapshot.min[d])
                 .fold(Real::INFINITY, Real::min);
-            let Some(mesh) = snapshot.mesh() else { continue };
+            let Some((mesh, pose)) = snapshot.mesh() else { continue };
             let oriented = mesh.pseudo_normals_if_oriented().is_some();
-            let Some((gap, normal, at)) = touch(mesh, &Pose::IDENTITY, glam(from), glam(&to), margin, oriented) else {
+            let Some((gap, normal, at)) = touch(mesh, &pose, glam(from), glam(&to), margin, oriented) else {
                 continue;
             };
             // Deep inside a piece (a tenth of its thinnest extent), the nearest face is
@@ -780,7 +866,7 @@ impl ContactQuery for BodyQuery<'_> {
             // Where the other surface is touched, as its nodes: the nearest triangle's
             // vertices by barycentric weights. A body in the solve moves with the
             // solution; a sleeping one is a fixed obstacle.
-            let (_, feature) = mesh.project_local_point_and_get_feature(at);
+            let (_, feature) = mesh.project_local_point_and_get_feature(pose.inverse_transform_point(at));
             let partner = partner.map(|body| match feature {
                 FeatureId::Face(t) if (t as usize) < snapshot.triangles.len() => {
                     let tri = snapshot.triangles[t as usize].map(|k| k as usize);

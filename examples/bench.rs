@@ -744,6 +744,64 @@ fn pile(a: &Args) -> Value {
     })
 }
 
+/// A body blown apart on rapier ground (`--shape`, `--tets`, `--impulse` in units of
+/// its mass × m/s, `--young`, `--dmax`) at the game's step: how many pieces, how many
+/// handed to rapier, and the cost of the settled scene (`--rigidify 1|0`).
+#[cfg(feature = "rapier")]
+fn scatter(a: &Args) -> Value {
+    use bevy::prelude::*;
+    use bevy_fracture::prelude::{
+        FracturableBody, FractureSettings, FractureTimings, RigidFragment, SimBody, Sleeping,
+    };
+    let tets = num(a, "tets", 10_000usize);
+    let steps = num(a, "steps", 300usize);
+    let hz = num(a, "hz", 60.0f64);
+    let young = num(a, "young", 1e8f64);
+    let d_max = num(a, "dmax", 1e5f64);
+    let kick = num(a, "impulse", 10.0f64);
+    let rigidify = num(a, "rigidify", 1usize) != 0;
+    let shape = get(a, "shape", "sphere").to_string();
+    let mesh = shape_mesh(&shape, tets);
+    let (lo, hi) = mesh.bounds();
+    let (center, half) = ((lo + hi) / 2.0, (hi - lo).max() / 2.0);
+    let mut app = common::torus_drop::rapier_app(hz);
+    app.world_mut().resource_mut::<FractureSettings>().rigidify.enabled = rigidify;
+    let material = ElasticMaterial::new(young, 0.25, 2000.0).with_fracture_stress(d_max);
+    let e = app
+        .world_mut()
+        .spawn((
+            FracturableBody::new(mesh, material),
+            Transform::from_xyz(-center.x as f32, (half - center.y + 0.05) as f32, -center.z as f32),
+        ))
+        .id();
+    app.update();
+    {
+        let mut body = app.world_mut().get_mut::<SimBody>(e).expect("the body is simulated");
+        let c = body.0.center_of_mass();
+        let impulse = kick * body.0.total_mass();
+        body.0.apply_explosion(c, impulse, 1.5 * half);
+    }
+    let mut total = vec![];
+    for _ in 0..steps {
+        *app.world_mut().resource_mut::<FractureTimings>() = FractureTimings::default();
+        let t = Instant::now();
+        app.update();
+        total.push(t.elapsed().as_secs_f64() * 1e3);
+    }
+    let world = app.world_mut();
+    let fem = world.query::<&SimBody>().iter(world).count();
+    let asleep = world.query_filtered::<(), With<Sleeping>>().iter(world).count();
+    let rigid = world.query::<&RigidFragment>().iter(world).count();
+    let settled = total[total.len().saturating_sub(hz as usize)..].to_vec();
+    json!({
+        "scenario": "scatter", "shape": shape, "tets": tets, "young_pa": young, "dmax_pa": d_max,
+        "impulse_per_kg": kick, "steps": steps, "dt_s": 1.0 / hz, "rigidify": rigidify,
+        "fragments": fem + rigid, "rigid_fragments": rigid, "asleep": asleep,
+        "ms_per_step": median(total), "settled_ms_per_step": median(settled),
+        "peak_rss_mb": peak_rss_mb(),
+    })
+}
+
 fn main() {
     let argv: Vec<String> = std::env::args().skip(1).collect();
     let Some(scenario) = argv.first() else {
@@ -763,6 +821,8 @@ fn main() {
         "torus_drop" => emit(torus_drop(&a)),
         #[cfg(feature = "rapier")]
         "pile" => emit(pile(&a)),
+        #[cfg(feature = "rapier")]
+        "scatter" => emit(scatter(&a)),
         "table" => {
             // Each row in its own process, so `peak_rss_mb` is that row's alone.
             let rows: &[&str] = &[

@@ -92,14 +92,22 @@ impl Gathered {
         })
     }
 
-    /// The solved impulses of body `body`'s constraints on its nodes, N·s.
+    /// The solved impulses on body `body`'s nodes, N·s: its own constraints' and, as
+    /// a partner, the reactions of other bodies' constraints on it.
     pub fn node_impulses(&self, solved: &[Vec3], body: usize) -> Vec<(usize, Vec3)> {
-        self.constraints
-            .iter()
-            .zip(solved)
-            .filter(|(c, j)| c.body == body && j.norm_squared() > 0.0)
-            .map(|(c, j)| (c.node, *j))
-            .collect()
+        let mut out = Vec::new();
+        for (c, j) in self.constraints.iter().zip(solved) {
+            if j.norm_squared() == 0.0 {
+                continue;
+            }
+            if c.body == body {
+                out.push((c.node, *j));
+            }
+            if let Some(p) = c.partner.filter(|p| p.body == body) {
+                out.extend((0..p.len).map(|i| (p.nodes[i] as usize, -j * p.weights[i])));
+            }
+        }
+        out
     }
 
     /// The solved impulses as the report's list, for the constraints `keep` selects,

@@ -695,6 +695,11 @@ fn pile(a: &Args) -> Value {
     let hz = num(a, "hz", 60.0f64);
     let edges = num(a, "edges", 1usize) != 0;
     let mut app = common::torus_drop::pile(count, size, cells, common::torus_drop::material(&name), hz);
+    if let Some(v) = a.get("sleep_speed").and_then(|v| v.parse::<f32>().ok()) {
+        app.world_mut()
+            .resource_mut::<bevy_fracture::prelude::FractureSettings>()
+            .sleep_speed = v;
+    }
     app.world_mut()
         .resource_mut::<bevy_fracture::prelude::FractureSettings>()
         .contact

@@ -179,6 +179,11 @@ impl StressField {
             .enumerate()
             .filter(|(e, _)| eligible(*e))
             .filter_map(|(e, s)| {
+                // |λ| ≤ ‖σ‖_F: most elements are far below their strength, and the
+                // eigen-decomposition is skipped for them.
+                if s.norm() <= self.strength[e] {
+                    return None;
+                }
                 let (tau, normal) = principal_stress(s);
                 (tau > self.strength[e]).then_some(CrackCandidate {
                     element: e,

@@ -600,6 +600,29 @@ fn render(a: &Args) -> Vec<Value> {
 /// deepest any body's surface went below it, m, and when the scene came to rest
 /// (kinetic energy below 1e-4 J/kg, and staying there), s.
 #[cfg(feature = "rapier")]
+/// The scene's bodies at the end of a rapier run.
+#[cfg(feature = "rapier")]
+struct Census {
+    /// Bodies simulated by FEM plus those handed to rapier.
+    fragments: usize,
+    rigid: usize,
+    asleep: usize,
+}
+
+#[cfg(feature = "rapier")]
+fn census(world: &mut bevy::prelude::World) -> Census {
+    use bevy::prelude::With;
+    use bevy_fracture::prelude::{RigidFragment, SimBody, Sleeping};
+    let fem = world.query::<&SimBody>().iter(world).count();
+    let rigid = world.query::<&RigidFragment>().iter(world).count();
+    let asleep = world.query_filtered::<(), With<Sleeping>>().iter(world).count();
+    Census {
+        fragments: fem + rigid,
+        rigid,
+        asleep,
+    }
+}
+
 fn watch_scene(world: &mut bevy::prelude::World, t: f64, deepest: &mut f64, rest_time: &mut Option<f64>) {
     use bevy_fracture::prelude::SimBody;
     let (mut ke, mut mass) = (0.0, 0.0);
@@ -628,7 +651,7 @@ fn watch_scene(world: &mut bevy::prelude::World, t: f64, deepest: &mut f64, rest
 #[cfg(feature = "rapier")]
 fn torus_drop(a: &Args) -> Value {
     use bevy::prelude::*;
-    use bevy_fracture::prelude::{FractureTimings, SimBody};
+    use bevy_fracture::prelude::FractureTimings;
     let tets = num(a, "tets", 10_000usize);
     let height = num(a, "height", 1.0f64);
     let name = get(a, "material", "glass").to_string();
@@ -655,20 +678,15 @@ fn torus_drop(a: &Args) -> Value {
         fracture.push(tm.fracture_s * 1e3);
         watch_scene(world, (step + 1) as f64 / hz, &mut deepest, &mut rest_time);
     }
-    let world = app.world_mut();
-    let bodies = world.query::<&SimBody>().iter(world).count();
-    let rigid = world
-        .query::<&bevy_fracture::prelude::RigidFragment>()
-        .iter(world)
-        .count();
+    let end = census(app.world_mut());
     // The settled scene: the last second's steps.
     let settled = total[total.len().saturating_sub(hz as usize)..].to_vec();
     json!({
         "scenario": "torus_drop", "tets": tets, "height_m": height, "material": name, "steps": steps,
         "dt_s": 1.0 / hz,
         "rigidify": rigidify,
-        "fragments": bodies + rigid,
-        "rigid_fragments": rigid,
+        "fragments": end.fragments,
+        "rigid_fragments": end.rigid,
         "settled_ms_per_step": median(settled),
         "max_penetration_m": deepest,
         "max_penetration_rel": deepest / size,
@@ -686,7 +704,7 @@ fn torus_drop(a: &Args) -> Value {
 /// --steps K`.
 #[cfg(feature = "rapier")]
 fn pile(a: &Args) -> Value {
-    use bevy_fracture::prelude::{FractureTimings, RigidFragment, SimBody};
+    use bevy_fracture::prelude::{FractureTimings, SimBody};
     let count = num(a, "bodies", 16usize);
     let cells = num(a, "cells", 3usize);
     let size = num(a, "size", 0.2f64);
@@ -723,21 +741,15 @@ fn pile(a: &Args) -> Value {
         overlap.push(timings.max_penetration_m);
         watch_scene(world, (step + 1) as f64 / hz, &mut deepest, &mut rest_time);
     }
-    let world = app.world_mut();
-    let bodies = world.query::<&SimBody>().iter(world).count();
-    let rigid = world.query::<&RigidFragment>().iter(world).count();
-    let asleep = world
-        .query_filtered::<(), bevy::prelude::With<bevy_fracture::prelude::Sleeping>>()
-        .iter(world)
-        .count();
+    let end = census(app.world_mut());
     let last = total.len().saturating_sub(hz as usize);
     let settled = total[last..].to_vec();
     json!({
         "scenario": "pile", "bodies": count, "tets": tets, "material": name, "edge_points": edges,
         "steps": steps, "dt_s": 1.0 / hz,
-        "fragments": bodies + rigid,
-        "rigid_fragments": rigid,
-        "asleep": asleep,
+        "fragments": end.fragments,
+        "rigid_fragments": end.rigid,
+        "asleep": end.asleep,
         "max_penetration_m": deepest,
         "max_contact_depth_m": overlap.iter().copied().fold(0.0, f64::max),
         "settled_contact_depth_m": overlap[last..].iter().copied().fold(0.0, f64::max),
@@ -755,9 +767,7 @@ fn pile(a: &Args) -> Value {
 #[cfg(feature = "rapier")]
 fn scatter(a: &Args) -> Value {
     use bevy::prelude::*;
-    use bevy_fracture::prelude::{
-        FracturableBody, FractureSettings, FractureTimings, RigidFragment, SimBody, Sleeping,
-    };
+    use bevy_fracture::prelude::{FracturableBody, FractureSettings, FractureTimings, SimBody};
     let tets = num(a, "tets", 10_000usize);
     let steps = num(a, "steps", 300usize);
     let hz = num(a, "hz", 60.0f64);
@@ -793,15 +803,12 @@ fn scatter(a: &Args) -> Value {
         app.update();
         total.push(t.elapsed().as_secs_f64() * 1e3);
     }
-    let world = app.world_mut();
-    let fem = world.query::<&SimBody>().iter(world).count();
-    let asleep = world.query_filtered::<(), With<Sleeping>>().iter(world).count();
-    let rigid = world.query::<&RigidFragment>().iter(world).count();
+    let end = census(app.world_mut());
     let settled = total[total.len().saturating_sub(hz as usize)..].to_vec();
     json!({
         "scenario": "scatter", "shape": shape, "tets": tets, "young_pa": young, "dmax_pa": d_max,
         "impulse_per_kg": kick, "steps": steps, "dt_s": 1.0 / hz, "rigidify": rigidify,
-        "fragments": fem + rigid, "rigid_fragments": rigid, "asleep": asleep,
+        "fragments": end.fragments, "rigid_fragments": end.rigid, "asleep": end.asleep,
         "ms_per_step": median(total), "settled_ms_per_step": median(settled),
         "peak_rss_mb": peak_rss_mb(),
     })

@@ -120,6 +120,10 @@ impl SceneContact<'_, '_> {
             bodies.iter_mut().map(|(_, body)| body.predict(dt)).collect();
         // The bodies in the solve, and each one's index in it.
         let solving: Vec<usize> = (0..bodies.len()).filter(|&i| predicted[i].is_ok()).collect();
+        let mut slot = vec![None; bodies.len()];
+        for (k, &i) in solving.iter().enumerate() {
+            slot[i] = Some(k);
+        }
         self.bodies.solving.clear();
         for (k, &i) in solving.iter().enumerate() {
             let entity = bodies[i].0;
@@ -229,11 +233,7 @@ impl SceneContact<'_, '_> {
             let body = &mut *bodies[i].1;
             let committed = p.and_then(|p| body.commit(dt, p));
             // The stress of an impact at its own time scale, for the fracture step.
-            let analysed = match (
-                committed,
-                settings.impact.duration(),
-                solving.iter().position(|&s| s == i),
-            ) {
+            let analysed = match (committed, settings.impact.duration(), slot[i]) {
                 (Ok(_), Some(duration), Some(k)) => body
                     .impact_after_contact(&node_impulses[k], settings.bounce_threshold, duration)
                     .map(|_| ()),

@@ -663,6 +663,15 @@ impl Body {
 
     /// Builds the system matrix for `dt` and factors it (or prepares CG).
     fn build_system(&mut self, dt: Real, a: SymMatrix) -> Result<(), SolveError> {
+        self.ensure_symbolic()?;
+        let solver = SystemSolver::new(&a, self.settings.solver, self.symbolic.as_ref())?;
+        self.system = Some(System { dt, a, solver });
+        Ok(())
+    }
+
+    /// The direct solver's ordering and symbolic analysis, made once per body (the
+    /// pattern never changes).
+    fn ensure_symbolic(&mut self) -> Result<(), SolveError> {
         if self.settings.solver == LinearSolver::Direct && self.symbolic.is_none() {
             let nd = || {
                 analyse(
@@ -680,8 +689,6 @@ impl Body {
                 }
             });
         }
-        let solver = SystemSolver::new(&a, self.settings.solver, self.symbolic.as_ref())?;
-        self.system = Some(System { dt, a, solver });
         Ok(())
     }
 
@@ -706,7 +713,7 @@ impl Body {
         let started = std::time::Instant::now();
         let mut gathered = Gathered::default();
         let mut report = self.gather_contacts(0, dt, &predicted.v, query, settings, &mut gathered);
-        let mut report_impulses = Vec::new();
+        let mut impulses = Vec::new();
         // Alone in the solve: a partner body is not here to take part.
         for c in &mut gathered.constraints {
             c.partner = None;
@@ -723,7 +730,7 @@ impl Body {
                 settings,
             );
             report.add_solved(&solved, 0);
-            report_impulses = solved.impulses.clone();
+            impulses = gathered.node_impulses(&solved.impulses, 0);
             predicted.sliding = solved.sliding.into_iter().next().unwrap_or_default();
             report.impulses = gathered.impulses(
                 &solved.impulses,
@@ -731,7 +738,6 @@ impl Body {
                 |c| vec3(&self.positions, c.node) + vec3(&predicted.v, c.node) * dt,
             );
         }
-        let impulses = gathered.node_impulses(&report_impulses, 0);
         report.seconds = started.elapsed().as_secs_f64();
         let stats = self.commit(dt, predicted)?;
         if let Some(duration) = settings.impact.duration() {
@@ -936,11 +942,7 @@ impl Body {
             return Err(StepError::InvalidTimeStep(duration));
         }
         let a = self.system_matrix(duration);
-        if self.settings.solver == LinearSolver::Direct && self.symbolic.is_none() {
-            // Builds the symbolic analysis (and a system the next step rebuilds).
-            self.build_system(duration, a.clone())?;
-            self.system = None;
-        }
+        self.ensure_symbolic()?;
         let solver = SystemSolver::new(&a, self.settings.solver, self.symbolic.as_ref())?;
         let mut rhs = vec![0.0; self.dof_count()];
         for (node, j) in impulses {

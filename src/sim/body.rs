@@ -158,6 +158,9 @@ pub struct Body {
     /// Stress of the last step's impact (see [`Body::analyse_impact`]), Pa per
     /// element, part of [`Body::element_stress`] until the next step.
     impact: Option<Vec<Mat3>>,
+    /// The embedded surface's edges (vertex pairs as first met, each once), found when contact
+    /// first samples their midpoints (the surface never changes in a body).
+    surface_edges: std::sync::OnceLock<Vec<(u32, u32)>>,
 }
 
 fn to_flat(v: &[Vec3]) -> Vec<Real> {
@@ -210,6 +213,7 @@ impl Body {
             time: 0.0,
             sliding: Default::default(),
             impact: None,
+            surface_edges: std::sync::OnceLock::new(),
         };
         body.assemble_material();
         Ok(body)
@@ -1289,20 +1293,23 @@ impl Body {
             .collect();
         let surface = self.mesh.surface();
         if edges && surface.vertex_count() > 0 {
-            let mut seen = rustc_hash::FxHashSet::<(u32, u32)>::default();
-            for tri in &surface.triangles {
-                for (a, b) in [(tri[0], tri[1]), (tri[1], tri[2]), (tri[2], tri[0])] {
-                    if !seen.insert((a.min(b), a.max(b))) {
-                        continue;
-                    }
-                    let ((ta, wa), (tb, wb)) = (self.contact_element(a as usize), self.contact_element(b as usize));
-                    let (mut nodes, mut weights) = ([0; SAMPLE_NODES], [0.0; SAMPLE_NODES]);
-                    for k in 0..4 {
-                        (nodes[k], weights[k]) = (ta[k], 0.5 * wa[k]);
-                        (nodes[4 + k], weights[4 + k]) = (tb[k], 0.5 * wb[k]);
-                    }
-                    out.push((nodes, weights));
+            let all = self.surface_edges.get_or_init(|| {
+                let mut seen = rustc_hash::FxHashSet::<(u32, u32)>::default();
+                surface
+                    .triangles
+                    .iter()
+                    .flat_map(|t| [(t[0], t[1]), (t[1], t[2]), (t[2], t[0])])
+                    .filter(|&(a, b)| seen.insert((a.min(b), a.max(b))))
+                    .collect()
+            });
+            for &(a, b) in all {
+                let ((ta, wa), (tb, wb)) = (self.contact_element(a as usize), self.contact_element(b as usize));
+                let (mut nodes, mut weights) = ([0; SAMPLE_NODES], [0.0; SAMPLE_NODES]);
+                for k in 0..4 {
+                    (nodes[k], weights[k]) = (ta[k], 0.5 * wa[k]);
+                    (nodes[4 + k], weights[4 + k]) = (tb[k], 0.5 * wb[k]);
                 }
+                out.push((nodes, weights));
             }
         }
         out

@@ -273,8 +273,8 @@ fn run_breaking(
 /// step and where it went, mass and volume conservation.
 fn break_figures(set: &bevy_fracture::sim::fracture::FractureSet, run: &BreakRun, tets: usize) -> Value {
     let steps = run.total_ms.len().max(1) as f64;
-    // Fragments made only of elements the drawn surface misses (the mesher keeps those
-    // with its least material fraction) have no surface: "void", counted apart.
+    // Bodies with nothing to draw ("void"; fracture glues pieces of the mesher's
+    // scaffolding alone back to their material, so this should read 0), counted apart.
     let surfaced: Vec<&Body> = set.drawn_bodies().collect();
     let watertight = surfaced
         .iter()

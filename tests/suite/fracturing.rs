@@ -221,9 +221,11 @@ fn a_wall_under_a_large_load_fails_at_its_base_where_the_bending_stress_is_large
 
 #[test]
 fn a_blast_shatters_a_body_with_a_fine_surface_into_closed_fragments() {
-    // A sphere made from its surface, blown apart: every fragment with a surface has
-    // a closed, outward one (the sphere's surface clipped at the cracks plus crack
-    // faces clipped at it), and the fragments hold the sphere's mass.
+    // A sphere made from its surface, blown apart: every fragment has a closed,
+    // outward surface (the sphere's surface clipped at the cracks plus crack faces
+    // clipped at it), and the fragments hold the sphere's mass. No fragment is a
+    // piece of the lattice scaffolding outside the surface alone (an invisible body
+    // with mass): such pieces stay with the material they were cut from.
     use bevy_fracture::sim::fracture::StrengthSpread;
     let mesh = bevy_fracture::sim::mesh::sphere(0.5, bevy_fracture::sim::mesh::Resolution::TargetTets(1_500)).unwrap();
     let material = ElasticMaterial::new(1e8, 0.25, 2000.0).with_fracture_stress(1e5);
@@ -249,5 +251,10 @@ fn a_blast_shatters_a_body_with_a_fine_surface_into_closed_fragments() {
         let v = b.enclosed_volume();
         assert!(v.is_ok_and(|v| v > 0.0), "fragment {k}: {v:?}");
     }
+    assert_eq!(
+        surfaced.len(),
+        set.bodies.len(),
+        "fragments with nothing to draw (scaffolding alone)"
+    );
     assert!((set.total_mass() - mass).abs() < 1e-12 * mass);
 }

@@ -406,9 +406,10 @@ impl FractureSet {
         Ok(out)
     }
 
-    /// The bodies with a surface to draw: all but the shards made only of elements
-    /// the drawn surface misses (a mesh made from a surface keeps those with a sliver
-    /// of material).
+    /// The bodies with a surface to draw. Fracture glues pieces of scaffolding alone
+    /// (elements a finer drawn surface misses, which the mesher keeps with a sliver
+    /// of material) back to their material, so these are all the bodies unless the
+    /// original body had no surface to draw.
     pub fn drawn_bodies(&self) -> impl Iterator<Item = &Body> {
         self.bodies
             .iter()

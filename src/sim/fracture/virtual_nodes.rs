@@ -11,6 +11,9 @@
 //! A replica's mass and stiffness are weighted by its piece's share of the element's
 //! volume, so mass is conserved exactly. Two replicas of one element that end up with
 //! the same copies (a crack front that stops inside the material) are merged back.
+//! On a mesh made from a finer surface, a piece cut off that holds only scaffolding
+//! (elements outside the surface that the mesher keeps with a sliver of material) is
+//! glued back to material it was cut from, so every fragment has a surface.
 
 use rustc_hash::FxHashMap as HashMap;
 
@@ -431,6 +434,173 @@ pub fn split_domain(domain: &Domain, cuts: &EdgeCuts) -> Result<SplitMesh, Split
     // Within one replica, the four corners are distinct copies (never glued to each
     // other); across replicas of one element, corners of a node are glued only by the
     // face rule above.
+    let glued = parent;
+    // A mesh made from a finer surface keeps, around it, elements that surface misses
+    // with the mesher's least material fraction (the lattice scaffolding that carries
+    // the surface). A crack through them can leave a piece of scaffolding alone: a
+    // "fragment" with mass but nothing to draw, which would fly about as an invisible
+    // body. It is no material of the object, so it stays with the material it was cut
+    // from: each such piece is glued back (its replica's copies identified with
+    // another's), through one cut element, to a drawn fragment holding another piece
+    // of that element. A fragment all of whose elements are scaffolding the surface
+    // does not cross is glued before the surface is drawn; one that only the drawn
+    // surface shows to be empty, after.
+    let scaffolding: Vec<bool> = match &domain.fine {
+        Some(fine) if !domain.boundary_drawn => {
+            let mut crossed = vec![false; tets.len()];
+            for &e in &fine.element {
+                crossed[e as usize] = true;
+            }
+            (0..tets.len())
+                .map(|e| !crossed[e] && mesh.material_fraction(e) < 0.5)
+                .collect()
+        }
+        _ => Vec::new(),
+    };
+    let mut links: Vec<(usize, usize)> = Vec::new();
+    loop {
+        let mut parent = glued.clone();
+        for &(a, b) in &links {
+            for k in 0..4 {
+                union(&mut parent, (4 * a + k) as u32, (4 * b + k) as u32);
+            }
+        }
+        let mut built = build_split(domain, &replicas, &first_replica, parent);
+        if scaffolding.is_empty() || built.fragments.len() < 2 {
+            built.draw(domain, cuts);
+            return built.finish();
+        }
+        let maybe_drawn: Vec<bool> = built
+            .fragments
+            .iter()
+            .map(|f| {
+                f.iter()
+                    .any(|&r| !scaffolding[built.element_origin[r as usize] as usize])
+            })
+            .collect();
+        let early = built.void_links(&maybe_drawn);
+        if !early.is_empty() {
+            links.extend(early);
+            continue;
+        }
+        built.draw(domain, cuts);
+        let drawn = built.drawn_fragments();
+        let late = built.void_links(&drawn);
+        if late.is_empty() {
+            return built.finish();
+        }
+        // Gluing pieces with nothing drawn changes no drawn triangle (nor which
+        // vertices they share), so the surface is kept, moved to the merged replicas.
+        links.extend(late);
+        let mut parent = glued.clone();
+        for &(a, b) in &links {
+            for k in 0..4 {
+                union(&mut parent, (4 * a + k) as u32, (4 * b + k) as u32);
+            }
+        }
+        let mut glued_split = build_split(domain, &replicas, &first_replica, parent);
+        let mut surface = std::mem::take(&mut built.surface);
+        for r in &mut surface.vertex_tet {
+            *r = glued_split.merged_of[built.source[*r as usize]];
+        }
+        glued_split.surface = surface;
+        return glued_split.finish();
+    }
+}
+
+/// A split before its mesh is made: steps 3–5 of [`split_domain`].
+struct Built {
+    nodes: Vec<Vec3>,
+    tets: Vec<[u32; 4]>,
+    fraction: Vec<Real>,
+    surface: EmbeddedSurface,
+    node_origin: Vec<u32>,
+    element_origin: Vec<u32>,
+    element_piece: Vec<u8>,
+    first_replica: Vec<u32>,
+    fragments: Vec<Vec<u32>>,
+    /// For each element of `tets`, one of the replicas of step 1 merged into it.
+    source: Vec<usize>,
+    /// For each replica of step 1, the element of `tets` it was merged into.
+    merged_of: Vec<u32>,
+}
+
+impl Built {
+    fn finish(self) -> Result<SplitMesh, SplitError> {
+        let mesh = TetMesh::fractured(self.nodes, self.tets, self.fraction, self.surface)?;
+        Ok(SplitMesh {
+            mesh,
+            node_origin: self.node_origin,
+            element_origin: self.element_origin,
+            element_piece: self.element_piece,
+            first_replica: self.first_replica,
+            fragments: self.fragments,
+        })
+    }
+
+    /// Draws the split's surface ([`fractured_surface`]).
+    fn draw(&mut self, domain: &Domain, cuts: &EdgeCuts) {
+        self.surface = fractured_surface(
+            domain,
+            cuts,
+            &self.tets,
+            &self.element_origin,
+            &self.element_piece,
+            &self.first_replica,
+        );
+    }
+
+    /// Per fragment, whether its part of the drawn surface has a triangle.
+    fn drawn_fragments(&self) -> Vec<bool> {
+        let fragment_of = self.fragment_of();
+        let mut drawn = vec![false; self.fragments.len()];
+        for tri in &self.surface.triangles {
+            drawn[fragment_of[self.surface.vertex_tet[tri[0] as usize] as usize] as usize] = true;
+        }
+        drawn
+    }
+
+    /// Per element, its fragment.
+    fn fragment_of(&self) -> Vec<u32> {
+        let mut fragment_of = vec![0u32; self.tets.len()];
+        for (f, elements) in self.fragments.iter().enumerate() {
+            for &r in elements {
+                fragment_of[r as usize] = f as u32;
+            }
+        }
+        fragment_of
+    }
+
+    /// Pairs of step-1 replicas gluing each fragment not `drawn` to a drawn one: the
+    /// first element (in order) it shares with one.
+    fn void_links(&self, drawn: &[bool]) -> Vec<(usize, usize)> {
+        let fragment_of = self.fragment_of();
+        let mut links = Vec::new();
+        for (f, elements) in self.fragments.iter().enumerate() {
+            if drawn[f] {
+                continue;
+            }
+            let partner = elements.iter().find_map(|&r| {
+                let e = self.element_origin[r as usize] as usize;
+                (self.first_replica[e] as usize..self.first_replica[e + 1] as usize)
+                    .find(|&q| drawn[fragment_of[q] as usize])
+                    .map(|q| (self.source[r as usize], self.source[q]))
+            });
+            links.extend(partner);
+        }
+        links
+    }
+}
+
+/// Steps 3–5 of [`split_domain`] from the replicas and the glued corners `parent`.
+fn build_split(
+    domain: &Domain,
+    replicas: &[(usize, u8, Real)],
+    first_replica: &[usize],
+    mut parent: Vec<u32>,
+) -> Built {
+    let tets = domain.mesh.tets();
+    let x = domain.mesh.nodes();
     // 3. Node copies: one per union-find set.
     let mut copy_of_set: Vec<u32> = vec![u32::MAX; parent.len()];
     let mut node_origin = Vec::new();
@@ -455,23 +625,31 @@ pub fn split_domain(domain: &Domain, cuts: &EdgeCuts) -> Result<SplitMesh, Split
     let mut fraction = Vec::with_capacity(copies.len());
     let mut element_origin = Vec::with_capacity(copies.len());
     let mut element_piece = Vec::with_capacity(copies.len());
+    let mut source = Vec::with_capacity(copies.len());
+    let mut merged_of = vec![0u32; copies.len()];
     for e in 0..tets.len() {
-        let mut here: Vec<([u32; 4], Real, u8)> = Vec::new();
+        let mut here: Vec<([u32; 4], Real, u8, usize)> = Vec::new();
         for r in first_replica[e]..first_replica[e + 1] {
             let (_, mask, f) = replicas[r];
-            match here.iter_mut().find(|(t, _, _)| *t == copies[r]) {
-                Some((_, g, m)) => {
+            match here.iter_mut().find(|(t, _, _, _)| *t == copies[r]) {
+                Some((_, g, m, _)) => {
                     *g += f;
                     *m |= mask;
                 }
-                None => here.push((copies[r], f, mask)),
+                None => here.push((copies[r], f, mask, r)),
             }
         }
-        for (t, f, m) in here {
+        for (t, f, m, r) in here {
+            for q in first_replica[e]..first_replica[e + 1] {
+                if copies[q] == t {
+                    merged_of[q] = merged_tets.len() as u32;
+                }
+            }
             merged_tets.push(t);
             fraction.push(f.min(1.0));
             element_origin.push(e as u32);
             element_piece.push(m);
+            source.push(r);
         }
     }
     // Node copies no merged replica uses any more are dropped.
@@ -494,14 +672,6 @@ pub fn split_domain(domain: &Domain, cuts: &EdgeCuts) -> Result<SplitMesh, Split
     for e in 0..tets.len() {
         first_replica[e + 1] += first_replica[e];
     }
-    let surface = fractured_surface(
-        domain,
-        cuts,
-        &merged_tets,
-        &element_origin,
-        &element_piece,
-        &first_replica,
-    );
     // 5. Fragments: elements connected through shared node copies.
     let mut comp: Vec<u32> = (0..merged_tets.len() as u32).collect();
     let mut owner = vec![u32::MAX; nodes.len()];
@@ -520,15 +690,19 @@ pub fn split_domain(domain: &Domain, cuts: &EdgeCuts) -> Result<SplitMesh, Split
     }
     let mut fragments: Vec<Vec<u32>> = groups.into_values().collect();
     fragments.sort_by_key(|f| f[0]);
-    let mesh = TetMesh::fractured(nodes, merged_tets, fraction, surface)?;
-    Ok(SplitMesh {
-        mesh,
+    Built {
+        nodes,
+        tets: merged_tets,
+        fraction,
+        surface: EmbeddedSurface::default(),
         node_origin: kept_origin,
         element_origin,
         element_piece,
         first_replica,
         fragments,
-    })
+        source,
+        merged_of,
+    }
 }
 
 /// The drawn surface of a split mesh. For a mesh drawn by its own boundary: each

@@ -701,7 +701,8 @@ fn torus_drop(a: &Args) -> Value {
 }
 
 /// Many bodies dropped into a box: `pile --bodies N --cells C --size M --material name
-/// --steps K`.
+/// --steps K` (`--whole 1`: intact bodies at rest handed to rapier; `--rigidify 0`:
+/// nothing handed over). Depths and rest are the FEM bodies'.
 #[cfg(feature = "rapier")]
 fn pile(a: &Args) -> Value {
     use bevy_fracture::prelude::{FractureTimings, SimBody};
@@ -718,10 +719,15 @@ fn pile(a: &Args) -> Value {
             .resource_mut::<bevy_fracture::prelude::FractureSettings>()
             .sleep_speed = v;
     }
-    app.world_mut()
-        .resource_mut::<bevy_fracture::prelude::FractureSettings>()
-        .contact
-        .edge_points = edges;
+    {
+        let mut settings = app
+            .world_mut()
+            .resource_mut::<bevy_fracture::prelude::FractureSettings>();
+        settings.contact.edge_points = edges;
+        // `--whole 1`: intact cubes at rest are handed to rapier too.
+        settings.rigidify.whole_bodies = num(a, "whole", 0usize) != 0;
+        settings.rigidify.enabled = num(a, "rigidify", 1usize) != 0;
+    }
     let world = app.world_mut();
     let tets: usize = world
         .query::<&SimBody>()
@@ -762,15 +768,21 @@ fn pile(a: &Args) -> Value {
 }
 
 /// A body blown apart on rapier ground (`--shape`, `--tets`, `--impulse` in units of
-/// its mass × m/s, `--young`, `--dmax`) at the game's step: how many pieces, how many
+/// its mass × m/s, `--young`, `--dmax`, `--max-cracks`, `--weibull`) at the game's
+/// step, or its first `--blast_steps` steps at `--blast_hz`: how many pieces, how many
 /// handed to rapier, and the cost of the settled scene (`--rigidify 1|0`).
 #[cfg(feature = "rapier")]
 fn scatter(a: &Args) -> Value {
     use bevy::prelude::*;
+    use bevy::time::TimeUpdateStrategy;
     use bevy_fracture::prelude::{FracturableBody, FractureSettings, FractureTimings, SimBody};
     let tets = num(a, "tets", 10_000usize);
     let steps = num(a, "steps", 300usize);
     let hz = num(a, "hz", 60.0f64);
+    // The blast phase: its first `blast_steps` steps at `blast_hz` (the explosion's
+    // own time scale, so the cracks run), then the game's `hz`.
+    let blast_hz = num(a, "blast_hz", hz);
+    let blast_steps = num(a, "blast_steps", 0usize);
     let young = num(a, "young", 1e8f64);
     let d_max = num(a, "dmax", 1e5f64);
     let kick = num(a, "impulse", 10.0f64);
@@ -779,8 +791,14 @@ fn scatter(a: &Args) -> Value {
     let mesh = shape_mesh(&shape, tets);
     let (lo, hi) = mesh.bounds();
     let (center, half) = ((lo + hi) / 2.0, (hi - lo).max() / 2.0);
-    let mut app = common::torus_drop::rapier_app(hz);
-    app.world_mut().resource_mut::<FractureSettings>().rigidify.enabled = rigidify;
+    let mut app = common::torus_drop::rapier_app(if blast_steps > 0 { blast_hz } else { hz });
+    {
+        let mut settings = app.world_mut().resource_mut::<FractureSettings>();
+        settings.rigidify.enabled = rigidify;
+        if a.contains_key("max-cracks") || a.contains_key("weibull") {
+            settings.crack = criterion_of(a, None);
+        }
+    }
     let material = ElasticMaterial::new(young, 0.25, 2000.0).with_fracture_stress(d_max);
     let e = app
         .world_mut()
@@ -797,7 +815,13 @@ fn scatter(a: &Args) -> Value {
         body.0.apply_explosion(c, impulse, 1.5 * half);
     }
     let mut total = vec![];
-    for _ in 0..steps {
+    for step in 0..steps {
+        if blast_steps > 0 && step == blast_steps {
+            app.insert_resource(Time::<Fixed>::from_hz(hz))
+                .insert_resource(TimeUpdateStrategy::ManualDuration(std::time::Duration::from_secs_f64(
+                    1.0 / hz,
+                )));
+        }
         *app.world_mut().resource_mut::<FractureTimings>() = FractureTimings::default();
         let t = Instant::now();
         app.update();
@@ -807,7 +831,8 @@ fn scatter(a: &Args) -> Value {
     let settled = total[total.len().saturating_sub(hz as usize)..].to_vec();
     json!({
         "scenario": "scatter", "shape": shape, "tets": tets, "young_pa": young, "dmax_pa": d_max,
-        "impulse_per_kg": kick, "steps": steps, "dt_s": 1.0 / hz, "rigidify": rigidify,
+        "impulse_per_kg": kick, "steps": steps, "dt_s": 1.0 / hz, "blast_steps": blast_steps,
+        "blast_dt_s": 1.0 / blast_hz, "rigidify": rigidify,
         "fragments": end.fragments, "rigid_fragments": end.rigid, "asleep": end.asleep,
         "ms_per_step": median(total), "settled_ms_per_step": median(settled),
         "peak_rss_mb": peak_rss_mb(),

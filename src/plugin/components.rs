@@ -57,11 +57,17 @@ pub struct FractureSettings {
 /// A fragment whose strain energy has stayed low for a while is handed to rapier as a
 /// rigid body (collider: the convex hull of its surface; its mass, centre of mass,
 /// inertia and velocity kept), which costs a rigid body's step instead of an implicit
-/// FEM solve; a sudden change of its velocity (an impact) hands it back to FEM.
+/// FEM solve; a sudden change of its velocity (an impact) hands it back to FEM. The
+/// piece a broken body keeps on its own entity counts as a fragment; a body with
+/// pinned nodes is never handed over.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RigidifySettings {
     /// Whether fragments are handed over at all. Default true.
     pub enabled: bool,
+    /// Whether bodies that have not broken are handed over too (their [`SimBody`]
+    /// then waits in the [`RigidFragment`] until an impact wakes them). Default false:
+    /// a game reading an intact body's [`SimBody`] keeps finding it.
+    pub whole_bodies: bool,
     /// Strain energy per mass below which a fragment counts as relaxed, J/kg.
     /// Default 1e-3.
     pub max_strain_energy: f32,
@@ -77,6 +83,7 @@ impl Default for RigidifySettings {
     fn default() -> Self {
         Self {
             enabled: true,
+            whole_bodies: false,
             max_strain_energy: 1e-3,
             relax_time: 0.5,
             wake_speed_change: 1.0,

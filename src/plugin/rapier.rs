@@ -916,19 +916,28 @@ fn barycentric(p: &SimVec3, a: &SimVec3, b: &SimVec3, c: &SimVec3) -> [Real; 3] 
     [1.0 - v - w, v, w]
 }
 
-/// A fragment's simulation and how long it has been relaxed.
-type Relaxing<'a> = (Entity, &'a super::SimBody, &'a mut super::RelaxedTime);
+/// A body's simulation, how long it has been relaxed, and whether it is a fragment
+/// or a body that broke.
+type Relaxing<'a> = (
+    Entity,
+    &'a super::SimBody,
+    &'a mut super::RelaxedTime,
+    Has<super::Fragment>,
+    Option<&'a super::BodyFracture>,
+);
 
 /// Hands fragments whose strain energy per mass stayed below
 /// [`super::RigidifySettings::max_strain_energy`] for
 /// [`super::RigidifySettings::relax_time`] to rapier: a dynamic rigid body at the
 /// fragment's centre of mass, the convex hull of its surface as collider, its exact
-/// mass and inertia (principal axes) and its linear and angular momentum.
+/// mass and inertia (principal axes) and its linear and angular momentum. The piece
+/// a broken body keeps counts as a fragment; intact bodies are handed over with
+/// [`super::RigidifySettings::whole_bodies`]; pinned bodies never.
 pub(crate) fn rigidify_relaxed_fragments(
     time: Res<Time>,
     settings: Res<super::FractureSettings>,
     bridge: Option<Res<RapierBridge>>,
-    mut fragments: Query<Relaxing, (With<super::Fragment>, Without<super::Frozen>)>,
+    mut bodies: Query<Relaxing, Without<super::Frozen>>,
     mut commands: Commands,
 ) {
     let rules = settings.rigidify;
@@ -936,8 +945,12 @@ pub(crate) fn rigidify_relaxed_fragments(
         return;
     }
     let dt = time.delta_secs_f64();
-    for (entity, sim, mut relaxed) in &mut fragments {
+    for (entity, sim, mut relaxed, fragment, fracture) in &mut bodies {
         let body = &sim.0;
+        let broken = fracture.is_some_and(|f| f.0.split().is_some());
+        if !(fragment || broken || rules.whole_bodies) || (0..body.node_count()).any(|i| body.is_pinned(i)) {
+            continue;
+        }
         let mass = body.total_mass();
         if mass <= 0.0 || body.elastic_energy() > rules.max_strain_energy as Real * mass {
             relaxed.0 = 0.0;

@@ -327,6 +327,47 @@ fn a_relaxed_fragment_becomes_a_rapier_rigid_body_with_its_mass_and_momentum() {
     assert!((p - p0).norm() < 1e-5 * p0.norm(), "momentum {p0:?} became {p:?}");
 }
 
+#[test]
+fn intact_bodies_go_to_rapier_only_when_asked_and_pinned_bodies_never() {
+    // The same relaxed 0.2 m cube drifting at 1 m/s for 1 s: as a fragment it is
+    // handed over; intact, only with `whole_bodies`; pinned (and so at rest), never:
+    // rapier would let it go.
+    let handed = |fragment_of: bool, whole: bool, pinned: bool| {
+        let mut app = app(Vec3::ZERO, true);
+        app.world_mut().resource_mut::<FractureSettings>().rigidify.whole_bodies = whole;
+        let v = if pinned { Vec3::ZERO } else { Vec3::new(1.0, 0.0, 0.0) };
+        let mut spec = cube(0.2, 2, ElasticMaterial::new(1e8, 0.3, 1000.0)).with_velocity(v);
+        if pinned {
+            spec = spec.with_pin(PinRegion::Nodes(vec![0]));
+        }
+        let root = spec.mesh.clone();
+        let mut e = app.world_mut().spawn((spec, Transform::default()));
+        if fragment_of {
+            e.insert(Fragment {
+                parent: Entity::PLACEHOLDER,
+                root_mesh: root,
+            });
+        }
+        let e = e.id();
+        for _ in 0..60 {
+            app.update();
+        }
+        let rigid = app.world().get::<RigidFragment>(e).is_some();
+        assert_ne!(rigid, app.world().get::<SimBody>(e).is_some(), "one of FEM and rigid");
+        rigid
+    };
+    assert!(handed(true, false, false), "a relaxed fragment stayed FEM");
+    assert!(
+        !handed(false, false, false),
+        "an intact body was handed over by default"
+    );
+    assert!(
+        handed(false, true, false),
+        "whole_bodies did not hand the intact body over"
+    );
+    assert!(!handed(true, true, true), "a pinned fragment was handed over");
+}
+
 /// Drops the fragment 0.3 m onto rapier ground sliding at 1 m/s, with or without the
 /// hand-over (relaxed after 0.05 s, and never woken); returns where its centre of mass
 /// is after 2 s, m.

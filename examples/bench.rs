@@ -696,6 +696,7 @@ fn torus_drop(a: &Args) -> Value {
         "solve_ms": median(solve),
         "fracture_ms": median(fracture),
         "max_ms_per_step": total.iter().cloned().fold(0.0, f64::max),
+        "mean_ms_per_step": total.iter().sum::<f64>() / total.len().max(1) as f64,
         "peak_rss_mb": peak_rss_mb(),
     })
 }

@@ -161,6 +161,11 @@ pub struct Body {
     /// The embedded surface's edges (vertex pairs as first met, each once), found when contact
     /// first samples their midpoints (the surface never changes in a body).
     surface_edges: std::sync::OnceLock<Vec<(u32, u32)>>,
+    /// Counts the system's factorisations: the factor behind `A⁻¹` changes with it.
+    factor_generation: u64,
+    /// `A⁻¹` among the nodes of the last contact solve, kept while the factor is the
+    /// same (see `contact::solve`).
+    delassus: std::sync::Mutex<crate::sim::contact::DelassusCache>,
 }
 
 fn to_flat(v: &[Vec3]) -> Vec<Real> {
@@ -214,6 +219,8 @@ impl Body {
             sliding: Default::default(),
             impact: None,
             surface_edges: std::sync::OnceLock::new(),
+            factor_generation: 0,
+            delassus: Default::default(),
         };
         body.assemble_material();
         Ok(body)
@@ -670,6 +677,7 @@ impl Body {
         self.ensure_symbolic()?;
         let solver = SystemSolver::new(&a, self.settings.solver, self.symbolic.as_ref())?;
         self.system = Some(System { dt, a, solver });
+        self.factor_generation += 1;
         Ok(())
     }
 
@@ -919,6 +927,18 @@ impl Body {
     fn step_inner(&mut self, dt: Real) -> Result<StepStats, StepError> {
         let predicted = self.predict(dt)?;
         self.commit(dt, predicted)
+    }
+
+    /// Which factor [`Self::inverse_columns`] applies, while it stays the same: `None`
+    /// when its result depends on more than the factor (the CG solver works on the
+    /// step's matrix).
+    pub(crate) fn factor_key(&self) -> Option<u64> {
+        (self.settings.solver == LinearSolver::Direct && self.system.is_some()).then_some(self.factor_generation)
+    }
+
+    /// The kept part of the contacts' Delassus operator (see `contact::solve`).
+    pub(crate) fn delassus_cache(&self) -> &std::sync::Mutex<crate::sim::contact::DelassusCache> {
+        &self.delassus
     }
 
     /// The inverse of the step's system applied to `columns` column-major

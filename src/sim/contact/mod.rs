@@ -18,6 +18,7 @@
 //! tools, headless use).
 
 mod solve;
+pub(crate) use solve::DelassusCache;
 
 pub(crate) use solve::{NodeConstraint, Other, Partner, Problem, Solved, solve_with_contacts};
 

@@ -228,30 +228,79 @@ struct Block {
     k: usize,
 }
 
+/// `A⁻¹` among a body's nodes of its last contact solve (3 × 3 blocks), kept while
+/// its factor is the same: a body that rests on the same nodes step after step, or
+/// whose contact set grows over the rounds of one step, needs triangular solves only
+/// for the nodes it did not have (the rest of a new node's row follows by symmetry).
+#[derive(Default)]
+pub(crate) struct DelassusCache {
+    /// [`Body::factor_key`] it was made with.
+    generation: Option<u64>,
+    slot_of: rustc_hash::FxHashMap<usize, usize>,
+    /// Column-major 3u × 3u over the cached nodes' slots.
+    g: Vec<Real>,
+}
+
 impl Block {
     fn build(body: &Body, nodes: Vec<usize>, n: usize) -> (Self, usize) {
         let k = nodes.len();
-        let slot_of = nodes.iter().enumerate().map(|(s, &node)| (node, s)).collect();
-        let mut g = vec![0.0; 9 * k * k];
+        let k3 = 3 * k;
+        let key = body.factor_key();
+        let mut cache = body.delassus_cache().lock().unwrap_or_else(|e| e.into_inner());
+        if key.is_none() || cache.generation != key {
+            *cache = DelassusCache {
+                generation: key,
+                ..Default::default()
+            };
+        }
+        let slot_of: rustc_hash::FxHashMap<usize, usize> =
+            nodes.iter().enumerate().map(|(s, &node)| (node, s)).collect();
+        let mut g = vec![0.0; k3 * k3];
+        // What the cache holds already: its entries between nodes both asked for.
+        let old: Vec<Option<usize>> = nodes.iter().map(|node| cache.slot_of.get(node).copied()).collect();
+        let u3 = 3 * cache.slot_of.len();
+        for (a, oa) in old.iter().enumerate() {
+            let Some(oa) = oa else { continue };
+            for (b, ob) in old.iter().enumerate() {
+                let Some(ob) = ob else { continue };
+                for c in 0..3 {
+                    for r in 0..3 {
+                        g[(3 * b + c) * k3 + 3 * a + r] = cache.g[(3 * ob + c) * u3 + 3 * oa + r];
+                    }
+                }
+            }
+        }
+        // The rest: one column per degree of freedom of each new node, and each old
+        // node's row of it by symmetry.
+        let fresh: Vec<usize> = (0..k).filter(|&s| old[s].is_none()).collect();
         let mut solves = 0;
-        let mut columns = vec![0.0; n * CHUNK.min(3 * k)];
-        for first in (0..3 * k).step_by(CHUNK) {
-            let count = CHUNK.min(3 * k - first);
+        let mut columns = vec![0.0; n * CHUNK.min(3 * fresh.len()).max(1)];
+        for first in (0..3 * fresh.len()).step_by(CHUNK) {
+            let count = CHUNK.min(3 * fresh.len() - first);
             let block = &mut columns[..n * count];
             block.iter_mut().for_each(|x| *x = 0.0);
             for c in 0..count {
-                let dof = 3 * nodes[(first + c) / 3] + (first + c) % 3;
+                let dof = 3 * nodes[fresh[(first + c) / 3]] + (first + c) % 3;
                 block[c * n + dof] = 1.0;
             }
             body.inverse_columns(block, count);
             solves += count;
             for c in 0..count {
+                let col = 3 * fresh[(first + c) / 3] + (first + c) % 3;
                 for (row, &node) in nodes.iter().enumerate() {
                     for d in 0..3 {
-                        g[(first + c) * 3 * k + 3 * row + d] = block[c * n + 3 * node + d];
+                        let value = block[c * n + 3 * node + d];
+                        g[col * k3 + 3 * row + d] = value;
+                        if old[row].is_some() {
+                            g[(3 * row + d) * k3 + col] = value;
+                        }
                     }
                 }
             }
+        }
+        if key.is_some() {
+            cache.slot_of = slot_of.clone();
+            cache.g = g.clone();
         }
         (Self { slot_of, g, k }, solves)
     }

@@ -160,6 +160,12 @@ impl SceneContact<'_, '_> {
                 .1
                 .gather_contacts(k, dt, &p.v, &mut query, settings, &mut gathered);
         }
+        let sleepers = self.bodies.sleeper_contacts(dt, settings, &mut gathered);
+        for c in sleepers {
+            if !bodies[solving[c.body]].1.is_pinned(c.node) {
+                gathered.constraints.push(c);
+            }
+        }
         if !gathered.constraints.is_empty() {
             let refs: Vec<&crate::sim::Body> = solving.iter().map(|&i| &*bodies[i].1).collect();
             let mut vs: Vec<&mut [Real]> = predicted
@@ -691,7 +697,125 @@ pub(crate) struct BodyContacts {
     opening: rustc_hash::FxHashSet<(Entity, Entity)>,
 }
 
+/// A vertex touching a surface: its gap, m, the normal out of the surface, and the
+/// triangle's vertices with the barycentric weights of the touched point.
+type Touching = (Real, SimVec3, [(usize, Real); 3]);
+
 impl BodyContacts {
+    /// Contacts of sleeping bodies' surface vertices with the surfaces of the bodies
+    /// being solved. A sleeping body is a fixed obstacle and its vertices are not
+    /// queried as an awake body's are, so a body resting on a sleeper's edge or corner
+    /// (the sleeper's vertices against its face) would sink into it unseen: each such
+    /// vertex holds the nodes of the awake surface point it touches (a convex
+    /// combination, as for the awake body's own samples) to the bound, with the
+    /// sleeper as the fixed other side (so a hard enough push wakes it).
+    fn sleeper_contacts(
+        &mut self,
+        dt: Real,
+        settings: &crate::sim::contact::ContactSettings,
+        gathered: &mut crate::sim::contact::Gathered,
+    ) -> Vec<crate::sim::contact::NodeConstraint> {
+        let mut out = Vec::new();
+        let margin = settings.margin;
+        for i in 0..self.snapshots.len() {
+            let sleeper = self.entities[i];
+            if self.solving.contains_key(&sleeper) {
+                continue;
+            }
+            for j in 0..self.snapshots.len() {
+                let awake = self.entities[j];
+                let Some(&k) = self.solving.get(&awake) else { continue };
+                if self.opening.contains(&pair(sleeper, awake)) {
+                    continue;
+                }
+                let shift = self.snapshots[j].shift;
+                let reach = shift.norm() + margin;
+                let (lo, hi) = (
+                    self.snapshots[j].min - SimVec3::repeat(reach),
+                    self.snapshots[j].max + SimVec3::repeat(reach),
+                );
+                let near: Vec<SimVec3> = self.snapshots[i]
+                    .positions
+                    .iter()
+                    .filter(|p| (0..3).all(|d| p[d] >= lo[d] && p[d] <= hi[d]))
+                    .copied()
+                    .collect();
+                if near.is_empty() {
+                    continue;
+                }
+                let snapshot = &mut self.snapshots[j];
+                let thinnest = (0..3)
+                    .map(|d| snapshot.max[d] - snapshot.min[d])
+                    .fold(Real::INFINITY, Real::min);
+                let Some((mesh, pose)) = snapshot.mesh() else { continue };
+                let oriented = mesh.pseudo_normals_if_oriented().is_some();
+                let mut found = Vec::new();
+                for p in near {
+                    // Swept against where the awake surface is heading.
+                    let Some((gap, normal, at)) = touch(mesh, &pose, glam(&p), glam(&(p - shift)), margin, oriented)
+                    else {
+                        continue;
+                    };
+                    if -gap > 0.1 * thinnest {
+                        continue;
+                    }
+                    let (_, feature) = mesh.project_local_point_and_get_feature(pose.inverse_transform_point(at));
+                    if let FeatureId::Face(t) = feature {
+                        found.push((gap, sim(normal).normalize(), sim(at), t as usize));
+                    }
+                }
+                let found: Vec<Touching> = found
+                    .into_iter()
+                    .filter_map(|(gap, normal, at, t)| {
+                        let tri = snapshot.triangles.get(t)?.map(|v| v as usize);
+                        let [a, b, c] = tri.map(|v| snapshot.positions[v]);
+                        let w = barycentric(&at, &a, &b, &c);
+                        Some((gap, normal, [(tri[0], w[0]), (tri[1], w[1]), (tri[2], w[2])]))
+                    })
+                    .collect();
+                if found.is_empty() {
+                    continue;
+                }
+                let o = gathered.other(&crate::sim::contact::ContactPoint {
+                    normal: SimVec3::y(),
+                    gap: 0.0,
+                    velocity: SimVec3::zeros(),
+                    friction: settings.friction,
+                    restitution: settings.restitution,
+                    other: sleeper.to_bits(),
+                    rigid: None,
+                    partner: None,
+                });
+                for (gap, normal, vertices) in found {
+                    let point = snapshot.point(k, &vertices);
+                    let target = if gap >= 0.0 {
+                        -gap / dt
+                    } else {
+                        (-gap / dt).min(settings.max_push_speed)
+                    };
+                    for n in 0..point.len {
+                        if point.weights[n] <= 1e-9 {
+                            continue;
+                        }
+                        out.push(crate::sim::contact::NodeConstraint {
+                            body: k,
+                            node: point.nodes[n] as usize,
+                            // The awake surface keeps from moving into the vertex.
+                            normal: -normal,
+                            target,
+                            velocity: SimVec3::zeros(),
+                            other: o,
+                            partner: None,
+                            mu_static: settings.friction,
+                            mu_kinetic: settings.friction * settings.kinetic_ratio,
+                        });
+                    }
+                }
+            }
+        }
+        out
+    }
+
     /// Marks for waking every sleeping body with a surface vertex deeper than `depth`
     /// inside a body of this step's solve: a sleeping body is a fixed obstacle whose
     /// own vertices are not tested, so an edge of the other cutting into its face

@@ -234,6 +234,45 @@ fn two_bodies_collide_without_passing_through_each_other_and_keep_their_momentum
 }
 
 #[test]
+fn a_body_meeting_a_sleeping_bodys_corner_with_its_face_does_not_sink_into_it() {
+    // No gravity: a sleeping cube (a fixed obstacle) turned to point a corner at a
+    // cube drifting onto it face first, the corner striking between the face's
+    // contact samples. Only the sleeper's corner sees the contact; it holds the face
+    // (and its push wakes the sleeper) instead of sinking in until the overlap does.
+    let mut app = app(Vec3::ZERO, true);
+    let material = ElasticMaterial::new(1e7, 0.3, 1000.0);
+    let turn = Quat::from_rotation_arc(Vec3::ONE.normalize(), Vec3::X);
+    let sleeper = app
+        .world_mut()
+        .spawn((cube(0.2, 3, material), Transform::from_rotation(turn)))
+        .id();
+    let mover = app
+        .world_mut()
+        .spawn((
+            cube(0.2, 3, material).with_velocity(Vec3::new(-0.5, 0.0, 0.0)),
+            Transform::from_xyz(0.3, 0.011, 0.017),
+        ))
+        .id();
+    app.update();
+    app.world_mut()
+        .entity_mut(sleeper)
+        .insert(bevy_fracture::prelude::Sleeping);
+    let mut deepest: f64 = 0.0;
+    let mut woke = false;
+    for _ in 0..30 {
+        app.update();
+        deepest = deepest.max(penetration(body(&app, sleeper), body(&app, mover)));
+        woke |= app.world().get::<bevy_fracture::prelude::Sleeping>(sleeper).is_none();
+    }
+    // The corner (0.173 m out) meets the face (0.2 m out) after 0.05 s.
+    let v = momentum(body(&app, mover)).x / body(&app, mover).total_mass();
+    assert!(v > -0.4, "the face never met the corner: {v} m/s");
+    assert!(woke, "the push did not wake the sleeper");
+    let margin = bevy_fracture::sim::contact::ContactSettings::default().margin;
+    assert!(deepest < margin, "the corner went {deepest} m into the face");
+}
+
+#[test]
 fn a_body_stacked_on_another_rests_on_it() {
     let mut app = app(Vec3::new(0.0, -9.81, 0.0), true);
     app.world_mut().spawn((

@@ -15,7 +15,7 @@
 use rustc_hash::FxHashMap as HashMap;
 
 use super::fine_surface::{FineSurface, Support};
-use super::{Corner, EdgeCuts, TET_FACES};
+use super::{Corner, EdgeCuts, TET_EDGES, TET_FACES};
 use crate::sim::mesh::tet_signed_volume;
 use crate::sim::{Real, Vec3};
 
@@ -152,6 +152,7 @@ pub(crate) fn clip(
     element_piece: &[u8],
     first_replica: &[u32],
     solid: &dyn Fn(usize) -> bool,
+    cache: &mut ClipCache,
     emit: &mut dyn FnMut(usize, &[Vtx], bool),
 ) {
     let mut by_element: Vec<Vec<u32>> = vec![Vec::new(); tets.len()];
@@ -172,11 +173,31 @@ pub(crate) fn clip(
         let cut_here = cuts.pattern(orig).iter().any(|&c| c);
         if !cut_here {
             for &i in &by_element[e] {
-                let poly: Vec<Vtx> = fine.triangles[i as usize].iter().map(|&v| fine_vtx(v, orig)).collect();
+                let poly = fine.triangles[i as usize].map(|v| fine_vtx(v, orig));
                 emit(replicas.start, &poly, false);
             }
             continue;
         }
+        // The clip depends only on the element's cuts and how its pieces are grouped
+        // into replicas: an element clipped by an earlier split of this domain the
+        // same way is replayed.
+        let signature = ClipSignature {
+            cuts: TET_EDGES.map(|(a, b)| cuts.get(orig[a], orig[b]).map_or(u64::MAX, Real::to_bits)),
+            masks: replicas.clone().map(|r| element_piece[r]).collect(),
+        };
+        if let Some(kept) = cache.0.get(&(e as u32)).filter(|k| k.signature == signature) {
+            for (mask, poly, crack) in &kept.emitted {
+                if let Some(r) = replicas.clone().find(|&r| element_piece[r] == *mask) {
+                    emit(r, poly, *crack);
+                }
+            }
+            continue;
+        }
+        let mut emitted: Vec<(u8, Vec<Vtx>, bool)> = Vec::new();
+        let mut emit = |r: usize, poly: &[Vtx], crack: bool| {
+            emitted.push((element_piece[r], poly.to_vec(), crack));
+            emit(r, poly, crack);
+        };
         // The cones' apex: the centre of a flat crack's cut points, so its walls lie in
         // the crack and tile it; else the element's centroid.
         let centroid: Vec3 = match cuts.crack_ring(x, orig, 0).filter(|_| cuts.is_planar(orig)) {
@@ -477,8 +498,31 @@ pub(crate) fn clip(
                 }
             }
         }
+        cache.0.insert(e as u32, ClippedElement { signature, emitted });
     }
 }
+
+/// What a cut element's clip depends on besides the domain: the cut parameter of
+/// each of its edges (bits; `u64::MAX` uncut) and its replicas' pieces.
+#[derive(Debug, Clone, PartialEq)]
+struct ClipSignature {
+    cuts: [u64; 6],
+    masks: Vec<u8>,
+}
+
+/// A cut element's clip: what it emitted, by the emitting replica's piece.
+#[derive(Debug, Clone)]
+struct ClippedElement {
+    signature: ClipSignature,
+    emitted: Vec<(u8, Vec<Vtx>, bool)>,
+}
+
+/// The clips of a domain's cut elements from its earlier splits. Clipping the fine
+/// surface in the cut elements is nearly all of a split's surface work, and an
+/// element keeps its cuts from split to split (they only grow), so each is clipped
+/// again only when its cuts or its replicas changed.
+#[derive(Debug, Default)]
+pub(crate) struct ClipCache(HashMap<u32, ClippedElement>);
 
 /// Whether side `side` of region `reg` is a crack wall: a segment between cut points
 /// (not along an element edge) with another piece's region across it.

@@ -166,6 +166,25 @@ pub struct Domain {
     root_node: Vec<u32>,
     /// For each element, the root mesh's element it is.
     root_element: Vec<u32>,
+    /// The fine surface's clips in cut elements from earlier splits of this domain.
+    clips: KeptClips,
+}
+
+/// A domain's [`fine_clip::ClipCache`]; a copy of the domain starts without one.
+#[derive(Debug, Default)]
+struct KeptClips(std::sync::Mutex<fine_clip::ClipCache>);
+
+impl Clone for KeptClips {
+    fn clone(&self) -> Self {
+        Self::default()
+    }
+}
+
+impl std::ops::Deref for KeptClips {
+    type Target = std::sync::Mutex<fine_clip::ClipCache>;
+    fn deref(&self) -> &Self::Target {
+        &self.0
+    }
 }
 
 impl Domain {
@@ -204,6 +223,7 @@ impl Domain {
             boundary_drawn,
             root_node: (0..mesh.node_count() as u32).collect(),
             root_element: (0..n as u32).collect(),
+            clips: KeptClips::default(),
             mesh,
         }
     }
@@ -350,6 +370,7 @@ impl Domain {
                 fine,
                 root_node,
                 root_element: elements.iter().map(|&e| self.root_element[e as usize]).collect(),
+                clips: KeptClips::default(),
                 mesh,
             };
             // Reset the scratch maps for the next fragment.
@@ -821,40 +842,39 @@ fn fractured_surface(
         // are and the copies of the nodes they lie on, as the crack corners are.
         let mut fine_vertex: HashMap<(GeoKey, [u32; 4]), u32> = HashMap::default();
         let mut fine_first: Vec<Option<([u32; 4], u32)>> = vec![None; fine.positions.len()];
+        let mut ids: Vec<u32> = Vec::new();
         let mut emit = |r: usize, poly: &[Vtx], crack: bool| {
             let orig = mesh.tets()[element_origin[r] as usize];
             let t = &tets[r];
-            let ids: Vec<u32> = poly
-                .iter()
-                .map(|v| {
-                    let mut copies = [u32::MAX; 4];
-                    for k in 0..4 {
-                        if v.support & (1 << k) != 0 {
-                            copies[k] = t[k];
-                        }
+            ids.clear();
+            ids.extend(poly.iter().map(|v| {
+                let mut copies = [u32::MAX; 4];
+                for k in 0..4 {
+                    if v.support & (1 << k) != 0 {
+                        copies[k] = t[k];
                     }
-                    copies.sort_unstable();
-                    // Most vertices are the fine surface's own, met with one set of
-                    // copies: look those up by index before hashing the full key.
-                    if let GeoKey::Fine(f) = v.key
-                        && let Some((c, id)) = fine_first[f as usize]
-                        && c == copies
-                    {
-                        return id;
-                    }
-                    let id = *fine_vertex.entry((v.key, copies)).or_insert_with(|| {
-                        surface.vertex_tet.push(r as u32);
-                        surface.vertex_bary.push(barycentric(x, &orig, &v.pos, v.support));
-                        (surface.vertex_tet.len() - 1) as u32
-                    });
-                    if let GeoKey::Fine(f) = v.key
-                        && fine_first[f as usize].is_none()
-                    {
-                        fine_first[f as usize] = Some((copies, id));
-                    }
-                    id
-                })
-                .collect();
+                }
+                copies.sort_unstable();
+                // Most vertices are the fine surface's own, met with one set of
+                // copies: look those up by index before hashing the full key.
+                if let GeoKey::Fine(f) = v.key
+                    && let Some((c, id)) = fine_first[f as usize]
+                    && c == copies
+                {
+                    return id;
+                }
+                let id = *fine_vertex.entry((v.key, copies)).or_insert_with(|| {
+                    surface.vertex_tet.push(r as u32);
+                    surface.vertex_bary.push(barycentric(x, &orig, &v.pos, v.support));
+                    (surface.vertex_tet.len() - 1) as u32
+                });
+                if let GeoKey::Fine(f) = v.key
+                    && fine_first[f as usize].is_none()
+                {
+                    fine_first[f as usize] = Some((copies, id));
+                }
+                id
+            }));
             for k in 1..ids.len().saturating_sub(1) {
                 surface.triangles.push([ids[0], ids[k], ids[k + 1]]);
                 surface.crack.push(crack);
@@ -872,6 +892,7 @@ fn fractured_surface(
             element_piece,
             first_replica,
             &solid,
+            &mut domain.clips.lock().unwrap_or_else(|e| e.into_inner()),
             &mut emit,
         );
     }

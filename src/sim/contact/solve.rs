@@ -223,10 +223,14 @@ pub(crate) fn solve_with_contacts(problem: &Problem, v: &mut [&mut [Real]], sett
 /// One body's share of the operator: its contact nodes and `A⁻¹` restricted to them.
 struct Block {
     slot_of: rustc_hash::FxHashMap<usize, usize>,
-    /// Column-major 3k × 3k.
-    g: Vec<Real>,
+    /// Column-major 3k × 3k (shared with the body's [`DelassusCache`]).
+    g: std::sync::Arc<Vec<Real>>,
     k: usize,
 }
+
+/// Most nodes whose block a body keeps between solves: 3k × 3k entries, 75 MB at
+/// this (larger contact sets are solved afresh each time).
+const MAX_CACHED_NODES: usize = 1024;
 
 /// `A⁻¹` among a body's nodes of its last contact solve (3 × 3 blocks), kept while
 /// its factor is the same: a body that rests on the same nodes step after step, or
@@ -238,7 +242,7 @@ pub(crate) struct DelassusCache {
     generation: Option<u64>,
     slot_of: rustc_hash::FxHashMap<usize, usize>,
     /// Column-major 3u × 3u over the cached nodes' slots.
-    g: Vec<Real>,
+    g: std::sync::Arc<Vec<Real>>,
 }
 
 impl Block {
@@ -298,9 +302,12 @@ impl Block {
                 }
             }
         }
-        if key.is_some() {
+        let g = std::sync::Arc::new(g);
+        if key.is_some() && k <= MAX_CACHED_NODES {
             cache.slot_of = slot_of.clone();
             cache.g = g.clone();
+        } else {
+            *cache = DelassusCache::default();
         }
         (Self { slot_of, g, k }, solves)
     }

@@ -715,7 +715,9 @@ impl BodyContacts {
         settings: &crate::sim::contact::ContactSettings,
         gathered: &mut crate::sim::contact::Gathered,
     ) -> Vec<crate::sim::contact::NodeConstraint> {
-        let mut out = Vec::new();
+        let mut out: Vec<crate::sim::contact::NodeConstraint> = Vec::new();
+        // One constraint per node and sleeper, the tightest (as a body's own samples).
+        let mut slot = rustc_hash::FxHashMap::<(usize, usize, usize), usize>::default();
         let margin = settings.margin;
         for i in 0..self.snapshots.len() {
             let sleeper = self.entities[i];
@@ -797,7 +799,7 @@ impl BodyContacts {
                         if point.weights[n] <= 1e-9 {
                             continue;
                         }
-                        out.push(crate::sim::contact::NodeConstraint {
+                        let c = crate::sim::contact::NodeConstraint {
                             body: k,
                             node: point.nodes[n] as usize,
                             // The awake surface keeps from moving into the vertex.
@@ -808,7 +810,19 @@ impl BodyContacts {
                             partner: None,
                             mu_static: settings.friction,
                             mu_kinetic: settings.friction * settings.kinetic_ratio,
-                        });
+                        };
+                        match slot.entry((k, c.node, o)) {
+                            std::collections::hash_map::Entry::Occupied(s) => {
+                                let old = &mut out[*s.get()];
+                                if target > old.target {
+                                    *old = c;
+                                }
+                            }
+                            std::collections::hash_map::Entry::Vacant(s) => {
+                                s.insert(out.len());
+                                out.push(c);
+                            }
+                        }
                     }
                 }
             }
@@ -817,9 +831,9 @@ impl BodyContacts {
     }
 
     /// Marks for waking every sleeping body with a surface vertex deeper than `depth`
-    /// inside a body of this step's solve: a sleeping body is a fixed obstacle whose
-    /// own vertices are not tested, so an edge of the other cutting into its face
-    /// between vertices would go on sinking unseen.
+    /// inside a body of this step's solve: a sleeping body is a fixed obstacle, and a
+    /// vertex of it that got this deep (past what [`Self::sleeper_contacts`] holds,
+    /// or left by a crack that just opened) is better resolved with both sides moving.
     fn wake_overlapped(&mut self, depth: Real) {
         let overlaps = |a: &Snapshot, b: &Snapshot| (0..3).all(|d| a.min[d] <= b.max[d] && b.min[d] <= a.max[d]);
         for i in 0..self.snapshots.len() {

@@ -230,6 +230,8 @@ struct BreakRun {
     fracture_ms: Vec<f64>,
     /// Per step: of fracture_ms, building the new bodies (assembly), ms.
     rebuild_ms: Vec<f64>,
+    /// Per step: of fracture_ms, the crack criterion, ms.
+    criterion_ms: Vec<f64>,
     /// Per step: of the step time, the steps that refactored, ms.
     refactor_ms: Vec<f64>,
     /// Root elements cut, in order.
@@ -257,6 +259,7 @@ fn run_breaking(
         run.total_ms.push(t.elapsed().as_secs_f64() * 1e3);
         run.fracture_ms.push(r.fracture_seconds * 1e3);
         run.rebuild_ms.push(r.rebuild_seconds * 1e3);
+        run.criterion_ms.push(r.criterion_seconds * 1e3);
         run.refactor_ms.push(r.refactor_seconds * 1e3);
         run.cracked.extend(r.cracked_elements);
         if r.topology_changes > 0 {
@@ -292,11 +295,14 @@ fn break_figures(set: &bevy_fracture::sim::fracture::FractureSet, run: &BreakRun
             ms.iter().sum::<f64>() * 1e3 / run.cracked.len() as f64
         }
     };
+    // The topology update: fracture less assembly and the criterion (which runs every
+    // step, cracking or not).
     let topology: Vec<f64> = run
         .fracture_ms
         .iter()
         .zip(&run.rebuild_ms)
-        .map(|(f, r)| f - r)
+        .zip(&run.criterion_ms)
+        .map(|((f, r), c)| f - r - c)
         .collect();
     json!({
         "tets": tets, "tets_after": set.bodies.iter().map(|(b, _)| b.mesh().tet_count()).sum::<usize>(),
@@ -308,6 +314,7 @@ fn break_figures(set: &bevy_fracture::sim::fracture::FractureSet, run: &BreakRun
         "fracture_ms": run.fracture_ms.iter().sum::<f64>() / steps,
         "topology_ms": topology.iter().sum::<f64>() / steps,
         "rebuild_ms": run.rebuild_ms.iter().sum::<f64>() / steps,
+        "criterion_ms": run.criterion_ms.iter().sum::<f64>() / steps,
         "refactor_ms": run.refactor_ms.iter().sum::<f64>() / steps,
         "topology_us_per_cut_element": per_cut(&topology),
         "mass_rel_error": run.mass_err, "volume_rel_error": run.volume_err,

@@ -37,9 +37,13 @@ pub struct FractureEvents {
     pub broken_off: usize,
     /// Of this step's fracture time, the seconds spent building the new bodies
     /// (element matrices and assembly; their factorisation happens in their next
-    /// step); the rest is the topology update (criterion, cuts, splits, carrying the
-    /// state over).
+    /// step).
     pub rebuild_seconds: Real,
+    /// Of this step's fracture time, the seconds spent finding the overstressed
+    /// elements (stresses, smoothing, principal stresses; every step, whether
+    /// anything cracks or not). The rest, after `rebuild_seconds`, is the topology
+    /// update (cuts, splits, carrying the state over).
+    pub criterion_seconds: Real,
 }
 
 /// A piece of material that broke off a body: a body of its own, with its fracture.
@@ -127,11 +131,15 @@ impl Fracturing {
     /// others wait in [`Fracturing::take_fragments`].
     pub fn step(&mut self, body: &mut Body) -> Result<FractureEvents, FractureError> {
         let (cuts, domain, current) = (&self.cuts, &self.domain, &self.current);
+        let started = std::time::Instant::now();
         let candidates = self.field.update_where(body, |e| {
             let e = current.as_ref().map_or(e, |s| s.element_origin[e] as usize);
             cuts.pieces(&domain.mesh().tets()[e]).len() == 1
         });
-        let mut events = FractureEvents::default();
+        let mut events = FractureEvents {
+            criterion_seconds: started.elapsed().as_secs_f64(),
+            ..Default::default()
+        };
         if candidates.is_empty() {
             return Ok(events);
         }
@@ -342,6 +350,8 @@ pub struct SetStep {
     pub fracture_seconds: Real,
     /// Of `fracture_seconds`, the time spent building new bodies (assembly), s.
     pub rebuild_seconds: Real,
+    /// Of `fracture_seconds`, the time spent in the crack criterion, s.
+    pub criterion_seconds: Real,
     /// Of `step_seconds`, the time of the body steps that refactored (a new body's
     /// first step: ordering, symbolic and numeric factorisation, one solve), s.
     pub refactor_seconds: Real,
@@ -400,6 +410,7 @@ impl FractureSet {
             out.topology_changes += events.topology_changed as usize;
             out.broken_off += events.broken_off;
             out.rebuild_seconds += events.rebuild_seconds;
+            out.criterion_seconds += events.criterion_seconds;
             born.extend(fracture.take_fragments().into_iter().map(|f| (f.body, f.fracture)));
         }
         self.bodies.extend(born);

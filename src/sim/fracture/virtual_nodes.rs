@@ -966,18 +966,30 @@ fn make_manifold(
             end += 1;
         }
         let (a, b) = ((key >> 32) as u32, key as u32);
-        let fwd: Vec<u32> = half[start..end].iter().map(|&(_, h)| h).collect();
+        let uses = start..end;
         start = end;
         if a >= b {
             continue;
         }
-        let back: Vec<u32> = half[range(((b as u64) << 32) | a as u64)]
-            .iter()
-            .map(|&(_, h)| h)
-            .collect();
+        let back = range(((b as u64) << 32) | a as u64);
         if back.is_empty() {
             continue;
         }
+        // Nearly every edge is one use each way: paired without the search below.
+        let join = |parent: &mut Vec<u32>, h: u32, g: u32| {
+            let (t, k, t2, k2) = (h / 3, h % 3, g / 3, g % 3);
+            // h runs a → b in t, g runs b → a in t2: a's corners and b's corners meet.
+            union(parent, 3 * t + k, 3 * t2 + (k2 + 1) % 3);
+            union(parent, 3 * t + (k + 1) % 3, 3 * t2 + k2);
+        };
+        if uses.len() == 1 && back.len() == 1 {
+            let (h, g) = (half[uses.start].1, half[back.start].1);
+            matched.push((h, g));
+            join(&mut parent, h, g);
+            continue;
+        }
+        let fwd: Vec<u32> = half[uses].iter().map(|&(_, h)| h).collect();
+        let back: Vec<u32> = half[back].iter().map(|&(_, h)| h).collect();
         let mut taken = vec![false; back.len()];
         for &h in &fwd {
             let t = h / 3;
@@ -990,11 +1002,7 @@ fn make_manifold(
             taken[i] = true;
             let g = back[i];
             matched.push((h, g));
-            let (t2, k2) = (g / 3, g % 3);
-            let k = h % 3;
-            // h runs a → b in t, g runs b → a in t2: a's corners and b's corners meet.
-            union(&mut parent, 3 * t + k, 3 * t2 + (k2 + 1) % 3);
-            union(&mut parent, 3 * t + (k + 1) % 3, 3 * t2 + k2);
+            join(&mut parent, h, g);
         }
     }
     let mut vertex_of_fan: Vec<u32> = vec![u32::MAX; parent.len()];

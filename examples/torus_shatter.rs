@@ -47,8 +47,20 @@ fn headless() {
     let mut cracks = app.world().resource::<Messages<CrackOpened>>().get_cursor();
     let mut first_crack = None;
     let started = std::time::Instant::now();
+    // The lowest surface point of any piece simulated as FEM, over the run (pieces
+    // handed to rapier are rapier's to keep above the ground).
+    let mut lowest = f64::INFINITY;
     for step in 0..180 {
         app.update();
+        let world = app.world_mut();
+        for b in world.query::<&SimBody>().iter(world) {
+            let low =
+                b.0.surface_positions()
+                    .iter()
+                    .map(|p| p.y)
+                    .fold(f64::INFINITY, f64::min);
+            lowest = lowest.min(low);
+        }
         let world = app.world();
         let cracked: usize = cracks
             .read(world.resource::<Messages<CrackOpened>>())
@@ -59,19 +71,7 @@ fn headless() {
         }
     }
     let world = app.world_mut();
-    let bodies: Vec<(f64, f64)> = world
-        .query::<&SimBody>()
-        .iter(world)
-        .map(|b| {
-            let low =
-                b.0.surface_positions()
-                    .iter()
-                    .map(|p| p.y)
-                    .fold(f64::INFINITY, f64::min);
-            (b.0.total_mass(), low)
-        })
-        .collect();
-    let lowest = bodies.iter().map(|b| b.1).fold(f64::INFINITY, f64::min);
+    let fem = world.query::<&SimBody>().iter(world).count();
     // Pieces at rest are handed to rapier as rigid bodies.
     let rigid = world.query::<&RigidFragment>().iter(world).count();
     match first_crack {
@@ -79,12 +79,12 @@ fn headless() {
             "the {} torus ({} tets) hit the ground and cracked at t = {t:.2} s: {} bodies after 3 s ({rigid} of them rigid)",
             o.material,
             o.tets,
-            bodies.len() + rigid
+            fem + rigid
         ),
         None => eprintln!("the {} torus ({} tets) did not break", o.material, o.tets),
     }
     eprintln!(
-        "lowest surface point {:.2} mm (ground at 0); {:.1} s of compute",
+        "lowest surface point of an FEM piece over the run {:.2} mm (ground at 0); {:.1} s of compute",
         lowest * 1e3,
         started.elapsed().as_secs_f64()
     );

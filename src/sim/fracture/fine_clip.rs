@@ -524,6 +524,92 @@ struct ClippedElement {
 #[derive(Debug, Default)]
 pub(crate) struct ClipCache(HashMap<u32, ClippedElement>);
 
+/// How a part of a domain renumbers what clips name: `None` for what it lacks.
+pub(crate) struct Renumbering<'a> {
+    pub node: &'a dyn Fn(u32) -> Option<u32>,
+    pub element: &'a dyn Fn(u32) -> Option<u32>,
+    pub fine_vertex: &'a dyn Fn(u32) -> Option<u32>,
+    pub fine_triangle: &'a dyn Fn(u32) -> Option<u32>,
+}
+
+impl ClipCache {
+    /// The clips of `elements` (element `elements[l]` becomes `l`) for a domain made
+    /// of them — a fragment's, whose elements keep their cuts and, where it owns all
+    /// of an element's pieces, its replicas — with every name renumbered and put back
+    /// in the order a fresh clip gives it.
+    pub(crate) fn carried(&self, elements: &[u32], to: &Renumbering) -> ClipCache {
+        let mut out = HashMap::default();
+        for (l, e) in elements.iter().enumerate() {
+            let Some(kept) = self.0.get(e) else { continue };
+            let emitted: Option<Vec<(u8, Vec<Vtx>, bool)>> = kept
+                .emitted
+                .iter()
+                .map(|(mask, poly, crack)| {
+                    let poly: Option<Vec<Vtx>> = poly
+                        .iter()
+                        .map(|v| {
+                            Some(Vtx {
+                                key: renumber_key(&v.key, to)?,
+                                ..*v
+                            })
+                        })
+                        .collect();
+                    Some((*mask, poly?, *crack))
+                })
+                .collect();
+            if let Some(emitted) = emitted {
+                let signature = kept.signature.clone();
+                out.insert(l as u32, ClippedElement { signature, emitted });
+            }
+        }
+        ClipCache(out)
+    }
+}
+
+fn renumber_corner(c: &GCorner, to: &Renumbering) -> Option<GCorner> {
+    Some(match *c {
+        GCorner::Node(n) => GCorner::Node((to.node)(n)?),
+        GCorner::Cut(a, b) => {
+            let (a, b) = ((to.node)(a)?, (to.node)(b)?);
+            GCorner::Cut(a.min(b), a.max(b))
+        }
+        GCorner::FaceCenter(f) => {
+            let mut f = [(to.node)(f[0])?, (to.node)(f[1])?, (to.node)(f[2])?];
+            f.sort_unstable();
+            GCorner::FaceCenter(f)
+        }
+        GCorner::Centroid(e) => GCorner::Centroid((to.element)(e)?),
+    })
+}
+
+/// A clip vertex's name with `to`'s numbers, pairs ordered as the clip orders them.
+fn renumber_key(key: &GeoKey, to: &Renumbering) -> Option<GeoKey> {
+    let edge = |(a, b): (u32, u32)| -> Option<(u32, u32)> {
+        let (a, b) = ((to.fine_vertex)(a)?, (to.fine_vertex)(b)?);
+        Some((a.min(b), a.max(b)))
+    };
+    let pair = |a: &GCorner, b: &GCorner| -> Option<(GCorner, GCorner)> {
+        let (a, b) = (renumber_corner(a, to)?, renumber_corner(b, to)?);
+        Some(if a <= b { (a, b) } else { (b, a) })
+    };
+    Some(match key {
+        GeoKey::Corner(c) => GeoKey::Corner(renumber_corner(c, to)?),
+        GeoKey::Fine(v) => GeoKey::Fine((to.fine_vertex)(*v)?),
+        GeoKey::ClipEdge(fe, e, a, b) => {
+            let (a, b) = pair(a, b)?;
+            GeoKey::ClipEdge(edge(*fe)?, (to.element)(*e)?, a, b)
+        }
+        GeoKey::FaceCross(fe, a, b) => {
+            let (a, b) = pair(a, b)?;
+            GeoKey::FaceCross(edge(*fe)?, a, b)
+        }
+        GeoKey::ConeEdge(t, e, c) => {
+            GeoKey::ConeEdge((to.fine_triangle)(*t)?, (to.element)(*e)?, renumber_corner(c, to)?)
+        }
+        GeoKey::Passing(t, r, j, k) => GeoKey::Passing((to.fine_triangle)(*t)?, *r, *j, *k),
+    })
+}
+
 /// Whether side `side` of region `reg` is a crack wall: a segment between cut points
 /// (not along an element edge) with another piece's region across it.
 fn is_wall(reg: &(u8, Vec<Corner>, usize), side: usize, holding: &dyn Fn(u8) -> Option<usize>) -> bool {

@@ -308,9 +308,10 @@ impl Domain {
             }
             // The fine surface on the fragment's elements (all of it on elements it
             // shares: its split keeps only its pieces' parts).
-            let fine = self.fine.as_ref().map(|fine| {
+            let fine_parts = self.fine.as_ref().map(|fine| {
                 let mut sub = FineSurface::default();
                 let mut local_vertex: HashMap<u32, u32> = HashMap::default();
+                let mut local_triangle: HashMap<u32, u32> = HashMap::default();
                 let remap = |n: u32| local_node[n as usize];
                 for &e in &elements {
                     for &ti in &fine_by_element[e as usize] {
@@ -334,12 +335,33 @@ impl Domain {
                                 (sub.positions.len() - 1) as u32
                             })
                         });
+                        local_triangle.insert(ti, sub.triangles.len() as u32);
                         sub.triangles.push(tri);
                         sub.element.push(local_element[e as usize]);
                     }
                 }
-                sub
+                (sub, local_vertex, local_triangle)
             });
+            // The parent's clips of these elements, renumbered for the fragment.
+            let clips = match &fine_parts {
+                Some((_, vertices, triangles)) => {
+                    let known = |n: u32| Some(n).filter(|&n| n != NONE);
+                    let node = |g: u32| known(local_node[g as usize]);
+                    let element = |e: u32| known(local_element[e as usize]);
+                    let fine_vertex = |v: u32| vertices.get(&v).copied();
+                    let fine_triangle = |t: u32| triangles.get(&t).copied();
+                    let to = fine_clip::Renumbering {
+                        node: &node,
+                        element: &element,
+                        fine_vertex: &fine_vertex,
+                        fine_triangle: &fine_triangle,
+                    };
+                    let parent = self.clips.lock().unwrap_or_else(|e| e.into_inner());
+                    parent.carried(&elements, &to)
+                }
+                None => fine_clip::ClipCache::default(),
+            };
+            let fine = fine_parts.map(|(sub, _, _)| sub);
             let surface = EmbeddedSurface::default();
             let fraction = elements
                 .iter()
@@ -370,7 +392,7 @@ impl Domain {
                 fine,
                 root_node,
                 root_element: elements.iter().map(|&e| self.root_element[e as usize]).collect(),
-                clips: KeptClips::default(),
+                clips: KeptClips(std::sync::Mutex::new(clips)),
                 mesh,
             };
             // Reset the scratch maps for the next fragment.

@@ -603,10 +603,6 @@ fn render(a: &Args) -> Vec<Value> {
         .collect()
 }
 
-/// After a step of a scene on the ground (top at y = 0) ending at time `t`, s: the
-/// deepest any body's surface went below it, m, and when the scene came to rest
-/// (kinetic energy below 1e-4 J/kg, and staying there), s.
-#[cfg(feature = "rapier")]
 /// The scene's bodies at the end of a rapier run.
 #[cfg(feature = "rapier")]
 struct Census {
@@ -630,18 +626,18 @@ fn census(world: &mut bevy::prelude::World) -> Census {
     }
 }
 
+/// After a step of a scene on the ground (top at y = 0) ending at time `t`, s: the
+/// deepest any FEM body's surface went below it, m, and when the scene came to rest
+/// (kinetic energy below 1e-4 J/kg, and staying there), s.
+#[cfg(feature = "rapier")]
 fn watch_scene(world: &mut bevy::prelude::World, t: f64, deepest: &mut f64, rest_time: &mut Option<f64>) {
     use bevy_fracture::prelude::SimBody;
+    let low = common::torus_drop::lowest_fem_point(world);
+    if low.is_finite() {
+        *deepest = deepest.max(-low);
+    }
     let (mut ke, mut mass) = (0.0, 0.0);
     for b in world.query::<&SimBody>().iter(world) {
-        let low =
-            b.0.surface_positions()
-                .iter()
-                .map(|p| p.y)
-                .fold(f64::INFINITY, f64::min);
-        if low.is_finite() {
-            *deepest = deepest.max(-low);
-        }
         ke += b.0.kinetic_energy();
         mass += b.0.total_mass();
     }

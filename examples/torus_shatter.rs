@@ -47,20 +47,11 @@ fn headless() {
     let mut cracks = app.world().resource::<Messages<CrackOpened>>().get_cursor();
     let mut first_crack = None;
     let started = std::time::Instant::now();
-    // The lowest surface point of any piece simulated as FEM, over the run (pieces
-    // handed to rapier are rapier's to keep above the ground).
+    // The lowest surface point of any piece simulated as FEM, over the run.
     let mut lowest = f64::INFINITY;
     for step in 0..180 {
         app.update();
-        let world = app.world_mut();
-        for b in world.query::<&SimBody>().iter(world) {
-            let low =
-                b.0.surface_positions()
-                    .iter()
-                    .map(|p| p.y)
-                    .fold(f64::INFINITY, f64::min);
-            lowest = lowest.min(low);
-        }
+        lowest = lowest.min(common::torus_drop::lowest_fem_point(app.world_mut()));
         let world = app.world();
         let cracked: usize = cracks
             .read(world.resource::<Messages<CrackOpened>>())

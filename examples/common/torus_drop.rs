@@ -106,3 +106,14 @@ pub fn body(tets: usize, height: f64, material: ElasticMaterial) -> (Fracturable
         Transform::from_xyz(0.0, lowest + height as f32, 0.0).with_rotation(tilt),
     )
 }
+
+/// The lowest surface point of the bodies simulated as FEM, m (infinite with none:
+/// pieces handed to rapier are rapier's to keep above the ground).
+pub fn lowest_fem_point(world: &mut World) -> f64 {
+    world
+        .query::<&SimBody>()
+        .iter(world)
+        .flat_map(|b| b.0.surface_positions())
+        .map(|p| p.y)
+        .fold(f64::INFINITY, f64::min)
+}

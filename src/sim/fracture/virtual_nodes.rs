@@ -500,15 +500,20 @@ pub fn split_domain(domain: &Domain, cuts: &EdgeCuts) -> Result<SplitMesh, Split
         }
         _ => Vec::new(),
     };
-    let mut links: Vec<(usize, usize)> = Vec::new();
-    loop {
+    // The corners glued by the face rule and by `links` (pairs of replicas of one
+    // element whose copies are identified).
+    let with_links = |links: &[(usize, usize)]| {
         let mut parent = glued.clone();
-        for &(a, b) in &links {
+        for &(a, b) in links {
             for k in 0..4 {
                 union(&mut parent, (4 * a + k) as u32, (4 * b + k) as u32);
             }
         }
-        let mut built = build_split(domain, &replicas, &first_replica, parent);
+        parent
+    };
+    let mut links: Vec<(usize, usize)> = Vec::new();
+    loop {
+        let mut built = build_split(domain, &replicas, &first_replica, with_links(&links));
         if scaffolding.is_empty() || built.fragments.len() < 2 {
             built.draw(domain, cuts);
             return built.finish();
@@ -535,13 +540,7 @@ pub fn split_domain(domain: &Domain, cuts: &EdgeCuts) -> Result<SplitMesh, Split
         // Gluing pieces with nothing drawn changes no drawn triangle (nor which
         // vertices they share), so the surface is kept, moved to the merged replicas.
         links.extend(late);
-        let mut parent = glued.clone();
-        for &(a, b) in &links {
-            for k in 0..4 {
-                union(&mut parent, (4 * a + k) as u32, (4 * b + k) as u32);
-            }
-        }
-        let mut glued_split = build_split(domain, &replicas, &first_replica, parent);
+        let mut glued_split = build_split(domain, &replicas, &first_replica, with_links(&links));
         let mut surface = std::mem::take(&mut built.surface);
         for r in &mut surface.vertex_tet {
             *r = glued_split.merged_of[built.source[*r as usize]];

@@ -1086,7 +1086,7 @@ pub(crate) fn rigidify_relaxed_fragments(
     for (entity, sim, mut relaxed, fragment, fracture) in &mut bodies {
         let body = &sim.0;
         let broken = fracture.is_some_and(|f| f.0.split().is_some());
-        if !(fragment || broken || rules.whole_bodies) || (0..body.node_count()).any(|i| body.is_pinned(i)) {
+        if !(fragment || broken || rules.whole_bodies) || body.has_pinned_nodes() {
             continue;
         }
         let mass = body.total_mass();

@@ -411,6 +411,11 @@ impl Body {
         self.system = None;
     }
 
+    /// Whether any node is pinned.
+    pub fn has_pinned_nodes(&self) -> bool {
+        self.pinned.iter().any(|&p| p)
+    }
+
     /// Whether node `i` is pinned.
     pub fn is_pinned(&self, i: usize) -> bool {
         self.pinned[3 * i]
@@ -855,7 +860,7 @@ impl Body {
             sliding,
         } = predicted;
         let (p, v, turn) = match self.settings.model {
-            ElementModel::Corotational if !self.pinned.iter().any(|&p| p) => self.rotated_update(dt, v),
+            ElementModel::Corotational if !self.has_pinned_nodes() => self.rotated_update(dt, v),
             _ => (
                 self.positions.iter().zip(&v).map(|(p, v)| p + dt * v).collect(),
                 v,

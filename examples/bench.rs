@@ -718,15 +718,13 @@ fn pile(a: &Args) -> Value {
     let hz = num(a, "hz", 60.0f64);
     let edges = num(a, "edges", 1usize) != 0;
     let mut app = common::torus_drop::pile(count, size, cells, common::torus_drop::material(&name), hz);
-    if let Some(v) = a.get("sleep_speed").and_then(|v| v.parse::<f32>().ok()) {
-        app.world_mut()
-            .resource_mut::<bevy_fracture::prelude::FractureSettings>()
-            .sleep_speed = v;
-    }
     {
         let mut settings = app
             .world_mut()
             .resource_mut::<bevy_fracture::prelude::FractureSettings>();
+        if let Some(v) = a.get("sleep_speed").and_then(|v| v.parse::<f32>().ok()) {
+            settings.sleep_speed = v;
+        }
         settings.contact.edge_points = edges;
         // `--whole 1`: intact cubes at rest are handed to rapier too.
         settings.rigidify.whole_bodies = num(a, "whole", 0usize) != 0;

@@ -330,7 +330,8 @@ pub(crate) fn apply_rigid_impulses(
 /// point projections and ray casts on each candidate's shape.
 struct RapierQuery<'a, 'c> {
     context: &'a bevy_rapier3d::plugin::RapierContext<'c>,
-    candidates: Vec<ColliderHandle>,
+    /// The colliders in the body's swept box, with their world boxes (min, max).
+    candidates: Vec<(ColliderHandle, Vec3, Vec3)>,
     /// The body asking: a rigid fragment just woken back into FEM is still in
     /// rapier's sets until rapier's next step, and must not touch itself.
     this: Entity,
@@ -415,10 +416,15 @@ impl ContactQuery for RapierQuery<'_, '_> {
                 qp.intersect_aabb_conservative(aabb).collect()
             });
         let map = self.context.colliders.entity2collider();
+        let colliders = &self.context.colliders.colliders;
         self.candidates = entities
             .iter()
             .filter(|&&e| e != self.this)
             .filter_map(|e| map.get(e).copied())
+            .filter_map(|h| {
+                let aabb = colliders.get(h)?.compute_aabb();
+                Some((h, aabb.mins, aabb.maxs))
+            })
             .collect();
         !self.candidates.is_empty()
     }
@@ -426,7 +432,17 @@ impl ContactQuery for RapierQuery<'_, '_> {
     fn query(&mut self, from: &SimVec3, to: &SimVec3, margin: Real, out: &mut Vec<ContactPoint>) {
         let colliders = &self.context.colliders.colliders;
         let bodies = &self.context.rigidbody_set.bodies;
-        for &handle in &self.candidates {
+        let p = glam(from);
+        // A vertex farther from a collider's box than it moves plus the margin cannot
+        // touch the collider: skipped before the (GJK) projection, which in a heap of
+        // rigid fragments was most of contact's time. (It also drops contacts parry's
+        // convex projection reported as deep inside a rigid fragment's hull for
+        // vertices outside the hull's box: seen 5 mm outside, reported 11 mm deep.)
+        let reach = ((to - from).norm() + margin) as f32;
+        for &(handle, min, max) in &self.candidates {
+            if (min - p).max(p - max).max(Vec3::ZERO).length() > reach * 1.001 + 1e-6 {
+                continue;
+            }
             let Some(collider) = colliders.get(handle) else {
                 continue;
             };

@@ -258,3 +258,103 @@ fn a_blast_shatters_a_body_with_a_fine_surface_into_closed_fragments() {
     );
     assert!((set.total_mass() - mass).abs() < 1e-12 * mass);
 }
+
+/// The notched bar pulled until its first crack opens at the notch (before it comes
+/// apart): the body, its fracture (every overstressed element cracks in a step, no
+/// per-step limit), and the replicas of the elements the crack split (those holding a
+/// piece of two or more nodes, which can split further).
+fn first_crack() -> (Body, Fracturing, Vec<usize>) {
+    let criterion = CrackCriterion {
+        max_cracks_per_step: usize::MAX,
+        ..Default::default()
+    };
+    let mut set = FractureSet::new(notched_bar(1.5e6), criterion);
+    for step in 0.. {
+        let ramp = (step as f64 / 30.0).min(1.0);
+        for (body, _) in &mut set.bodies {
+            let tip = body.mesh().nodes_where(|p| p.x > 1.0 - 1e-9);
+            body.apply_force_to(&tip, Vec3::new(1e4 * ramp, 0.0, 0.0));
+        }
+        if set.step(1e-3).unwrap().topology_changes > 0 {
+            break;
+        }
+    }
+    assert_eq!(set.bodies.len(), 1, "the first crack does not part the bar");
+    let (body, fracture) = set.bodies.pop().unwrap();
+    let split = fracture.split().expect("the crack opened");
+    let cut: Vec<usize> = (0..split.mesh.tet_count())
+        .filter(|&r| split.element_piece[r] != 0b1111 && split.element_piece[r].count_ones() >= 2)
+        .collect();
+    assert!(!cut.is_empty());
+    (body, fracture, cut)
+}
+
+/// Sets `body` to its rest shape stretched by `strain` along `axis` (ν = 0, so the
+/// stress is uniaxial: E × strain along `axis` in every element, replicas included).
+fn stretch(body: &mut Body, axis: Vec3, strain: f64) {
+    let rest = body.mesh().nodes().to_vec();
+    body.set_positions(|i, _| rest[i] + axis * (strain * rest[i].dot(&axis)));
+    body.set_velocities(|_, _| Vec3::zeros());
+}
+
+#[test]
+fn a_piece_of_a_cut_element_cracks_again_along_its_crack_but_not_across_it() {
+    // A crack face carries no traction, so a piece of a cut element bears no stress
+    // across the crack that made it: pulled across (along the bar, the first crack's
+    // normal), its replica's stress is its void part's and must not crack it again
+    // (that would carve slivers off the crack face). Pulled along the crack (across
+    // the bar), the pieces crack again like whole elements, and the invariants hold.
+    let strain = 2.0 * 1.5e6 / 1e8; // twice the strength, E = 100 MPa
+    let roots = |f: &Fracturing, replicas: &[usize]| -> Vec<usize> {
+        replicas.iter().map(|&r| f.root_elements()[r] as usize).collect()
+    };
+
+    let (mut body, mut fracture, cut) = first_crack();
+    let cut_roots = roots(&fracture, &cut);
+    stretch(&mut body, Vec3::x(), strain);
+    assert!(
+        cut.iter().any(|&r| body.principal_stress(r).0 > 1.5e6),
+        "the cut elements' replicas are stressed past the strength"
+    );
+    let across = fracture.step(&mut body).unwrap();
+    assert!(!across.cracked_elements.is_empty(), "whole elements crack");
+    assert!(
+        across.cracked_elements.iter().all(|e| !cut_roots.contains(e)),
+        "no piece cracks again across its own crack"
+    );
+
+    let (mut body, mut fracture, cut) = first_crack();
+    let cut_roots = roots(&fracture, &cut);
+    let (mass, volume) = (body.total_mass(), body.mesh().material_volume());
+    stretch(&mut body, Vec3::y(), strain);
+    let along = fracture.step(&mut body).unwrap();
+    let again: Vec<&usize> = along
+        .cracked_elements
+        .iter()
+        .filter(|e| cut_roots.contains(e))
+        .collect();
+    eprintln!(
+        "{} replicas of cut elements; across: {} elements crack; along: {}, {} of them cut before, {} fragments",
+        cut.len(),
+        across.cracked_elements.len(),
+        along.cracked_elements.len(),
+        again.len(),
+        along.broken_off
+    );
+    assert!(!again.is_empty(), "pieces crack again along their crack");
+    let mut bodies = vec![body];
+    bodies.extend(fracture.take_fragments().into_iter().map(|f| f.body));
+    let total: f64 = bodies.iter().map(|b| b.total_mass()).sum();
+    let material: f64 = bodies.iter().map(|b| b.mesh().material_volume()).sum();
+    assert!((total - mass).abs() < 1e-12 * mass, "mass conserved: {total} vs {mass}");
+    assert!((material - volume).abs() < 1e-9 * volume, "volume conserved");
+    for b in &bodies {
+        let (mesh, s) = (b.mesh(), b.mesh().surface());
+        let rest = s.enclosed_volume(&s.positions(mesh.tets(), mesh.nodes())).unwrap();
+        let v = mesh.material_volume();
+        assert!(
+            (rest - v).abs() < 1e-6 * v,
+            "closed, enclosing the material: {rest} vs {v}"
+        );
+    }
+}

@@ -144,12 +144,19 @@ impl StressField {
     /// Updates the smoothed stress from the body's current state and returns the
     /// elements that crack this step, most overstressed (τ_max / strength) first.
     pub fn update(&mut self, body: &Body) -> Vec<CrackCandidate> {
-        self.update_where(body, |_| true)
+        self.update_where(body, |_, s| Some(*s))
     }
 
-    /// [`StressField::update`] for the elements `eligible` accepts (elements already
-    /// split, say, are not candidates: they must not take the per-step slots).
-    pub fn update_where(&mut self, body: &Body, eligible: impl Fn(usize) -> bool) -> Vec<CrackCandidate> {
+    /// [`StressField::update`] with each element's smoothed stress passed through
+    /// `compared(element, σ)`: the stress the element's strength is compared with, or
+    /// `None` when the element is not a candidate (it must not take the per-step
+    /// slots). A piece of material bounded by a crack, say, carries no traction
+    /// across it, so the part of its stress acting on the crack is not its own.
+    pub fn update_where(
+        &mut self,
+        body: &Body,
+        compared: impl Fn(usize, &Mat3) -> Option<Mat3>,
+    ) -> Vec<CrackCandidate> {
         let raw: Vec<Mat3> = (0..body.mesh().tet_count()).map(|e| body.element_stress(e)).collect();
         let w = self.criterion.spatial_smoothing.clamp(0.0, 1.0);
         let spatial: Vec<Mat3> = raw
@@ -177,14 +184,14 @@ impl StressField {
         let mut out: Vec<CrackCandidate> = smoothed
             .iter()
             .enumerate()
-            .filter(|(e, _)| eligible(*e))
             .filter_map(|(e, s)| {
+                let s = compared(e, s)?;
                 // |λ| ≤ ‖σ‖_F: most elements are far below their strength, and the
                 // eigen-decomposition is skipped for them.
                 if s.norm() <= self.strength[e] {
                     return None;
                 }
-                let (tau, normal) = principal_stress(s);
+                let (tau, normal) = principal_stress(&s);
                 (tau > self.strength[e]).then_some(CrackCandidate {
                     element: e,
                     tau_max: tau,

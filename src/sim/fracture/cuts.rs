@@ -91,6 +91,11 @@ impl EdgeCuts {
         }
     }
 
+    /// The edges `(a, b)`, `a < b`, cut since `mark` ([`EdgeCuts::mark`]).
+    pub fn cut_since(&self, mark: usize) -> &[(u32, u32)] {
+        &self.order[mark.min(self.order.len())..]
+    }
+
     /// The cut edges `((a, b), t)` with `a < b` and `t` measured from `a`, in the
     /// order they were cut.
     pub fn iter(&self) -> impl Iterator<Item = ((u32, u32), Real)> + '_ {
@@ -162,6 +167,57 @@ impl EdgeCuts {
         }
         if self.pieces(tet).len() == 1 {
             added += self.complete_pattern(tet);
+        }
+        added
+    }
+
+    /// Cuts the material of a split element that holds its local nodes `piece` (bits
+    /// 0–3: a replica's piece) by a plane of normal `normal` through that material's
+    /// centroid (estimated as the mean of its nodes and of the cut points bounding it),
+    /// so a replica overstressed in turn cracks again instead of holding the stress
+    /// forever. Only edges inside the piece (both ends in it, uncut) are cut: the
+    /// element's other edges belong to its other pieces. If the plane crosses none of
+    /// them (it is parallel to the piece's edges), the inside edge most nearly along
+    /// `normal` is cut at its midpoint. Returns how many cuts were added (0 for a piece
+    /// of one node, which nothing can split further).
+    pub fn cut_piece(&mut self, x: &[Vec3], tet: &[u32; 4], piece: u8, normal: &Vec3) -> usize {
+        let inside = |k: usize| piece & (1 << k) != 0;
+        let edges: Vec<(usize, usize)> = TET_EDGES
+            .iter()
+            .copied()
+            .filter(|&(i, j)| inside(i) && inside(j) && self.get(tet[i], tet[j]).is_none())
+            .collect();
+        if edges.is_empty() {
+            return 0;
+        }
+        let mut points: Vec<Vec3> = (0..4).filter(|&k| inside(k)).map(|k| x[tet[k] as usize]).collect();
+        points.extend(
+            TET_EDGES
+                .iter()
+                .filter(|&&(i, j)| inside(i) != inside(j))
+                .filter_map(|&(i, j)| self.point(x, tet[i], tet[j])),
+        );
+        let origin = points.iter().sum::<Vec3>() / points.len() as Real;
+        let mut added = 0;
+        for &(i, j) in &edges {
+            let (a, b) = (tet[i], tet[j]);
+            let (da, db) = (
+                (x[a as usize] - origin).dot(normal),
+                (x[b as usize] - origin).dot(normal),
+            );
+            if da * db < 0.0 && self.cut_edge(a, b, da / (da - db)) {
+                added += 1;
+            }
+        }
+        if added == 0 {
+            let along = |&(i, j): &(usize, usize)| {
+                let d = x[tet[j] as usize] - x[tet[i] as usize];
+                d.dot(normal).abs() / d.norm().max(Real::MIN_POSITIVE)
+            };
+            let best = edges.iter().copied().max_by(|p, q| along(p).total_cmp(&along(q)));
+            if let Some((i, j)) = best {
+                added += self.cut_edge(tet[i], tet[j], 0.5) as usize;
+            }
         }
         added
     }

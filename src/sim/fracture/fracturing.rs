@@ -130,11 +130,34 @@ impl Fracturing {
     /// material came apart, `body` keeps the largest fragment (by volume) and the
     /// others wait in [`Fracturing::take_fragments`].
     pub fn step(&mut self, body: &mut Body) -> Result<FractureEvents, FractureError> {
-        let (cuts, domain, current) = (&self.cuts, &self.domain, &self.current);
+        let current = &self.current;
         let started = std::time::Instant::now();
-        let candidates = self.field.update_where(body, |e| {
-            let e = current.as_ref().map_or(e, |s| s.element_origin[e] as usize);
-            cuts.pieces(&domain.mesh().tets()[e]).len() == 1
+        // An element is a candidate while its piece of material (the whole element, or
+        // a replica's piece) has two nodes or more: a piece can crack again. A piece
+        // is bounded by the crack that made it, which carries no traction, so only the
+        // stress along that crack is the piece's own: what pulls across it comes from
+        // its replica's void part (virtual nodes) being pulled about, and would carve
+        // slivers off the crack face. The crack's plane is the one through the piece's
+        // cut points as they are now.
+        let piece_of = |r: usize| current.as_ref().map_or(0b1111, |s| s.element_piece[r]);
+        let (tets, domain_tets) = (body.mesh().tets(), self.domain.mesh().tets());
+        let cuts = &self.cuts;
+        let candidates = self.field.update_where(body, |r, sigma| match (piece_of(r), current) {
+            (0b1111, _) | (_, None) => Some(*sigma),
+            (piece, _) if piece.count_ones() < 2 => None,
+            (piece, Some(split)) => {
+                let (t, orig) = (tets[r], domain_tets[split.element_origin[r] as usize]);
+                let inside = |k: usize| piece & (1 << k) != 0;
+                let p = |k: usize| body.position(t[k] as usize);
+                let points: Vec<Vec3> = TET_EDGES
+                    .iter()
+                    .filter(|&&(i, j)| inside(i) != inside(j))
+                    .filter_map(|&(i, j)| cuts.get(orig[i], orig[j]).map(|c| p(i) + (p(j) - p(i)) * c))
+                    .collect();
+                let m = plane_normal(&points)?;
+                let project = crate::sim::Mat3::identity() - m * m.transpose();
+                Some(project * sigma * project)
+            }
         });
         let mut events = FractureEvents {
             criterion_seconds: started.elapsed().as_secs_f64(),
@@ -151,7 +174,8 @@ impl Fracturing {
                 .as_ref()
                 .map_or(c.element, |s| s.element_origin[c.element] as usize);
             let mark = cuts.mark();
-            if !self.cut_with_ring(&mut cuts, e, &c.normal) {
+            let piece = piece_of(c.element);
+            if !self.cut_with_ring(&mut cuts, e, piece, &c.normal) || self.reshapes_shared(&cuts, mark) {
                 cuts.rollback(mark);
                 continue;
             }
@@ -244,18 +268,24 @@ impl Fracturing {
         Ok(events)
     }
 
-    /// Cuts element `e` and then, with the same normal, every unsplit element around
-    /// the edges this cut: a plane through an edge's interior crosses every element
+    /// Cuts element `e` (the piece of it holding the local nodes `piece` when that is
+    /// not the whole element: a replica cracking again, [`EdgeCuts::cut_piece`]) and
+    /// then, with the same normal, every unsplit element around the edges this cut: a plane through an edge's interior crosses every element
     /// around it, and any of them left whole would hold the crack closed beside it
     /// rather than at its front. Cuts may meet earlier cracks and cut their elements
     /// into more pieces. Returns false if nothing was cut.
-    fn cut_with_ring(&self, cuts: &mut EdgeCuts, e: usize, normal: &Vec3) -> bool {
+    fn cut_with_ring(&self, cuts: &mut EdgeCuts, e: usize, piece: u8, normal: &Vec3) -> bool {
         let x = self.domain.mesh().nodes();
         let tets = self.domain.mesh().tets();
         let old: Vec<bool> = TET_EDGES
             .map(|(i, j)| cuts.get(tets[e][i], tets[e][j]).is_some())
             .to_vec();
-        if cuts.cut_element(x, &tets[e], normal) == 0 {
+        let added = if piece == 0b1111 {
+            cuts.cut_element(x, &tets[e], normal)
+        } else {
+            cuts.cut_piece(x, &tets[e], piece, normal)
+        };
+        if added == 0 {
             return false;
         }
         for (k, &(i, j)) in TET_EDGES.iter().enumerate() {
@@ -270,6 +300,42 @@ impl Fracturing {
             }
         }
         true
+    }
+
+    /// Whether the cuts made since `mark` change the shape of the material this body
+    /// owns in an element it shares with another (an element a crack parted between
+    /// fragments, of which it owns some pieces). That share was fixed when the
+    /// fragments parted, so both keep their masses exactly; a cut that reshapes the
+    /// owned pieces (a flat crack turning into walls to the centroid, a face's
+    /// segment into two to its centre) would leave the surface enclosing other than
+    /// the body's material. Cuts that only divide the owned material among more pieces
+    /// are fine.
+    fn reshapes_shared(&self, cuts: &EdgeCuts, mark: usize) -> bool {
+        let (mesh, domain) = (self.domain.mesh(), &self.domain);
+        let (x, tets) = (mesh.nodes(), mesh.tets());
+        cuts.cut_since(mark).iter().any(|&(a, b)| {
+            self.node_elements[a as usize].iter().any(|&f| {
+                let (f, t) = (f as usize, &tets[f as usize]);
+                let owned = domain.owned(f);
+                if owned == 0b1111 || !t.contains(&b) {
+                    return false;
+                }
+                let Some(volumes) = cuts.piece_volumes(x, t) else {
+                    return true;
+                };
+                let mut held = 0.0;
+                for (piece, v) in cuts.pieces(t).iter().zip(volumes) {
+                    let m = piece.iter().fold(0u8, |m, &k| m | (1 << k));
+                    if m & owned == m {
+                        held += v;
+                    } else if m & owned != 0 {
+                        return true;
+                    }
+                }
+                let whole = mesh.tet_volume(f);
+                (held - domain.owned_share(f) * whole).abs() > 1e-12 * whole
+            })
+        })
     }
 
     /// For each node of `next`, the node of the current body holding the same material.
@@ -294,6 +360,21 @@ impl Fracturing {
         }
         old
     }
+}
+
+/// The unit normal of the plane through `points` (three or more, not all on a line):
+/// the widest triangle among them, from the first point, the one farthest from it,
+/// and the one farthest from the line through those two.
+fn plane_normal(points: &[Vec3]) -> Option<Vec3> {
+    let a = *points.first()?;
+    let b = *points
+        .iter()
+        .max_by(|p, q| (*p - a).norm_squared().total_cmp(&(*q - a).norm_squared()))?;
+    let n = points
+        .iter()
+        .map(|p| (b - a).cross(&(p - a)))
+        .max_by(|u, v| u.norm_squared().total_cmp(&v.norm_squared()))?;
+    n.try_normalize(1e-12 * (b - a).norm_squared())
 }
 
 /// A body on `split` with `body`'s material and settings, each node taking the

@@ -238,6 +238,12 @@ impl Domain {
         self.owned[e]
     }
 
+    /// The share of element `e`'s material this body owns (1 for an element owned
+    /// whole; for one a crack parted between fragments, fixed when they parted).
+    pub fn owned_share(&self, e: usize) -> Real {
+        self.share[e]
+    }
+
     /// For each node of [`Domain::mesh`], the node of the root mesh (the body's mesh
     /// before it first broke) it is.
     pub fn root_nodes(&self) -> &[u32] {

@@ -1091,6 +1091,7 @@ pub(crate) fn rigidify_relaxed_fragments(
     time: Res<Time>,
     settings: Res<super::FractureSettings>,
     bridge: Option<Res<RapierBridge>>,
+    context: ReadRapierContext,
     mut bodies: Query<Relaxing, Without<super::Frozen>>,
     mut commands: Commands,
 ) {
@@ -1098,6 +1099,7 @@ pub(crate) fn rigidify_relaxed_fragments(
     if !rules.enabled || !bridge.is_some_and(|b| b.active) {
         return;
     }
+    let context = context.single().ok();
     let dt = time.delta_secs_f64();
     for (entity, sim, mut relaxed, fragment, fracture) in &mut bodies {
         let body = &sim.0;
@@ -1115,6 +1117,19 @@ pub(crate) fn rigidify_relaxed_fragments(
             continue;
         }
         let Some(rigid) = rigid_state(body) else { continue };
+        // The hull of a concave piece is larger than the piece: where it would reach
+        // into a rapier collider the piece rests against (a neighbour in a heap),
+        // rapier would push the two apart, the jump would wake the piece back into
+        // FEM, and it would relax and come back, over and over. Such a piece stays in
+        // FEM until its hull is clear.
+        let reach = settings.contact.margin.max(0.01 * rigid.reach as Real);
+        if context
+            .as_ref()
+            .is_some_and(|c| hull_overlaps(c, entity, &rigid, reach))
+        {
+            relaxed.0 = 0.0;
+            continue;
+        }
         let mut e = commands.entity(entity);
         e.insert((
             RigidBody::Dynamic,
@@ -1143,6 +1158,31 @@ pub(crate) fn rigidify_relaxed_fragments(
             }
         });
     }
+}
+
+/// Whether `rigid`'s hull, placed at its centre, reaches more than `depth` m into a
+/// rapier collider other than `entity`'s own.
+fn hull_overlaps(
+    context: &bevy_rapier3d::plugin::RapierContext<'_>,
+    entity: Entity,
+    rigid: &RigidState,
+    depth: Real,
+) -> bool {
+    let pose = Pose::from_translation(glam(&rigid.center));
+    let shape = rigid.collider.raw.as_ref();
+    let map = context.colliders.entity2collider();
+    let colliders = &context.colliders.colliders;
+    context.with_query_pipeline(QueryFilter::default().exclude_sensors(), |qp| {
+        qp.intersect_shape(pose.translation, pose.rotation, shape)
+            .filter(|&e| e != entity)
+            .filter_map(|e| colliders.get(*map.get(&e)?))
+            .any(|collider| {
+                bevy_rapier3d::rapier::parry::query::contact(&pose, shape, collider.position(), collider.shape(), 0.0)
+                    .ok()
+                    .flatten()
+                    .is_some_and(|c| -(c.dist as Real) > depth)
+            })
+    })
 }
 
 /// A body as a rigid body: collider, mass properties and velocity.

@@ -407,6 +407,45 @@ fn intact_bodies_go_to_rapier_only_when_asked_and_pinned_bodies_never() {
     assert!(!handed(true, true, true), "a pinned fragment was handed over");
 }
 
+#[test]
+fn a_concave_body_whose_hull_would_reach_into_a_collider_stays_in_fem() {
+    // A U (0.3 × 0.2 × 0.1 m, a 0.1 m notch in the middle of its top) at rest, with a
+    // fixed post standing in its notch 2 cm clear of every face: the FEM body never
+    // touches it, but its convex hull (the rigid collider) would hold the post 8 cm
+    // deep, and rapier would push the two apart. It stays in FEM; without the post it
+    // is handed over.
+    let handed = |post: bool| {
+        let mut app = app(Vec3::ZERO, true);
+        app.world_mut().resource_mut::<FractureSettings>().rigidify.whole_bodies = true;
+        let keep = |i: usize, j: usize, _k: usize| !(i == 1 && j == 1);
+        let mesh =
+            bevy_fracture::sim::mesh::box_lattice_where(SimVec3::zeros(), SimVec3::new(0.3, 0.2, 0.1), [3, 2, 1], keep)
+                .unwrap();
+        let e = app
+            .world_mut()
+            .spawn((
+                FracturableBody::new(mesh, ElasticMaterial::new(1e8, 0.3, 1000.0)),
+                Transform::default(),
+            ))
+            .id();
+        if post {
+            app.world_mut().spawn((
+                RigidBody::Fixed,
+                Collider::cuboid(0.03, 0.05, 0.08),
+                Transform::from_xyz(0.15, 0.17, 0.05),
+            ));
+        }
+        for _ in 0..60 {
+            app.update();
+        }
+        let rigid = app.world().get::<RigidFragment>(e).is_some();
+        assert_ne!(rigid, app.world().get::<SimBody>(e).is_some(), "one of FEM and rigid");
+        rigid
+    };
+    assert!(handed(false), "the relaxed U was not handed over");
+    assert!(!handed(true), "the U was handed over with its hull around the post");
+}
+
 /// Drops the fragment 0.3 m onto rapier ground sliding at 1 m/s, with or without the
 /// hand-over (relaxed after 0.05 s, and never woken); returns where its centre of mass
 /// is after 2 s, m.

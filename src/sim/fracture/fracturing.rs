@@ -270,10 +270,11 @@ impl Fracturing {
 
     /// Cuts element `e` (the piece of it holding the local nodes `piece` when that is
     /// not the whole element: a replica cracking again, [`EdgeCuts::cut_piece`]) and
-    /// then, with the same normal, every unsplit element around the edges this cut: a plane through an edge's interior crosses every element
-    /// around it, and any of them left whole would hold the crack closed beside it
-    /// rather than at its front. Cuts may meet earlier cracks and cut their elements
-    /// into more pieces. Returns false if nothing was cut.
+    /// then, with the same normal, every unsplit element around the edges this cut:
+    /// a plane through an edge's interior crosses every element around it, and any of
+    /// them left whole would hold the crack closed beside it rather than at its
+    /// front. Cuts may meet earlier cracks and cut their elements into more pieces.
+    /// Returns false if nothing was cut.
     fn cut_with_ring(&self, cuts: &mut EdgeCuts, e: usize, piece: u8, normal: &Vec3) -> bool {
         let x = self.domain.mesh().nodes();
         let tets = self.domain.mesh().tets();

@@ -148,9 +148,10 @@ impl StressField {
     }
 
     /// [`StressField::update`] with each element's smoothed stress passed through
-    /// `compared(element, σ)`: the stress the element's strength is compared with, or
-    /// `None` when the element is not a candidate (it must not take the per-step
-    /// slots). A piece of material bounded by a crack, say, carries no traction
+    /// `compared(element, σ)`: the stress the element's strength is compared with (no
+    /// larger than σ in the Frobenius norm: it is asked only of elements whose σ could
+    /// pass their strength), or `None` when the element is not a candidate (it must
+    /// not take the per-step slots). A piece of material bounded by a crack, say, carries no traction
     /// across it, so the part of its stress acting on the crack is not its own.
     pub fn update_where(
         &mut self,
@@ -185,9 +186,13 @@ impl StressField {
             .iter()
             .enumerate()
             .filter_map(|(e, s)| {
-                let s = compared(e, s)?;
                 // |λ| ≤ ‖σ‖_F: most elements are far below their strength, and the
-                // eigen-decomposition is skipped for them.
+                // eigen-decomposition is skipped for them (and `compared`, which
+                // only shrinks the stress).
+                if s.norm() <= self.strength[e] {
+                    return None;
+                }
+                let s = compared(e, s)?;
                 if s.norm() <= self.strength[e] {
                     return None;
                 }

@@ -149,12 +149,15 @@ impl Fracturing {
                 let (t, orig) = (tets[r], domain_tets[split.element_origin[r] as usize]);
                 let inside = |k: usize| piece & (1 << k) != 0;
                 let p = |k: usize| body.position(t[k] as usize);
-                let points: Vec<Vec3> = TET_EDGES
-                    .iter()
-                    .filter(|&&(i, j)| inside(i) != inside(j))
-                    .filter_map(|&(i, j)| cuts.get(orig[i], orig[j]).map(|c| p(i) + (p(j) - p(i)) * c))
-                    .collect();
-                let m = plane_normal(&points)?;
+                // A piece's boundary crosses at most four edges.
+                let (mut points, mut n) = ([Vec3::zeros(); 4], 0);
+                for &(i, j) in TET_EDGES.iter().filter(|&&(i, j)| inside(i) != inside(j)) {
+                    if let Some(c) = cuts.get(orig[i], orig[j]).filter(|_| n < 4) {
+                        points[n] = p(i) + (p(j) - p(i)) * c;
+                        n += 1;
+                    }
+                }
+                let m = plane_normal(&points[..n])?;
                 let project = crate::sim::Mat3::identity() - m * m.transpose();
                 Some(project * sigma * project)
             }

@@ -329,7 +329,7 @@ impl Fracturing {
                 };
                 let mut held = 0.0;
                 for (piece, v) in cuts.pieces(t).iter().zip(volumes) {
-                    let m = piece.iter().fold(0u8, |m, &k| m | (1 << k));
+                    let m = super::virtual_nodes::mask_of(piece);
                     if m & owned == m {
                         held += v;
                     } else if m & owned != 0 {

@@ -131,7 +131,7 @@ fn union(parent: &mut [u32], a: u32, b: u32) {
 }
 
 /// Bit mask of local nodes.
-fn mask_of(piece: &[usize]) -> u8 {
+pub(super) fn mask_of(piece: &[usize]) -> u8 {
     piece.iter().fold(0u8, |m, &k| m | (1 << k))
 }
 

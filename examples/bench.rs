@@ -726,6 +726,7 @@ fn pile(a: &Args) -> Value {
             settings.sleep_speed = v;
         }
         settings.contact.edge_points = edges;
+        settings.contact.warm_start = num(a, "warm", 0usize) != 0;
         // `--whole 1`: intact cubes at rest are handed to rapier too.
         settings.rigidify.whole_bodies = num(a, "whole", 0usize) != 0;
         settings.rigidify.enabled = num(a, "rigidify", 1usize) != 0;
@@ -754,6 +755,7 @@ fn pile(a: &Args) -> Value {
     let settled = total[last..].to_vec();
     json!({
         "scenario": "pile", "bodies": count, "tets": tets, "material": name, "edge_points": edges,
+        "warm_start": num(a, "warm", 0usize) != 0,
         "steps": steps, "dt_s": 1.0 / hz,
         "fragments": end.fragments,
         "rigid_fragments": end.rigid,
@@ -797,6 +799,7 @@ fn scatter(a: &Args) -> Value {
     {
         let mut settings = app.world_mut().resource_mut::<FractureSettings>();
         settings.rigidify.enabled = rigidify;
+        settings.contact.warm_start = num(a, "warm", 0usize) != 0;
         if a.contains_key("max-cracks") || a.contains_key("weibull") {
             settings.crack = criterion_of(a, None);
         }
@@ -834,7 +837,7 @@ fn scatter(a: &Args) -> Value {
     json!({
         "scenario": "scatter", "shape": shape, "tets": tets, "young_pa": young, "dmax_pa": d_max,
         "impulse_per_kg": kick, "steps": steps, "dt_s": 1.0 / hz, "blast_steps": blast_steps,
-        "blast_dt_s": 1.0 / blast_hz, "rigidify": rigidify,
+        "blast_dt_s": 1.0 / blast_hz, "rigidify": rigidify, "warm_start": num(a, "warm", 0usize) != 0,
         "fragments": end.fragments, "rigid_fragments": end.rigid, "asleep": end.asleep,
         "ms_per_step": median(total), "settled_ms_per_step": median(settled),
         "peak_rss_mb": peak_rss_mb(),

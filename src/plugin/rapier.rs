@@ -166,8 +166,29 @@ impl SceneContact<'_, '_> {
                 gathered.constraints.push(c);
             }
         }
+        let previous = std::mem::take(&mut self.bodies.warm);
         if !gathered.constraints.is_empty() {
             let refs: Vec<&crate::sim::Body> = solving.iter().map(|&i| &*bodies[i].1).collect();
+            let warm_key = |c: &crate::sim::contact::NodeConstraint| {
+                let body = &*bodies[solving[c.body]].1;
+                (
+                    bodies[solving[c.body]].0,
+                    body.node_count() as u32,
+                    c.node as u32,
+                    gathered.keys[c.other],
+                )
+            };
+            let warm: Vec<SimVec3> = gathered
+                .constraints
+                .iter()
+                .map(|c| {
+                    previous
+                        .get(&warm_key(c))
+                        .copied()
+                        .filter(|_| settings.warm_start)
+                        .unwrap_or_else(SimVec3::zeros)
+                })
+                .collect();
             let mut vs: Vec<&mut [Real]> = predicted
                 .iter_mut()
                 .filter_map(|p| p.as_mut().ok().map(|p| &mut p.v[..]))
@@ -177,10 +198,16 @@ impl SceneContact<'_, '_> {
                     bodies: &refs,
                     constraints: &gathered.constraints,
                     others: &gathered.others,
+                    warm: &warm,
                 },
                 &mut vs,
                 settings,
             );
+            for (c, j) in gathered.constraints.iter().zip(&solved.impulses) {
+                if solved.warm_from(c) && j.norm_squared() > 0.0 {
+                    self.bodies.warm.insert(warm_key(c), *j);
+                }
+            }
             node_impulses = (0..solving.len())
                 .map(|k| gathered.node_impulses(&solved.impulses, k))
                 .collect();
@@ -711,6 +738,11 @@ pub(crate) struct BodyContacts {
     /// (and the fine surfaces of neighbouring pieces can overlap a little), so they
     /// do not collide until their bounding boxes are apart.
     opening: rustc_hash::FxHashSet<(Entity, Entity)>,
+    /// Last step's contact impulses, N·s, by (body, its node count, node, other
+    /// object): the next solve starts from them ([`crate::sim::contact`]'s warm
+    /// start). The node count stands for the body's topology: a body rebuilt by a
+    /// crack renumbers its nodes and starts cold.
+    warm: rustc_hash::FxHashMap<(Entity, u32, u32, u64), SimVec3>,
 }
 
 /// A vertex touching a surface: its gap, m, the normal out of the surface, and the

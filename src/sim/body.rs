@@ -155,6 +155,9 @@ pub struct Body {
     /// Nodes that slid on a contact in the last step, with their kinetic impulse's
     /// direction (friction's warm start).
     sliding: rustc_hash::FxHashMap<usize, Vec3>,
+    /// The last contact solve's impulses, N·s, by (node, other object's key): the
+    /// next solve of [`Body::step_with_contacts`] starts from them (warm start).
+    contact_warm: rustc_hash::FxHashMap<(usize, u64), Vec3>,
     /// Stress of the last step's impact (see [`Body::analyse_impact`]), Pa per
     /// element, part of [`Body::element_stress`] until the next step.
     impact: Option<Vec<Mat3>>,
@@ -217,6 +220,7 @@ impl Body {
             symbolic: None,
             time: 0.0,
             sliding: Default::default(),
+            contact_warm: Default::default(),
             impact: None,
             surface_edges: std::sync::OnceLock::new(),
             factor_generation: 0,
@@ -735,17 +739,39 @@ impl Body {
         for c in &mut gathered.constraints {
             c.partner = None;
         }
+        let previous = std::mem::take(&mut self.contact_warm);
         if !gathered.constraints.is_empty() {
+            let key = |c: &NodeConstraint| (c.node, gathered.keys[c.other]);
+            let warm: Vec<Vec3> = gathered
+                .constraints
+                .iter()
+                .map(|c| {
+                    previous
+                        .get(&key(c))
+                        .copied()
+                        .filter(|_| settings.warm_start)
+                        .unwrap_or_else(Vec3::zeros)
+                })
+                .collect();
             let bodies = [&*self];
             let solved = solve_with_contacts(
                 &contact::Problem {
                     bodies: &bodies,
                     constraints: &gathered.constraints,
                     others: &gathered.others,
+                    warm: &warm,
                 },
                 &mut [&mut predicted.v[..]],
                 settings,
             );
+            let kept = gathered
+                .constraints
+                .iter()
+                .zip(&solved.impulses)
+                .filter(|(c, j)| solved.warm_from(c) && j.norm_squared() > 0.0)
+                .map(|(c, j)| (key(c), *j))
+                .collect();
+            self.contact_warm = kept;
             report.add_solved(&solved, 0);
             impulses = gathered.node_impulses(&solved.impulses, 0);
             predicted.sliding = solved.sliding.into_iter().next().unwrap_or_default();

@@ -76,6 +76,61 @@ fn a_dropped_block_comes_to_rest_on_the_ground_without_penetrating() {
     assert!(lowest(&body).abs() < 0.01 * size, "lowest point at {} m", lowest(&body));
 }
 
+/// A block resting on the ground: the contact solve started from last step's impulses
+/// (`warm_start`) converges in a sweep or so per step where the cold start runs to its
+/// cap of sweeps every step (its 25 contacts on one flat face are redundant, so the
+/// impulses among them settle slowly from zero), and the block rests in the same place.
+#[test]
+fn a_warm_started_contact_solve_converges_at_rest_and_rests_where_a_cold_one_does() {
+    let size = 0.2;
+    let material = ElasticMaterial::new(5e6, 0.3, 1000.0).with_damping(Damping::Rayleigh { alpha: 0.0, beta: 0.01 });
+    let run = |warm_start: bool| {
+        let mut body = cube(size, 0.0, 4, material, Vec3::new(0.0, -9.81, 0.0));
+        let mut scene = ground(0.5);
+        let settings = ContactSettings {
+            warm_start,
+            ..Default::default()
+        };
+        // Settle first, then count the sweeps of a second at rest.
+        for _ in 0..120 {
+            body.step_with_contacts(DT, &mut scene, &settings).unwrap();
+        }
+        let mut sweeps = 0;
+        let mut unconverged = 0;
+        for _ in 0..60 {
+            let (_, report) = body.step_with_contacts(DT, &mut scene, &settings).unwrap();
+            sweeps += report.passes;
+            unconverged += report.unconverged as usize;
+        }
+        (body.positions(), sweeps, unconverged)
+    };
+    let (cold, cold_sweeps, cold_unconverged) = run(false);
+    let (warm, warm_sweeps, warm_unconverged) = run(true);
+    assert_eq!(
+        warm_unconverged, 0,
+        "warm started, {warm_unconverged} of 60 solves stopped at the cap"
+    );
+    assert!(
+        4 * warm_sweeps <= cold_sweeps,
+        "warm start took {warm_sweeps} sweeps at rest against {cold_sweeps} cold ({cold_unconverged} capped)"
+    );
+    // A symmetric block on level ground stays where it was put and on the ground; the
+    // cold solves' leftovers let it drift.
+    let drift = |p: &[Vec3]| (p.iter().sum::<Vec3>() / p.len() as f64).xz().norm();
+    let low = |p: &[Vec3]| p.iter().map(|q| q.y).fold(f64::INFINITY, f64::min);
+    assert!(
+        drift(&warm) < 1e-6,
+        "warm started, drifted {} m (cold {} m)",
+        drift(&warm),
+        drift(&cold)
+    );
+    assert!(
+        low(&warm).abs() < 1e-6,
+        "warm started, lowest point at {} m",
+        low(&warm)
+    );
+}
+
 /// Block on a slope: gravity tilted by θ against a level ground is the same problem.
 fn slide(mu: f64, theta: f64) -> (f64, f64) {
     let g = 9.81;

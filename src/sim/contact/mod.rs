@@ -205,6 +205,14 @@ pub struct ContactSettings {
     pub tolerance: Real,
     /// Most Gauss–Seidel sweeps over the contacts per step. Default 200.
     pub max_iterations: usize,
+    /// Start each step's sweeps from the impulses the same contacts (node and other
+    /// object) applied in the last step, except those scaled down for want of a
+    /// solution, and each round of added constraints from the last round's. Default
+    /// `false`. A resting contact's impulse barely changes, so the sweeps only correct
+    /// it: a block resting on the ground converges in one sweep per step where from
+    /// zero every step runs to the cap and the block drifts. In a heap of wedged
+    /// pieces it costs more (see the README's contact settings).
+    pub warm_start: bool,
 }
 
 impl Default for ContactSettings {
@@ -220,6 +228,7 @@ impl Default for ContactSettings {
             max_push_speed: 2.0,
             tolerance: 1e-6,
             max_iterations: 200,
+            warm_start: false,
         }
     }
 }

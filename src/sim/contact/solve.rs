@@ -64,6 +64,10 @@ pub(crate) struct Problem<'a> {
     pub bodies: &'a [&'a Body],
     pub constraints: &'a [NodeConstraint],
     pub others: &'a [Other],
+    /// Per constraint, the impulse to start the sweeps from (N·s, world frame): what
+    /// the same contact applied last step, zero for a new one; empty for none (a cold
+    /// start).
+    pub warm: &'a [Vec3],
 }
 
 /// The outcome: per constraint, the impulse it applied to its node (N·s; a partner
@@ -81,6 +85,18 @@ pub(crate) struct Solved {
     /// Per body, nodes sliding at the end, with the direction of their kinetic
     /// impulse: the next step rubs them with the kinetic coefficient.
     pub sliding: Vec<Vec<(usize, Vec3)>>,
+    /// Per body, whether its impulses were scaled down to the most velocity change a
+    /// solve may give (no solution: a piece squeezed between surfaces closing on it).
+    pub shrunk: Vec<bool>,
+}
+
+impl Solved {
+    /// Whether constraint `c`'s impulse is a good start for the next solve of the
+    /// same contact: not one scaled down for want of a solution (going on from it
+    /// would only push harder).
+    pub fn warm_from(&self, c: &NodeConstraint) -> bool {
+        entries(c).all(|(b, _, _)| !self.shrunk[b])
+    }
 }
 
 /// Tangential speeds below this, m/s, count as not sliding.
@@ -153,8 +169,16 @@ pub(crate) fn solve_with_contacts(problem: &Problem, v: &mut [&mut [Real]], sett
         active_nodes: vec![0; bodies],
         unconverged: false,
         sliding: vec![Vec::new(); bodies],
+        shrunk: vec![false; bodies],
     };
     let mut capped = false;
+    // With warm starts, each round starts from the impulses the last one found (or the
+    // caller's): the constraints it adds change the solution only near them.
+    let mut start: Vec<Vec3> = if problem.warm.len() == constraints.len() {
+        problem.warm.to_vec()
+    } else {
+        vec![Vec3::zeros(); constraints.len()]
+    };
     for _ in 0..ROUNDS {
         let mut added = 0;
         for (c, k) in constraints.iter().enumerate() {
@@ -193,26 +217,34 @@ pub(crate) fn solve_with_contacts(problem: &Problem, v: &mut [&mut [Real]], sett
             capped = true;
         }
         let picked: Vec<NodeConstraint> = subset.iter().map(|&c| constraints[c]).collect();
+        let warm: Vec<Vec3> = subset.iter().map(|&c| start[c]).collect();
         for (v, free) in v.iter_mut().zip(&free) {
             v.copy_from_slice(free);
         }
         let solved = solve_set(
             &Problem {
                 constraints: &picked,
+                warm: &warm,
                 ..*problem
             },
             v,
             settings,
         );
         out.impulses.iter_mut().for_each(|j| *j = Vec3::zeros());
-        for (&c, j) in subset.iter().zip(&solved.impulses) {
+        for (k, (&c, j)) in subset.iter().zip(&solved.impulses).enumerate() {
             out.impulses[c] = *j;
+            start[c] = if settings.warm_start && solved.warm_from(&picked[k]) {
+                *j
+            } else {
+                Vec3::zeros()
+            };
         }
         out.passes += solved.passes;
         out.iterations += solved.iterations;
         out.active_nodes = solved.active_nodes;
         out.unconverged = solved.unconverged || capped;
         out.sliding = solved.sliding;
+        out.shrunk = solved.shrunk;
         if capped {
             break;
         }
@@ -329,6 +361,7 @@ fn solve_set(problem: &Problem, v: &mut [&mut [Real]], settings: &ContactSetting
         bodies,
         constraints,
         others,
+        warm,
     } = *problem;
     let m = constraints.len();
     // Each body's contact nodes, its own or a partner's.
@@ -456,6 +489,36 @@ fn solve_set(problem: &Problem, v: &mut [&mut [Real]], settings: &ContactSetting
     let scale = (0..m)
         .map(|a| constraints[a].target.abs().max(velocity(a, &du, &rigid_dv, v).norm()))
         .fold(1e-3, Real::max);
+    // Warm start: a resting contact's impulse is nearly last step's, so the sweeps
+    // start from it (inside this step's cone) and only correct it. From zero, a stack
+    // whose masses differ widely (a chip under a block sixty times heavier) needs far
+    // more sweeps than the cap, and what the sweeps leave undone lets it creep.
+    for (a, j) in warm.iter().enumerate() {
+        let mut start = bases[a] * j;
+        start.x = start.x.max(0.0);
+        let t = start.yz();
+        let limit = mu[a] * start.x;
+        if t.norm() > limit {
+            let t = t * (limit / t.norm().max(1e-300));
+            start.y = t.x;
+            start.z = t.y;
+        }
+        if start.norm_squared() == 0.0 {
+            continue;
+        }
+        lambda[a] = start;
+        apply(
+            a,
+            &start,
+            &responses[a],
+            &mut du,
+            &mut rigid_dv,
+            constraints,
+            others,
+            &bases,
+            &arms,
+        );
+    }
     let mut converged = false;
     let mut sweeps = 0;
     for _ in 0..settings.max_iterations.max(1) {
@@ -570,6 +633,7 @@ fn solve_set(problem: &Problem, v: &mut [&mut [Real]], settings: &ContactSetting
         active_nodes: active.iter().map(|a| a.len()).collect(),
         unconverged: !converged || limited,
         sliding: out_sliding,
+        shrunk: shrink.iter().map(|&s| s < 1.0).collect(),
     }
 }
 

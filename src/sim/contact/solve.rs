@@ -496,13 +496,9 @@ fn solve_set(problem: &Problem, v: &mut [&mut [Real]], settings: &ContactSetting
     for (a, j) in warm.iter().enumerate() {
         let mut start = bases[a] * j;
         start.x = start.x.max(0.0);
-        let t = start.yz();
-        let limit = mu[a] * start.x;
-        if t.norm() > limit {
-            let t = t * (limit / t.norm().max(1e-300));
-            start.y = t.x;
-            start.z = t.y;
-        }
+        let t = into_cone(start.yz(), mu[a] * start.x);
+        start.y = t.x;
+        start.z = t.y;
         if start.norm_squared() == 0.0 {
             continue;
         }
@@ -540,11 +536,7 @@ fn solve_set(problem: &Problem, v: &mut [&mut [Real]], settings: &ContactSetting
             let step = wtt
                 .try_inverse()
                 .map_or(nalgebra::Vector2::zeros(), |i| -(i * tangential));
-            let mut t = old.yz() + step;
-            let limit = mu[a] * new.x;
-            if t.norm() > limit {
-                t *= limit / t.norm().max(1e-300);
-            }
+            let t = into_cone(old.yz() + step, mu[a] * new.x);
             new.y = t.x;
             new.z = t.y;
             let delta = new - old;
@@ -668,6 +660,16 @@ fn apply(
         let j = bases[a].transpose() * delta;
         rigid_dv[c.other].0 -= j * rb.inv_mass;
         rigid_dv[c.other].1 -= rb.inv_inertia * arms[a].cross(&j);
+    }
+}
+
+/// The tangential impulse `t` brought inside the friction cone's circle of radius
+/// `limit` (scaled onto its rim when outside).
+fn into_cone(t: nalgebra::Vector2<Real>, limit: Real) -> nalgebra::Vector2<Real> {
+    if t.norm() > limit {
+        t * (limit / t.norm().max(1e-300))
+    } else {
+        t
     }
 }
 

@@ -316,7 +316,7 @@ impl Fracturing {
     /// are fine.
     fn reshapes_shared(&self, cuts: &EdgeCuts, mark: usize) -> bool {
         let (mesh, domain) = (self.domain.mesh(), &self.domain);
-        let (x, tets) = (mesh.nodes(), mesh.tets());
+        let tets = mesh.tets();
         cuts.cut_since(mark).iter().any(|&(a, b)| {
             self.node_elements[a as usize].iter().any(|&f| {
                 let (f, t) = (f as usize, &tets[f as usize]);
@@ -324,7 +324,7 @@ impl Fracturing {
                 if owned == 0b1111 || !t.contains(&b) {
                     return false;
                 }
-                let Some(volumes) = cuts.piece_volumes(x, t) else {
+                let Some(volumes) = domain.piece_volumes(cuts, f) else {
                     return true;
                 };
                 let mut held = 0.0;

@@ -167,21 +167,29 @@ pub struct Domain {
     /// For each element, the root mesh's element it is.
     root_element: Vec<u32>,
     /// The fine surface's clips in cut elements from earlier splits of this domain.
-    clips: KeptClips,
+    clips: Kept<fine_clip::ClipCache>,
+    /// The piece volumes of cut elements from earlier splits, with the cuts on the
+    /// element's edges they were found for ([`Domain::piece_volumes`]).
+    volumes: Kept<PieceVolumes>,
 }
 
-/// A domain's [`fine_clip::ClipCache`]; a copy of the domain starts without one.
-#[derive(Debug, Default)]
-struct KeptClips(std::sync::Mutex<fine_clip::ClipCache>);
+/// Per cut element, the cut parameters on its six edges (bits; `u64::MAX` uncut) and
+/// its pieces' volumes under them, m³.
+type PieceVolumes = HashMap<u32, ([u64; 6], Vec<Real>)>;
 
-impl Clone for KeptClips {
+/// What a domain keeps from one split for the next (a cache); a copy of the domain
+/// starts without it.
+#[derive(Debug, Default)]
+struct Kept<T>(std::sync::Mutex<T>);
+
+impl<T: Default> Clone for Kept<T> {
     fn clone(&self) -> Self {
-        Self::default()
+        Self(Default::default())
     }
 }
 
-impl std::ops::Deref for KeptClips {
-    type Target = std::sync::Mutex<fine_clip::ClipCache>;
+impl<T> std::ops::Deref for Kept<T> {
+    type Target = std::sync::Mutex<T>;
     fn deref(&self) -> &Self::Target {
         &self.0
     }
@@ -223,7 +231,8 @@ impl Domain {
             boundary_drawn,
             root_node: (0..mesh.node_count() as u32).collect(),
             root_element: (0..n as u32).collect(),
-            clips: KeptClips::default(),
+            clips: Kept::default(),
+            volumes: Kept::default(),
             mesh,
         }
     }
@@ -253,6 +262,23 @@ impl Domain {
     /// For each element of [`Domain::mesh`], the root mesh's element it is.
     pub fn root_elements(&self) -> &[u32] {
         &self.root_element
+    }
+
+    /// [`EdgeCuts::piece_volumes`] of element `e` under `cuts`, kept from an earlier
+    /// split while the cuts on its edges are the same (a body that keeps cracking is
+    /// split again every step, and most of its cut elements are unchanged).
+    pub(super) fn piece_volumes(&self, cuts: &EdgeCuts, e: usize) -> Option<Vec<Real>> {
+        let t = &self.mesh.tets()[e];
+        let signature = TET_EDGES.map(|(i, j)| cuts.get(t[i], t[j]).map_or(u64::MAX, Real::to_bits));
+        let mut kept = self.volumes.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some((s, v)) = kept.get(&(e as u32))
+            && *s == signature
+        {
+            return Some(v.clone());
+        }
+        let volumes = cuts.piece_volumes(self.mesh.nodes(), t)?;
+        kept.insert(e as u32, (signature, volumes.clone()));
+        Some(volumes)
     }
 
     /// The original elements around each node.
@@ -368,6 +394,16 @@ impl Domain {
                 None => fine_clip::ClipCache::default(),
             };
             let fine = fine_parts.map(|(sub, _, _)| sub);
+            // The parent's piece volumes of these elements: the fragment's first split
+            // meets the same cuts on them.
+            let kept_volumes: PieceVolumes = {
+                let parent = self.volumes.lock().unwrap_or_else(|e| e.into_inner());
+                elements
+                    .iter()
+                    .enumerate()
+                    .filter_map(|(l, e)| parent.get(e).map(|kept| (l as u32, kept.clone())))
+                    .collect()
+            };
             let surface = EmbeddedSurface::default();
             let fraction = elements
                 .iter()
@@ -398,7 +434,8 @@ impl Domain {
                 fine,
                 root_node,
                 root_element: elements.iter().map(|&e| self.root_element[e as usize]).collect(),
-                clips: KeptClips(std::sync::Mutex::new(clips)),
+                clips: Kept(std::sync::Mutex::new(clips)),
+                volumes: Kept(std::sync::Mutex::new(kept_volumes)),
                 mesh,
             };
             // Reset the scratch maps for the next fragment.
@@ -422,7 +459,6 @@ pub fn split(mesh: &TetMesh, cuts: &EdgeCuts) -> Result<SplitMesh, SplitError> {
 /// Splits the material `domain` owns along `cuts` (see the module docs).
 pub fn split_domain(domain: &Domain, cuts: &EdgeCuts) -> Result<SplitMesh, SplitError> {
     let mesh = &domain.mesh;
-    let x = mesh.nodes();
     let tets = mesh.tets();
     // 1. Replicas: (element, local nodes of its piece as bits, material fraction).
     let mut replicas: Vec<(usize, u8, Real)> = Vec::with_capacity(mesh.tet_count());
@@ -438,7 +474,9 @@ pub fn split_domain(domain: &Domain, cuts: &EdgeCuts) -> Result<SplitMesh, Split
             continue;
         }
         // The owned pieces divide the owned share by their volumes.
-        let vols = cuts.piece_volumes(x, t).ok_or(SplitError::EmptyPiece { element: e })?;
+        let vols = domain
+            .piece_volumes(cuts, e)
+            .ok_or(SplitError::EmptyPiece { element: e })?;
         let mine: Vec<(u8, Real)> = pieces
             .iter()
             .zip(vols)

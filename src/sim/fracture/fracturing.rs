@@ -254,11 +254,9 @@ impl Fracturing {
             });
         }
         // The body keeps the largest piece (the first of equals).
+        let volumes: Vec<Real> = pieces.iter().map(|p| p.body.mesh().material_volume()).collect();
         let largest = (0..pieces.len())
-            .max_by(|&a, &b| {
-                let v = |k: usize| pieces[k].body.mesh().material_volume();
-                v(a).total_cmp(&v(b)).then(b.cmp(&a))
-            })
+            .max_by(|&a, &b| volumes[a].total_cmp(&volumes[b]).then(b.cmp(&a)))
             .unwrap_or(0);
         let kept = pieces.remove(largest);
         *body = kept.body;

@@ -1006,20 +1006,19 @@ fn make_manifold(
     drawn_by: &[u32],
 ) {
     let tris = &surface.triangles;
-    // Half-edges (a → b, 3 t + k) sorted by (a, b): the uses of an edge are a range.
+    // Half-edges (3 t + k) by their edge {a, b} (lower vertex first) and then direction
+    // (bit 31 set for the one from the higher vertex): both ways of an edge are one
+    // range, the uses from the lower vertex first, each in triangle order.
+    const BACK: u32 = 1 << 31;
     let mut half: Vec<(u64, u32)> = Vec::with_capacity(3 * tris.len());
     for (t, tri) in tris.iter().enumerate() {
         for k in 0..3 {
-            let key = ((tri[k] as u64) << 32) | tri[(k + 1) % 3] as u64;
-            half.push((key, (3 * t + k) as u32));
+            let (a, b) = (tri[k], tri[(k + 1) % 3]);
+            let key = ((a.min(b) as u64) << 32) | a.max(b) as u64;
+            half.push((key, (3 * t + k) as u32 | if a > b { BACK } else { 0 }));
         }
     }
     half.sort_unstable();
-    let range = |key: u64| {
-        let lo = half.partition_point(|&(k, _)| k < key);
-        let hi = half.partition_point(|&(k, _)| k <= key);
-        lo..hi
-    };
     // Corners (3 t + k) joined into fans.
     let mut parent: Vec<u32> = (0..(3 * tris.len()) as u32).collect();
     let mut matched: Vec<(u32, u32)> = Vec::new();
@@ -1030,14 +1029,10 @@ fn make_manifold(
         while end < half.len() && half[end].0 == key {
             end += 1;
         }
-        let (a, b) = ((key >> 32) as u32, key as u32);
-        let uses = start..end;
+        let mid = start + half[start..end].partition_point(|&(_, h)| h & BACK == 0);
+        let (uses, back) = (start..mid, mid..end);
         start = end;
-        if a >= b {
-            continue;
-        }
-        let back = range(((b as u64) << 32) | a as u64);
-        if back.is_empty() {
+        if (key >> 32) as u32 == key as u32 || uses.is_empty() || back.is_empty() {
             continue;
         }
         // Nearly every edge is one use each way: paired without the search below.
@@ -1048,13 +1043,13 @@ fn make_manifold(
             union(parent, 3 * t + (k + 1) % 3, 3 * t2 + k2);
         };
         if uses.len() == 1 && back.len() == 1 {
-            let (h, g) = (half[uses.start].1, half[back.start].1);
+            let (h, g) = (half[uses.start].1, half[back.start].1 & !BACK);
             matched.push((h, g));
             join(&mut parent, h, g);
             continue;
         }
         let fwd: Vec<u32> = half[uses].iter().map(|&(_, h)| h).collect();
-        let back: Vec<u32> = half[back].iter().map(|&(_, h)| h).collect();
+        let back: Vec<u32> = half[back].iter().map(|&(_, h)| h & !BACK).collect();
         let mut taken = vec![false; back.len()];
         for &h in &fwd {
             let t = h / 3;

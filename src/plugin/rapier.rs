@@ -178,17 +178,15 @@ impl SceneContact<'_, '_> {
                     gathered.keys[c.other],
                 )
             };
-            let warm: Vec<SimVec3> = gathered
-                .constraints
-                .iter()
-                .map(|c| {
-                    previous
-                        .get(&warm_key(c))
-                        .copied()
-                        .filter(|_| settings.warm_start)
-                        .unwrap_or_else(SimVec3::zeros)
-                })
-                .collect();
+            // Cold (no starting impulses) unless warm starts are on.
+            let warm: Vec<SimVec3> = match settings.warm_start {
+                true => gathered
+                    .constraints
+                    .iter()
+                    .map(|c| previous.get(&warm_key(c)).copied().unwrap_or_else(SimVec3::zeros))
+                    .collect(),
+                false => Vec::new(),
+            };
             let mut vs: Vec<&mut [Real]> = predicted
                 .iter_mut()
                 .filter_map(|p| p.as_mut().ok().map(|p| &mut p.v[..]))
@@ -204,7 +202,7 @@ impl SceneContact<'_, '_> {
                 settings,
             );
             for (c, j) in gathered.constraints.iter().zip(&solved.impulses) {
-                if solved.warm_from(c) && j.norm_squared() > 0.0 {
+                if settings.warm_start && solved.warm_from(c) && j.norm_squared() > 0.0 {
                     self.bodies.warm.insert(warm_key(c), *j);
                 }
             }

@@ -742,17 +742,15 @@ impl Body {
         let previous = std::mem::take(&mut self.contact_warm);
         if !gathered.constraints.is_empty() {
             let key = |c: &NodeConstraint| (c.node, gathered.keys[c.other]);
-            let warm: Vec<Vec3> = gathered
-                .constraints
-                .iter()
-                .map(|c| {
-                    previous
-                        .get(&key(c))
-                        .copied()
-                        .filter(|_| settings.warm_start)
-                        .unwrap_or_else(Vec3::zeros)
-                })
-                .collect();
+            // Cold (no starting impulses) unless warm starts are on.
+            let warm: Vec<Vec3> = match settings.warm_start {
+                true => gathered
+                    .constraints
+                    .iter()
+                    .map(|c| previous.get(&key(c)).copied().unwrap_or_else(Vec3::zeros))
+                    .collect(),
+                false => Vec::new(),
+            };
             let bodies = [&*self];
             let solved = solve_with_contacts(
                 &contact::Problem {
@@ -768,7 +766,7 @@ impl Body {
                 .constraints
                 .iter()
                 .zip(&solved.impulses)
-                .filter(|(c, j)| solved.warm_from(c) && j.norm_squared() > 0.0)
+                .filter(|(c, j)| settings.warm_start && solved.warm_from(c) && j.norm_squared() > 0.0)
                 .map(|(c, j)| (key(c), *j))
                 .collect();
             self.contact_warm = kept;

@@ -490,9 +490,9 @@ fn solve_set(problem: &Problem, v: &mut [&mut [Real]], settings: &ContactSetting
         .map(|a| constraints[a].target.abs().max(velocity(a, &du, &rigid_dv, v).norm()))
         .fold(1e-3, Real::max);
     // Warm start: a resting contact's impulse is nearly last step's, so the sweeps
-    // start from it (inside this step's cone) and only correct it. From zero, a stack
-    // whose masses differ widely (a chip under a block sixty times heavier) needs far
-    // more sweeps than the cap, and what the sweeps leave undone lets it creep.
+    // start from it (inside this step's cone) and only correct it. From zero, a block
+    // resting on a face of redundant contacts runs to the cap every step, and what the
+    // sweeps leave undone lets it drift.
     for (a, j) in warm.iter().enumerate() {
         let mut start = bases[a] * j;
         start.x = start.x.max(0.0);

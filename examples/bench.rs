@@ -717,6 +717,7 @@ fn pile(a: &Args) -> Value {
     let steps = num(a, "steps", 240usize);
     let hz = num(a, "hz", 60.0f64);
     let edges = num(a, "edges", 1usize) != 0;
+    let warm = num(a, "warm", 0usize) != 0;
     let mut app = common::torus_drop::pile(count, size, cells, common::torus_drop::material(&name), hz);
     {
         let mut settings = app
@@ -726,7 +727,7 @@ fn pile(a: &Args) -> Value {
             settings.sleep_speed = v;
         }
         settings.contact.edge_points = edges;
-        settings.contact.warm_start = num(a, "warm", 0usize) != 0;
+        settings.contact.warm_start = warm;
         // `--whole 1`: intact cubes at rest are handed to rapier too.
         settings.rigidify.whole_bodies = num(a, "whole", 0usize) != 0;
         settings.rigidify.enabled = num(a, "rigidify", 1usize) != 0;
@@ -755,7 +756,7 @@ fn pile(a: &Args) -> Value {
     let settled = total[last..].to_vec();
     json!({
         "scenario": "pile", "bodies": count, "tets": tets, "material": name, "edge_points": edges,
-        "warm_start": num(a, "warm", 0usize) != 0,
+        "warm_start": warm,
         "steps": steps, "dt_s": 1.0 / hz,
         "fragments": end.fragments,
         "rigid_fragments": end.rigid,
@@ -791,6 +792,7 @@ fn scatter(a: &Args) -> Value {
     let d_max = num(a, "dmax", 1e5f64);
     let kick = num(a, "impulse", 10.0f64);
     let rigidify = num(a, "rigidify", 1usize) != 0;
+    let warm = num(a, "warm", 0usize) != 0;
     let shape = get(a, "shape", "sphere").to_string();
     let mesh = shape_mesh(&shape, tets);
     let (lo, hi) = mesh.bounds();
@@ -799,7 +801,7 @@ fn scatter(a: &Args) -> Value {
     {
         let mut settings = app.world_mut().resource_mut::<FractureSettings>();
         settings.rigidify.enabled = rigidify;
-        settings.contact.warm_start = num(a, "warm", 0usize) != 0;
+        settings.contact.warm_start = warm;
         if a.contains_key("max-cracks") || a.contains_key("weibull") {
             settings.crack = criterion_of(a, None);
         }
@@ -837,7 +839,7 @@ fn scatter(a: &Args) -> Value {
     json!({
         "scenario": "scatter", "shape": shape, "tets": tets, "young_pa": young, "dmax_pa": d_max,
         "impulse_per_kg": kick, "steps": steps, "dt_s": 1.0 / hz, "blast_steps": blast_steps,
-        "blast_dt_s": 1.0 / blast_hz, "rigidify": rigidify, "warm_start": num(a, "warm", 0usize) != 0,
+        "blast_dt_s": 1.0 / blast_hz, "rigidify": rigidify, "warm_start": warm,
         "fragments": end.fragments, "rigid_fragments": end.rigid, "asleep": end.asleep,
         "ms_per_step": median(total), "settled_ms_per_step": median(settled),
         "peak_rss_mb": peak_rss_mb(),

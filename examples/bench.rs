@@ -4,7 +4,7 @@
 //!
 //! Scenarios:
 //! - `cantilever --res N --model linear|corotational --mass lumped|consistent --solver direct|cg`
-//! - `step --shape box|torus|sphere --tets N --model … --solver … --steps K`
+//! - `step --shape box|torus|sphere --tets N --model … --solver … --steps K [--spin W]`
 //! - `mesh --surface FILE.obj --tets N` (or `--shape torus|sphere` for a built-in surface)
 //! - `notched_bar --res N --load F`, `wall --res N --load P`, `explode --shape S | --surface
 //!   FILE --tets N --impulse J`: fracture (cracked elements, fragments, watertight
@@ -154,7 +154,8 @@ fn shape_mesh(shape: &str, tets: usize) -> TetMesh {
     }
 }
 
-/// A body pinned at its lowest tenth, sagging and swinging under gravity: times the
+/// A body pinned at its lowest tenth, sagging and swinging under gravity (or, with
+/// `--spin W`, free and spinning at W rad/s about a tilted axis, falling): times the
 /// factorisation and the median step.
 fn step(a: &Args) -> Value {
     let shape = get(a, "shape", "torus").to_string();
@@ -172,26 +173,36 @@ fn step(a: &Args) -> Value {
         ..Default::default()
     };
     let mut body = Body::new(mesh, ElasticMaterial::new(1e7, 0.3, 1000.0), settings).expect("valid body");
-    let (lo, hi) = body.mesh().bounds();
-    let cut = lo.y + 0.1 * (hi.y - lo.y);
-    body.pin_where(|p| p.y <= cut);
+    let spin: f64 = num(a, "spin", 0.0);
+    if spin > 0.0 {
+        let (c, omega) = (body.center_of_mass(), Vec3::new(0.3, 1.0, 0.2).normalize() * spin);
+        let at = body.positions();
+        body.set_velocities(|i, _| omega.cross(&(at[i] - c)));
+    } else {
+        let (lo, hi) = body.mesh().bounds();
+        let cut = lo.y + 0.1 * (hi.y - lo.y);
+        body.pin_where(|p| p.y <= cut);
+    }
     let t = Instant::now();
     let first = body.step(dt).expect("first step");
     let first_ms = t.elapsed().as_secs_f64() * 1e3;
     let mut times = Vec::with_capacity(steps);
     let mut iters = Vec::with_capacity(steps);
+    let mut refactors = 0;
     for _ in 0..steps {
         let t = Instant::now();
         let s = body.step(dt).expect("step");
         times.push(t.elapsed().as_secs_f64() * 1e3);
         iters.push(s.iterations as f64);
+        refactors += s.refactored as usize;
     }
     json!({
         "scenario": "step", "shape": shape, "tets": body.mesh().tet_count(), "dofs": body.dof_count(),
         "model": name_of(settings.model), "mass": name_of(settings.mass), "solver": name_of(settings.solver),
         "dt_s": dt, "steps": steps, "mesh_ms": mesh_ms, "factor_ms": first_ms, "first_refactored": first.refactored,
         "ordering": name_of(settings.ordering), "factor_nnz": body.factor_nnz(),
-        "ms_per_step": median(times), "cg_iterations_median": median(iters), "peak_rss_mb": peak_rss_mb(),
+        "ms_per_step": median(times), "cg_iterations_median": median(iters), "refactors": refactors,
+        "spin_rad_s": spin, "peak_rss_mb": peak_rss_mb(),
     })
 }
 
@@ -882,6 +893,7 @@ fn main() {
                 "step --shape torus --tets 10000 --steps 100 --ordering nd",
                 "step --shape torus --tets 10000 --steps 100 --mass consistent",
                 "step --shape torus --tets 10000 --steps 100 --model corotational",
+                "step --shape torus --tets 10000 --steps 100 --model corotational --spin 3",
                 "step --shape torus --tets 10000 --solver cg",
                 "step --shape torus --tets 10000 --model corotational --solver cg",
                 "step --shape box --tets 10000 --steps 100",

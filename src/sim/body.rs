@@ -31,7 +31,7 @@ use crate::sim::contact::{
 };
 use crate::sim::fem::{
     BlockPattern, ElementModel, ElementShape, FillOrdering, LinearSolver, MassModel, SolveError, SymMatrix,
-    SymbolicFactor, SystemSolver, analyse, dof_permutation, extract_rotation, nested_dissection, principal_stress,
+    SymbolicFactor, SystemSolver, analyse, dof_permutation, extract_rotation, nested_dissection, pcg, principal_stress,
 };
 use crate::sim::{Damping, ElasticMaterial, Mat3, MaterialError, MeshError, Real, TetMesh, Vec3};
 
@@ -129,7 +129,46 @@ struct System {
     dt: Real,
     a: SymMatrix,
     solver: SystemSolver,
+    /// How far the body has turned since the factor's matrix was assembled (the
+    /// product of [`Body::commit`]'s exact rotations).
+    turned: UnitQuaternion<Real>,
+    /// The rotation `R` contacts apply the factor in ([`Body::inverse_columns`]): a
+    /// corotated body that turned by `R` as a whole has the matrix `G A Gᵀ` (`G` = `R`
+    /// on every node; the lumped or consistent mass is unchanged by it), so
+    /// `G A⁻¹ Gᵀ` is the turned body's inverse. Follows `turned` in steps of
+    /// [`FRAME_STEP`].
+    frame: UnitQuaternion<Real>,
 }
+
+impl System {
+    /// `G A⁻¹ Gᵀ` applied to `columns` column-major right-hand sides in `x`, with
+    /// `A⁻¹` this system's solver and `G` the rotation `frame` on every node (see
+    /// [`System::frame`]).
+    fn inverse_in(&self, frame: &UnitQuaternion<Real>, x: &mut [Real], columns: usize) {
+        if *frame == UnitQuaternion::identity() {
+            self.solver.inverse_columns(&self.a, x, columns);
+            return;
+        }
+        let r = frame.to_rotation_matrix().into_inner();
+        turn_nodes(x, &r.transpose());
+        self.solver.inverse_columns(&self.a, x, columns);
+        turn_nodes(x, &r);
+    }
+}
+
+/// Multiplies every node's 3-vector in `x` (flat) by `r`.
+fn turn_nodes(x: &mut [Real], r: &Mat3) {
+    for v in x.chunks_exact_mut(3) {
+        let t = r * Vec3::new(v[0], v[1], v[2]);
+        v.copy_from_slice(t.as_slice());
+    }
+}
+
+/// Most angle, rad, between a corotated body's turn since its factorisation and the
+/// frame its contacts apply the factor in ([`System::frame`]): closer than this, the
+/// frame stays, so a body at rest keeps its contacts' kept Delassus blocks (the
+/// step's own preconditioner follows the turn exactly).
+const FRAME_STEP: Real = 0.02;
 
 /// A deformable body: a [`TetMesh`], a [`ElasticMaterial`] and the simulation state.
 pub struct Body {
@@ -685,7 +724,13 @@ impl Body {
     fn build_system(&mut self, dt: Real, a: SymMatrix) -> Result<(), SolveError> {
         self.ensure_symbolic()?;
         let solver = SystemSolver::new(&a, self.settings.solver, self.symbolic.as_ref())?;
-        self.system = Some(System { dt, a, solver });
+        self.system = Some(System {
+            dt,
+            a,
+            solver,
+            turned: UnitQuaternion::identity(),
+            frame: UnitQuaternion::identity(),
+        });
         self.factor_generation += 1;
         Ok(())
     }
@@ -812,14 +857,21 @@ impl Body {
         };
         let same_dt = self.system.as_ref().is_some_and(|s| s.dt.to_bits() == dt.to_bits());
         // The corotated matrix changes every step. With the direct solver, the factor
-        // of an earlier step's matrix preconditions CG on the new one (a few
-        // iterations while rotations change slowly); it is refactored when that stops
+        // of an earlier step's matrix, applied in the frame the body has turned to
+        // since, preconditions CG on the new one (one iteration for a body turning as
+        // a whole, a few while it deforms slowly); it is refactored when that stops
         // converging quickly. CG needs only the new matrix.
         let mut reuse_factor = false;
         if self.settings.model == ElementModel::Corotational {
             let a = self.system_matrix(dt);
             if same_dt && self.settings.solver == LinearSolver::Direct {
-                self.system.as_mut().expect("same_dt implies a system").a = a;
+                let system = self.system.as_mut().expect("same_dt implies a system");
+                system.a = a;
+                // The factor is applied in the frame the body has turned to.
+                if system.frame.angle_to(&system.turned) > FRAME_STEP {
+                    system.frame = system.turned;
+                    self.factor_generation += 1;
+                }
                 reuse_factor = true;
             } else {
                 self.build_system(dt, a)?;
@@ -845,10 +897,12 @@ impl Body {
         let mut v = self.velocities.clone();
         let system = self.system.as_ref().expect("built above");
         let nearby = if reuse_factor {
-            system
-                .solver
-                .solve_nearby(&system.a, &rhs, &mut v, REUSE_TOLERANCE, REUSE_ITERATIONS)
-                .ok()
+            // Preconditioned in the frame the body has turned to exactly.
+            let precondition = |r: &[Real], z: &mut [Real]| {
+                z.copy_from_slice(r);
+                system.inverse_in(&system.turned, z, 1);
+            };
+            pcg(&system.a, precondition, &rhs, &mut v, REUSE_TOLERANCE, REUSE_ITERATIONS).ok()
         } else {
             None
         };
@@ -900,6 +954,9 @@ impl Body {
             // The elements turned with the body: the next step's rotation extraction
             // starts from there.
             self.rotations = rot.into_iter().map(|q| turn * q).collect();
+            if let Some(system) = &mut self.system {
+                system.turned = turn * system.turned;
+            }
         }
         self.forces.iter_mut().for_each(|f| *f = 0.0);
         self.impulses.iter_mut().for_each(|f| *f = 0.0);
@@ -974,7 +1031,7 @@ impl Body {
     /// right-hand sides in `x`.
     pub(crate) fn inverse_columns(&self, x: &mut [Real], columns: usize) {
         let system = self.system.as_ref().expect("the step built its system");
-        system.solver.inverse_columns(&system.a, x, columns);
+        system.inverse_in(&system.frame, x, columns);
     }
 
     /// Where a node is, m.

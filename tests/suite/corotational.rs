@@ -196,3 +196,50 @@ fn a_stiff_body_spinning_at_a_game_time_step_keeps_its_shape_and_its_spin() {
         "corner at {at:?}, rotation puts it at {expected:?}"
     );
 }
+
+/// A body that turns as a whole has the corotated system `G A Gᵀ` of the unturned
+/// one (`G`: the rotation on every node; the mass is unchanged by it), so a factor
+/// made before it turned, applied in the turned frame, is its inverse. A stiff cube
+/// spinning at 3 rad/s keeps its first factor for 120 steps at one preconditioned
+/// iteration a step and ends where converged CG puts it. (Applied unturned, the
+/// stale factor took 671 iterations here, and a spinning 10K-tet torus was
+/// refactored in 11 of 120 steps.)
+#[test]
+fn a_body_turning_as_a_whole_keeps_its_factor_and_matches_a_converged_solve() {
+    use bevy_fracture::sim::LinearSolver;
+    let run = |solver| {
+        let settings = BodySettings {
+            model: ElementModel::Corotational,
+            solver,
+            ..Default::default()
+        };
+        let mesh = bevy_fracture::sim::mesh::box_lattice(Vec3::repeat(-0.1), Vec3::repeat(0.1), [3; 3]).unwrap();
+        let mut body = Body::new(mesh, ElasticMaterial::new(70e9, 0.22, 2500.0), settings).unwrap();
+        let omega = Vec3::new(0.3, 1.0, 0.2).normalize() * 3.0;
+        body.set_velocities(|_, x| omega.cross(x));
+        let (mut refactors, mut iterations) = (0, 0);
+        for _ in 0..120 {
+            let stats = body.step(1.0 / 60.0).unwrap();
+            refactors += stats.refactored as usize;
+            iterations += stats.iterations;
+        }
+        (body.positions_flat().to_vec(), refactors, iterations)
+    };
+    let (direct, refactors, iterations) = run(LinearSolver::Direct);
+    let (cg, _, _) = run(LinearSolver::ConjugateGradient {
+        tolerance: 1e-13,
+        max_iterations: 20_000,
+    });
+    let diff = direct.iter().zip(&cg).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    eprintln!(
+        "spinning cube: {refactors} of 120 steps refactored, {iterations} iterations, |direct − CG| = {diff:.2e} m"
+    );
+    assert_eq!(refactors, 1, "only the first step factors");
+    assert!(
+        iterations <= 2 * 119,
+        "{iterations} preconditioned iterations in 119 steps"
+    );
+    // Each reused-factor solve stops at a relative residual of 1e-8; the corner
+    // travels 1 m (3 rad/s × 2 s × 0.17 m): agreement to 1e-7 of that.
+    assert!(diff < 1e-7, "turned-frame steps agree with converged CG: {diff:e} m");
+}

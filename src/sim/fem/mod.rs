@@ -13,6 +13,7 @@ pub use element::{
     stress_from_strain,
 };
 pub use ordering::{dof_permutation, nested_dissection};
+pub(crate) use solver::pcg;
 pub use solver::{FillOrdering, LinearSolver, SolveError, SymbolicFactor, SystemSolver, analyse};
 pub use sparse::{BlockPattern, SymMatrix};
 

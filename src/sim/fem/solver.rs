@@ -285,7 +285,7 @@ fn dot(a: &[Real], b: &[Real]) -> Real {
 }
 
 /// Preconditioned conjugate gradient; `precond(r, z)` sets `z = P⁻¹ r`.
-fn pcg(
+pub(crate) fn pcg(
     a: &SymMatrix,
     precond: impl Fn(&[Real], &mut [Real]),
     b: &[Real],

@@ -784,7 +784,7 @@ fn pile(a: &Args) -> Value {
 }
 
 /// A body blown apart on rapier ground (`--shape`, `--tets`, `--impulse` in units of
-/// its mass × m/s, `--young`, `--dmax`, `--max-cracks`, `--weibull`) at the game's
+/// its mass × m/s, `--young`, `--dmax`, `--max-cracks`, `--weibull`, `--sleep_speed`) at the game's
 /// step, or its first `--blast_steps` steps at `--blast_hz`: how many pieces, how many
 /// handed to rapier, and the cost of the settled scene (`--rigidify 1|0`).
 #[cfg(feature = "rapier")]
@@ -813,6 +813,9 @@ fn scatter(a: &Args) -> Value {
         let mut settings = app.world_mut().resource_mut::<FractureSettings>();
         settings.rigidify.enabled = rigidify;
         settings.contact.warm_start = warm;
+        if let Some(v) = a.get("sleep_speed").and_then(|v| v.parse::<f32>().ok()) {
+            settings.sleep_speed = v;
+        }
         if a.contains_key("max-cracks") || a.contains_key("weibull") {
             settings.crack = criterion_of(a, None);
         }
@@ -851,6 +854,7 @@ fn scatter(a: &Args) -> Value {
         "scenario": "scatter", "shape": shape, "tets": tets, "young_pa": young, "dmax_pa": d_max,
         "impulse_per_kg": kick, "steps": steps, "dt_s": 1.0 / hz, "blast_steps": blast_steps,
         "blast_dt_s": 1.0 / blast_hz, "rigidify": rigidify, "warm_start": warm,
+        "sleep_speed_m_s": app.world().resource::<FractureSettings>().sleep_speed,
         "fragments": end.fragments, "rigid_fragments": end.rigid, "asleep": end.asleep,
         "ms_per_step": median(total), "settled_ms_per_step": median(settled),
         "peak_rss_mb": peak_rss_mb(),

@@ -130,26 +130,23 @@ struct System {
     a: SymMatrix,
     solver: SystemSolver,
     /// How far the body has turned since the factor's matrix was assembled (the
-    /// product of [`Body::commit`]'s exact rotations).
+    /// product of [`Body::commit`]'s exact rotations), `R`: a corotated body that
+    /// turned by `R` as a whole has the matrix `G A Gᵀ` (`G` = `R` on every node; the
+    /// lumped or consistent mass is unchanged by it), so the factor is applied as
+    /// `G A⁻¹ Gᵀ`, the turned body's inverse, by the step and by its contacts.
     turned: UnitQuaternion<Real>,
-    /// The rotation `R` contacts apply the factor in ([`Body::inverse_columns`]): a
-    /// corotated body that turned by `R` as a whole has the matrix `G A Gᵀ` (`G` = `R`
-    /// on every node; the lumped or consistent mass is unchanged by it), so
-    /// `G A⁻¹ Gᵀ` is the turned body's inverse. Follows `turned` in steps of
-    /// [`FRAME_STEP`].
-    frame: UnitQuaternion<Real>,
 }
 
 impl System {
     /// `G A⁻¹ Gᵀ` applied to `columns` column-major right-hand sides in `x`, with
-    /// `A⁻¹` this system's solver and `G` the rotation `frame` on every node (see
-    /// [`System::frame`]).
-    fn inverse_in(&self, frame: &UnitQuaternion<Real>, x: &mut [Real], columns: usize) {
-        if *frame == UnitQuaternion::identity() {
+    /// `A⁻¹` this system's solver and `G` the body's turn since on every node (see
+    /// [`System::turned`]).
+    fn inverse_turned(&self, x: &mut [Real], columns: usize) {
+        if self.turned == UnitQuaternion::identity() {
             self.solver.inverse_columns(&self.a, x, columns);
             return;
         }
-        let r = frame.to_rotation_matrix().into_inner();
+        let r = self.turned.to_rotation_matrix().into_inner();
         turn_nodes(x, &r.transpose());
         self.solver.inverse_columns(&self.a, x, columns);
         turn_nodes(x, &r);
@@ -163,12 +160,6 @@ fn turn_nodes(x: &mut [Real], r: &Mat3) {
         v.copy_from_slice(t.as_slice());
     }
 }
-
-/// Most angle, rad, between a corotated body's turn since its factorisation and the
-/// frame its contacts apply the factor in ([`System::frame`]): closer than this, the
-/// frame stays, so a body at rest keeps its contacts' kept Delassus blocks (the
-/// step's own preconditioner follows the turn exactly).
-const FRAME_STEP: Real = 0.02;
 
 /// A deformable body: a [`TetMesh`], a [`ElasticMaterial`] and the simulation state.
 pub struct Body {
@@ -729,7 +720,6 @@ impl Body {
             a,
             solver,
             turned: UnitQuaternion::identity(),
-            frame: UnitQuaternion::identity(),
         });
         self.factor_generation += 1;
         Ok(())
@@ -865,13 +855,7 @@ impl Body {
         if self.settings.model == ElementModel::Corotational {
             let a = self.system_matrix(dt);
             if same_dt && self.settings.solver == LinearSolver::Direct {
-                let system = self.system.as_mut().expect("same_dt implies a system");
-                system.a = a;
-                // The factor is applied in the frame the body has turned to.
-                if system.frame.angle_to(&system.turned) > FRAME_STEP {
-                    system.frame = system.turned;
-                    self.factor_generation += 1;
-                }
+                self.system.as_mut().expect("same_dt implies a system").a = a;
                 reuse_factor = true;
             } else {
                 self.build_system(dt, a)?;
@@ -897,10 +881,9 @@ impl Body {
         let mut v = self.velocities.clone();
         let system = self.system.as_ref().expect("built above");
         let nearby = if reuse_factor {
-            // Preconditioned in the frame the body has turned to exactly.
             let precondition = |r: &[Real], z: &mut [Real]| {
                 z.copy_from_slice(r);
-                system.inverse_in(&system.turned, z, 1);
+                system.inverse_turned(z, 1);
             };
             pcg(&system.a, precondition, &rhs, &mut v, REUSE_TOLERANCE, REUSE_ITERATIONS).ok()
         } else {
@@ -1028,10 +1011,28 @@ impl Body {
     }
 
     /// The inverse of the step's system applied to `columns` column-major
-    /// right-hand sides in `x`.
+    /// right-hand sides in `x` (the factor applied in the frame the body has turned
+    /// to since it was made).
     pub(crate) fn inverse_columns(&self, x: &mut [Real], columns: usize) {
         let system = self.system.as_ref().expect("the step built its system");
-        system.inverse_in(&system.frame, x, columns);
+        system.inverse_turned(x, columns);
+    }
+
+    /// The factor's own inverse, unturned, applied like [`Self::inverse_columns`]:
+    /// what stays the same while [`Self::factor_key`] does (the contacts' kept
+    /// Delassus blocks are kept in this frame and turned by [`Self::factor_turn`]).
+    pub(crate) fn factor_inverse_columns(&self, x: &mut [Real], columns: usize) {
+        let system = self.system.as_ref().expect("the step built its system");
+        system.solver.inverse_columns(&system.a, x, columns);
+    }
+
+    /// How far the body has turned since its factor was made (`None`: not at all),
+    /// so that [`Self::inverse_columns`] is `G A⁻¹ Gᵀ` with `G` this on every node.
+    pub(crate) fn factor_turn(&self) -> Option<Mat3> {
+        self.system
+            .as_ref()
+            .filter(|s| s.turned != UnitQuaternion::identity())
+            .map(|s| s.turned.to_rotation_matrix().into_inner())
     }
 
     /// Where a node is, m.
@@ -1503,5 +1504,56 @@ impl Body {
     /// The assembled mass matrix.
     pub fn mass_matrix(&self) -> &SymMatrix {
         &self.mass
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The kept factor, applied in the frame the body has turned to, is the turned
+    /// body's inverse: after a stiff block spins through 3 rad on one factor, its
+    /// `inverse_columns` matches a fresh factorisation of the step's matrix, where
+    /// the factor applied unturned is off by the order of the response itself.
+    #[test]
+    fn a_kept_factor_applied_in_the_turned_frame_inverts_the_turned_body() {
+        let settings = BodySettings {
+            model: ElementModel::Corotational,
+            gravity: Vec3::zeros(),
+            ..Default::default()
+        };
+        let mesh =
+            crate::sim::mesh::box_lattice(Vec3::new(-0.2, -0.1, -0.05), Vec3::new(0.2, 0.1, 0.05), [4, 2, 1]).unwrap();
+        let mut body = Body::new(mesh, ElasticMaterial::new(70e9, 0.22, 2500.0), settings).unwrap();
+        let omega = Vec3::new(0.3, 1.0, 0.2).normalize() * 3.0;
+        body.set_velocities(|_, x| omega.cross(x));
+        let mut refactors = 0;
+        for _ in 0..60 {
+            refactors += body.step(1.0 / 60.0).unwrap().refactored as usize;
+        }
+        let predicted = body.predict(1.0 / 60.0).unwrap();
+        assert!(
+            !predicted.stats.refactored && refactors == 1,
+            "one factor for the whole spin"
+        );
+        let system = body.system.as_ref().unwrap();
+        let fresh = SystemSolver::new(&system.a, LinearSolver::Direct, body.symbolic.as_ref()).unwrap();
+        let n = body.dof_count();
+        // A unit impulse along x at one corner node.
+        let mut unit = vec![0.0; n];
+        unit[0] = 1.0;
+        let mut exact = unit.clone();
+        fresh.inverse_columns(&system.a, &mut exact, 1);
+        let (mut turned, mut unturned) = (unit.clone(), unit);
+        body.inverse_columns(&mut turned, 1);
+        body.factor_inverse_columns(&mut unturned, 1);
+        let error = |x: &[Real]| {
+            let d: Real = x.iter().zip(&exact).map(|(a, b)| (a - b).powi(2)).sum();
+            (d / exact.iter().map(|b| b * b).sum::<Real>()).sqrt()
+        };
+        let (e_turned, e_unturned) = (error(&turned), error(&unturned));
+        eprintln!("relative error against a fresh factor: turned {e_turned:.2e}, unturned {e_unturned:.2e}");
+        assert!(e_turned < 1e-3, "turned factor: relative error {e_turned:e}");
+        assert!(e_unturned > 0.1, "unturned factor: relative error {e_unturned:e}");
     }
 }

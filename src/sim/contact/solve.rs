@@ -268,6 +268,8 @@ const MAX_CACHED_NODES: usize = 1024;
 /// its factor is the same: a body that rests on the same nodes step after step, or
 /// whose contact set grows over the rounds of one step, needs triangular solves only
 /// for the nodes it did not have (the rest of a new node's row follows by symmetry).
+/// Kept in the factor's own frame ([`Body::factor_inverse_columns`]) and turned with
+/// the body on use, so a body turning as it rests keeps it.
 #[derive(Default)]
 pub(crate) struct DelassusCache {
     /// [`Body::factor_key`] it was made with.
@@ -319,7 +321,7 @@ impl Block {
                 let dof = 3 * nodes[fresh[(first + c) / 3]] + (first + c) % 3;
                 block[c * n + dof] = 1.0;
             }
-            body.inverse_columns(block, count);
+            body.factor_inverse_columns(block, count);
             solves += count;
             for c in 0..count {
                 let col = 3 * fresh[(first + c) / 3] + (first + c) % 3;
@@ -341,6 +343,26 @@ impl Block {
         } else {
             *cache = DelassusCache::default();
         }
+        // Kept in the factor's frame; the body's inverse is that turned by the
+        // rotation `R` it has turned by since, `R Gᵢⱼ Rᵀ` on each 3 × 3 block.
+        let g = match body.factor_turn() {
+            None => g,
+            Some(r) => {
+                let mut turned = vec![0.0; k3 * k3];
+                for b in 0..k {
+                    for a in 0..k {
+                        let block = Mat3::from_fn(|i, j| g[(3 * b + j) * k3 + 3 * a + i]);
+                        let t = r * block * r.transpose();
+                        for j in 0..3 {
+                            for i in 0..3 {
+                                turned[(3 * b + j) * k3 + 3 * a + i] = t[(i, j)];
+                            }
+                        }
+                    }
+                }
+                std::sync::Arc::new(turned)
+            }
+        };
         (Self { slot_of, g, k }, solves)
     }
 }

@@ -937,7 +937,12 @@ impl Body {
             // The elements turned with the body: the next step's rotation extraction
             // starts from there.
             self.rotations = rot.into_iter().map(|q| turn * q).collect();
-            if let Some(system) = &mut self.system {
+            // ... and away from the direct solver's factor (CG rebuilds every step).
+            if let Some(system) = self
+                .system
+                .as_mut()
+                .filter(|_| self.settings.solver == LinearSolver::Direct)
+            {
                 system.turned = turn * system.turned;
             }
         }

@@ -5,9 +5,12 @@
 //!
 //! `cargo run --release --features viewer --example explosion [-- --surface FILE.obj
 //! --tets N --impulse I]` opens a window when there is a display (in slow motion, a
-//! tenth of real time; the blast goes off after 50 ms); otherwise it runs headless,
-//! prints what broke and when, and writes every fragment's surface to
-//! `demo-output/explosion.obj`. `--surface box` blows up a box drawn by its own faces.
+//! tenth of real time; the blast goes off after 50 ms); otherwise it runs headless
+//! for 0.2 s of simulated time (`--steps K` of 1 ms) or until `--budget S` seconds of
+//! compute are spent (default 300: the default blast's later steps take seconds
+//! each on a small machine), prints what broke and when, and writes every
+//! fragment's surface to `demo-output/explosion.obj`. `--surface box` blows up a box
+//! drawn by its own faces.
 //!
 //! Defaults: `assets/trefoil.obj` at 20 000 tetrahedra, a blast of 20 m/s × the
 //! body's mass (N·s) over 1.5 × its half-size, a brittle ceramic-like material
@@ -28,6 +31,9 @@ struct Scene {
     surface: Option<String>,
     tets: usize,
     impulse_per_kg: f32,
+    /// Headless: 1 ms steps to run, and the compute time after which it stops, s.
+    steps: usize,
+    budget_s: f64,
 }
 
 impl Scene {
@@ -48,6 +54,8 @@ impl Scene {
             surface,
             tets: value("--tets").and_then(|v| v.parse().ok()).unwrap_or(20_000),
             impulse_per_kg: value("--impulse").and_then(|v| v.parse().ok()).unwrap_or(20.0),
+            steps: value("--steps").and_then(|v| v.parse().ok()).unwrap_or(200),
+            budget_s: value("--budget").and_then(|v| v.parse().ok()).unwrap_or(300.0),
         }
     }
 
@@ -128,8 +136,17 @@ fn headless() {
     let mut cracks = app.world().resource::<Messages<CrackOpened>>().get_cursor();
     let (mut fragments, mut cracked, mut area) = (0, 0, 0.0);
     let t = std::time::Instant::now();
-    for step in 0..200 {
+    let mut simulated = 0;
+    for step in 0..scene.steps {
+        if t.elapsed().as_secs_f64() > scene.budget_s {
+            eprintln!(
+                "stopped at t = {step} ms: the {:.0} s compute budget is spent (--budget S, --steps K)",
+                scene.budget_s
+            );
+            break;
+        }
         app.update();
+        simulated = step + 1;
         let world = app.world();
         let new = splits.read(world.resource::<Messages<FragmentSplit>>()).count();
         for c in cracks.read(world.resource::<Messages<CrackOpened>>()) {
@@ -180,7 +197,7 @@ fn headless() {
         }
     }
     eprintln!(
-        "after 0.2 s ({wall:.1} s of compute): {count} bodies, {cracked} elements cracked, {area:.3} m² of crack; \
+        "after {simulated} ms ({wall:.1} s of compute): {count} bodies, {cracked} elements cracked, {area:.3} m² of crack; \
          {closed} of {} surfaces closed ({void} void shards without one); mass {:+.1e} and volume {:+.1e} \
          relative to the start",
         count - void,

@@ -943,7 +943,9 @@ impl Body {
                 .as_mut()
                 .filter(|_| self.settings.solver == LinearSolver::Direct)
             {
+                // Renormalised: a body may keep one factor for thousands of steps.
                 system.turned = turn * system.turned;
+                system.turned.renormalize();
             }
         }
         self.forces.iter_mut().for_each(|f| *f = 0.0);

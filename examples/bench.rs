@@ -739,6 +739,7 @@ fn pile(a: &Args) -> Value {
         }
         settings.contact.edge_points = edges;
         settings.contact.warm_start = warm;
+        settings.contact.max_iterations = num(a, "sweeps", settings.contact.max_iterations);
         // `--whole 1`: intact cubes at rest are handed to rapier too.
         settings.rigidify.whole_bodies = num(a, "whole", 0usize) != 0;
         settings.rigidify.enabled = num(a, "rigidify", 1usize) != 0;
@@ -767,7 +768,7 @@ fn pile(a: &Args) -> Value {
     let settled = total[last..].to_vec();
     json!({
         "scenario": "pile", "bodies": count, "tets": tets, "material": name, "edge_points": edges,
-        "warm_start": warm,
+        "warm_start": warm, "sweeps": app.world().resource::<bevy_fracture::prelude::FractureSettings>().contact.max_iterations,
         "steps": steps, "dt_s": 1.0 / hz,
         "fragments": end.fragments,
         "rigid_fragments": end.rigid,
@@ -816,6 +817,7 @@ fn scatter(a: &Args) -> Value {
         if let Some(v) = a.get("sleep_speed").and_then(|v| v.parse::<f32>().ok()) {
             settings.sleep_speed = v;
         }
+        settings.contact.max_iterations = num(a, "sweeps", settings.contact.max_iterations);
         if a.contains_key("max-cracks") || a.contains_key("weibull") {
             settings.crack = criterion_of(a, None);
         }
@@ -855,6 +857,7 @@ fn scatter(a: &Args) -> Value {
         "impulse_per_kg": kick, "steps": steps, "dt_s": 1.0 / hz, "blast_steps": blast_steps,
         "blast_dt_s": 1.0 / blast_hz, "rigidify": rigidify, "warm_start": warm,
         "sleep_speed_m_s": app.world().resource::<FractureSettings>().sleep_speed,
+        "sweeps": app.world().resource::<FractureSettings>().contact.max_iterations,
         "fragments": end.fragments, "rigid_fragments": end.rigid, "asleep": end.asleep,
         "ms_per_step": median(total), "settled_ms_per_step": median(settled),
         "peak_rss_mb": peak_rss_mb(),

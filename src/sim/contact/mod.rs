@@ -203,7 +203,9 @@ pub struct ContactSettings {
     /// least 1 mm/s).
     /// Default 1e-6.
     pub tolerance: Real,
-    /// Most Gauss–Seidel sweeps over the contacts per step. Default 200.
+    /// Most Gauss–Seidel sweeps over the contacts per round of the solve. Default
+    /// 200. A step solves up to three rounds (the contacts the unconstrained motion
+    /// violates, then those each solution violates), so up to three times this.
     pub max_iterations: usize,
     /// Start each step's sweeps from the impulses the same contacts (node and other
     /// object) applied in the last step, except those scaled down for want of a

@@ -1295,8 +1295,8 @@ pub(crate) fn wake_rigid_fragments(
                     return;
                 };
                 let mut body = fragment.body;
-                let placed: Vec<SimVec3> = body.positions().iter().map(|p| r * (p - center) + t).collect();
-                body.set_positions(|i, _| placed[i]);
+                body.place_rigidly(&r, center, t);
+                let placed = body.positions();
                 body.set_velocities(|i, _| v + w.cross(&(placed[i] - t)));
                 entity.insert((super::SimBody(body), super::RestTime(0.0)));
             });

@@ -407,6 +407,29 @@ impl Body {
         }
     }
 
+    /// Moves the body rigidly: every node from `p` to `rotation (p − from) + to`, m
+    /// (velocities kept). Unlike [`Self::set_positions`], its corotated elements'
+    /// rotations and its factor's frame turn with it, so the next step starts its
+    /// rotation search from the turned rotations and keeps its factor (moved by
+    /// `set_positions`, a turned body is refactored).
+    pub fn place_rigidly(&mut self, rotation: &UnitQuaternion<Real>, from: Vec3, to: Vec3) {
+        for i in 0..self.node_count() {
+            let p = rotation * (vec3(&self.positions, i) - from) + to;
+            self.positions[3 * i..3 * i + 3].copy_from_slice(p.as_slice());
+        }
+        if self.settings.model == ElementModel::Corotational {
+            self.rotations.iter_mut().for_each(|q| *q = rotation * *q);
+            if let Some(system) = self
+                .system
+                .as_mut()
+                .filter(|_| self.settings.solver == LinearSolver::Direct)
+            {
+                system.turned = rotation * system.turned;
+                system.turned.renormalize();
+            }
+        }
+    }
+
     /// Sets every free node's velocity to `f(node, rest position)`, m/s.
     pub fn set_velocities(&mut self, f: impl Fn(usize, &Vec3) -> Vec3) {
         for i in 0..self.node_count() {
@@ -1562,5 +1585,42 @@ mod tests {
         eprintln!("relative error against a fresh factor: turned {e_turned:.2e}, unturned {e_unturned:.2e}");
         assert!(e_turned < 1e-3, "turned factor: relative error {e_turned:e}");
         assert!(e_unturned > 0.1, "unturned factor: relative error {e_unturned:e}");
+    }
+
+    /// A body moved rigidly (a rigid fragment woken back into FEM where rapier put
+    /// it) keeps its factor and steps unstrained: placed by `place_rigidly` half a
+    /// turn away, its next step finds no elastic energy and does not refactor (moved
+    /// by `set_positions`, it is refactored; its rotation search still finds the
+    /// turn from half a turn away: ~1e-17 J).
+    #[test]
+    fn a_body_placed_rigidly_keeps_its_factor_and_steps_unstrained() {
+        let settings = BodySettings {
+            model: ElementModel::Corotational,
+            gravity: Vec3::zeros(),
+            ..Default::default()
+        };
+        let mesh =
+            crate::sim::mesh::box_lattice(Vec3::new(-0.2, -0.1, -0.05), Vec3::new(0.2, 0.1, 0.05), [4, 2, 1]).unwrap();
+        let make = || {
+            let mut b = Body::new(mesh.clone(), ElasticMaterial::new(70e9, 0.22, 2500.0), settings).unwrap();
+            b.step(1.0 / 60.0).unwrap();
+            b
+        };
+        let turn = UnitQuaternion::from_axis_angle(&Vec3::x_axis(), std::f64::consts::PI - 1e-3);
+        let (from, to) = (Vec3::zeros(), Vec3::new(1.0, 2.0, 3.0));
+        let mut placed = make();
+        placed.place_rigidly(&turn, from, to);
+        let stats = placed.step(1.0 / 60.0).unwrap();
+        let mut moved = make();
+        let at: Vec<Vec3> = moved.positions().iter().map(|p| turn * (p - from) + to).collect();
+        moved.set_positions(|i, _| at[i]);
+        let old_stats = moved.step(1.0 / 60.0).unwrap();
+        let (e, e_old) = (placed.elastic_energy(), moved.elastic_energy());
+        eprintln!(
+            "after a half-turn placement: elastic energy {e:.2e} J (set_positions alone: {e_old:.2e} J), refactored {} ({}), {} iterations ({})",
+            stats.refactored, old_stats.refactored, stats.iterations, old_stats.iterations
+        );
+        assert!(e < 1e-9, "placed rigidly: {e:e} J");
+        assert!(!stats.refactored, "the factor turns with the body");
     }
 }

@@ -1541,12 +1541,8 @@ impl Body {
 mod tests {
     use super::*;
 
-    /// The kept factor, applied in the frame the body has turned to, is the turned
-    /// body's inverse: after a stiff block spins through 3 rad on one factor, its
-    /// `inverse_columns` matches a fresh factorisation of the step's matrix, where
-    /// the factor applied unturned is off by the order of the response itself.
-    #[test]
-    fn a_kept_factor_applied_in_the_turned_frame_inverts_the_turned_body() {
+    /// A free 0.4 m × 0.2 m × 0.1 m glass block (corotational, no gravity).
+    fn glass_block() -> Body {
         let settings = BodySettings {
             model: ElementModel::Corotational,
             gravity: Vec3::zeros(),
@@ -1554,7 +1550,16 @@ mod tests {
         };
         let mesh =
             crate::sim::mesh::box_lattice(Vec3::new(-0.2, -0.1, -0.05), Vec3::new(0.2, 0.1, 0.05), [4, 2, 1]).unwrap();
-        let mut body = Body::new(mesh, ElasticMaterial::new(70e9, 0.22, 2500.0), settings).unwrap();
+        Body::new(mesh, ElasticMaterial::new(70e9, 0.22, 2500.0), settings).unwrap()
+    }
+
+    /// The kept factor, applied in the frame the body has turned to, is the turned
+    /// body's inverse: after a stiff block spins through 3 rad on one factor, its
+    /// `inverse_columns` matches a fresh factorisation of the step's matrix, where
+    /// the factor applied unturned is off by the order of the response itself.
+    #[test]
+    fn a_kept_factor_applied_in_the_turned_frame_inverts_the_turned_body() {
+        let mut body = glass_block();
         let omega = Vec3::new(0.3, 1.0, 0.2).normalize() * 3.0;
         body.set_velocities(|_, x| omega.cross(x));
         let mut refactors = 0;
@@ -1594,15 +1599,8 @@ mod tests {
     /// turn from half a turn away: ~1e-17 J).
     #[test]
     fn a_body_placed_rigidly_keeps_its_factor_and_steps_unstrained() {
-        let settings = BodySettings {
-            model: ElementModel::Corotational,
-            gravity: Vec3::zeros(),
-            ..Default::default()
-        };
-        let mesh =
-            crate::sim::mesh::box_lattice(Vec3::new(-0.2, -0.1, -0.05), Vec3::new(0.2, 0.1, 0.05), [4, 2, 1]).unwrap();
         let make = || {
-            let mut b = Body::new(mesh.clone(), ElasticMaterial::new(70e9, 0.22, 2500.0), settings).unwrap();
+            let mut b = glass_block();
             b.step(1.0 / 60.0).unwrap();
             b
         };

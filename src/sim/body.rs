@@ -418,15 +418,22 @@ impl Body {
             self.positions[3 * i..3 * i + 3].copy_from_slice(p.as_slice());
         }
         if self.settings.model == ElementModel::Corotational {
-            self.rotations.iter_mut().for_each(|q| *q = rotation * *q);
-            if let Some(system) = self
-                .system
-                .as_mut()
-                .filter(|_| self.settings.solver == LinearSolver::Direct)
-            {
-                system.turned = rotation * system.turned;
-                system.turned.renormalize();
-            }
+            self.turn_frames(rotation);
+        }
+    }
+
+    /// Turns the corotated elements' rotations by `rotation`, and the direct
+    /// solver's factor frame with them (CG rebuilds its system every step).
+    fn turn_frames(&mut self, rotation: &UnitQuaternion<Real>) {
+        self.rotations.iter_mut().for_each(|q| *q = rotation * *q);
+        if let Some(system) = self
+            .system
+            .as_mut()
+            .filter(|_| self.settings.solver == LinearSolver::Direct)
+        {
+            // Renormalised: a body may keep one factor for thousands of steps.
+            system.turned = rotation * system.turned;
+            system.turned.renormalize();
         }
     }
 
@@ -957,19 +964,10 @@ impl Body {
         self.velocities = v;
         self.positions = p;
         if let Some(rot) = rotations {
-            // The elements turned with the body: the next step's rotation extraction
-            // starts from there.
-            self.rotations = rot.into_iter().map(|q| turn * q).collect();
-            // ... and away from the direct solver's factor (CG rebuilds every step).
-            if let Some(system) = self
-                .system
-                .as_mut()
-                .filter(|_| self.settings.solver == LinearSolver::Direct)
-            {
-                // Renormalised: a body may keep one factor for thousands of steps.
-                system.turned = turn * system.turned;
-                system.turned.renormalize();
-            }
+            // The elements turned with the body (and away from the factor): the next
+            // step's rotation extraction starts from there.
+            self.rotations = rot;
+            self.turn_frames(&turn);
         }
         self.forces.iter_mut().for_each(|f| *f = 0.0);
         self.impulses.iter_mut().for_each(|f| *f = 0.0);

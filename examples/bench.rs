@@ -329,6 +329,7 @@ fn break_figures(set: &bevy_fracture::sim::fracture::FractureSet, run: &BreakRun
         "refactor_ms": run.refactor_ms.iter().sum::<f64>() / steps,
         "topology_us_per_cut_element": per_cut(&topology),
         "mass_rel_error": run.mass_err, "volume_rel_error": run.volume_err,
+        "factor_nnz": set.bodies.iter().map(|(b, _)| b.factor_nnz()).sum::<usize>(),
     })
 }
 

@@ -31,7 +31,8 @@ use crate::sim::contact::{
 };
 use crate::sim::fem::{
     BlockPattern, ElementModel, ElementShape, FillOrdering, LinearSolver, MassModel, SolveError, SymMatrix,
-    SymbolicFactor, SystemSolver, analyse, dof_permutation, extract_rotation, nested_dissection, pcg, principal_stress,
+    SymbolicFactor, SystemSolver, analyse, block_fill, dof_permutation, extract_rotation, minimum_degree,
+    nested_dissection, pcg, principal_stress,
 };
 use crate::sim::{Damping, ElasticMaterial, Mat3, MaterialError, MeshError, Real, TetMesh, Vec3};
 
@@ -759,21 +760,22 @@ impl Body {
     /// pattern never changes).
     fn ensure_symbolic(&mut self) -> Result<(), SolveError> {
         if self.settings.solver == LinearSolver::Direct && self.symbolic.is_none() {
-            let nd = || {
-                analyse(
-                    &self.pattern,
-                    Some(&dof_permutation(&nested_dissection(self.mesh.nodes(), &self.pattern))),
-                )
-            };
-            let amd = || analyse(&self.pattern, None);
-            self.symbolic = Some(match self.settings.ordering {
-                FillOrdering::NestedDissection => nd()?,
-                FillOrdering::MinimumDegree => amd()?,
+            // Orders are found and compared on the node graph (a ninth of the scalar
+            // matrix's entries); only the one kept is analysed on the scalar matrix.
+            let nd = || nested_dissection(self.mesh.nodes(), &self.pattern);
+            let order = match self.settings.ordering {
+                FillOrdering::NestedDissection => nd(),
+                FillOrdering::MinimumDegree => minimum_degree(&self.pattern)?,
                 FillOrdering::Auto => {
-                    let (nd, amd) = (nd()?, amd()?);
-                    if nd.len_val() <= amd.len_val() { nd } else { amd }
+                    let (nd, amd) = (nd(), minimum_degree(&self.pattern)?);
+                    if block_fill(&self.pattern, &nd)? <= block_fill(&self.pattern, &amd)? {
+                        nd
+                    } else {
+                        amd
+                    }
                 }
-            });
+            };
+            self.symbolic = Some(analyse(&self.pattern, Some(&dof_permutation(&order)))?);
         }
         Ok(())
     }

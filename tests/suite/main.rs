@@ -23,6 +23,7 @@ mod gpu_pass;
 mod gpu_render;
 mod implicit_euler;
 mod meshing;
+mod ordering;
 mod plugin_app;
 #[cfg(feature = "rapier")]
 mod rapier_contact;

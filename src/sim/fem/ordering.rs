@@ -8,7 +8,14 @@
 //! degree reaches on large 3D meshes; `cargo run --release --example bench -- table`
 //! compares the two.
 
-use super::BlockPattern;
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::perm::PermRef;
+use faer::sparse::SymbolicSparseColMatRef;
+use faer::sparse::linalg::SupernodalThreshold;
+use faer::sparse::linalg::amd;
+use faer::sparse::linalg::cholesky::{CholeskySymbolicParams, SymmetricOrdering, factorize_symbolic_cholesky};
+
+use super::{BlockPattern, SolveError};
 use crate::sim::Vec3;
 
 /// Below this many nodes a part is numbered as it is.
@@ -90,4 +97,58 @@ pub fn dof_permutation(node_order: &[u32]) -> (Vec<usize>, Vec<usize>) {
         inv[old] = new;
     }
     (fwd, inv)
+}
+
+/// The node graph of `pattern` with `usize` indices, as faer takes it.
+fn node_graph(pattern: &BlockPattern) -> (Vec<usize>, Vec<usize>) {
+    let (col_ptr, row_idx) = pattern.node_graph();
+    (col_ptr.to_vec(), row_idx.iter().map(|&i| i as usize).collect())
+}
+
+fn out_of_memory<E>(_: E) -> SolveError {
+    SolveError::Factorization("out of memory".into())
+}
+
+/// faer's approximate minimum degree on the node graph: `order[k]` is the node
+/// numbered `k`. A node's three degrees of freedom have the same neighbours, so this
+/// orders the scalar matrix as well as minimum degree on it does (which finds them
+/// indistinguishable and numbers them together) on a ninth of the entries.
+pub fn minimum_degree(pattern: &BlockPattern) -> Result<Vec<u32>, SolveError> {
+    let n = pattern.nodes;
+    let (col_ptr, row_idx) = node_graph(pattern);
+    let graph = SymbolicSparseColMatRef::new_checked(n, n, &col_ptr, None, &row_idx);
+    let (mut fwd, mut inv) = (vec![0usize; n], vec![0usize; n]);
+    let mut mem = MemBuffer::try_new(amd::order_scratch::<usize>(n, row_idx.len())).map_err(out_of_memory)?;
+    amd::order(
+        &mut fwd,
+        &mut inv,
+        graph,
+        amd::Control::default(),
+        MemStack::new(&mut mem),
+    )
+    .map_err(out_of_memory)?;
+    Ok(fwd.into_iter().map(|i| i as u32).collect())
+}
+
+/// Node blocks of the Cholesky factor of `pattern`'s matrices in the node order
+/// `order` (the lower triangle, diagonal blocks included): each block below the
+/// diagonal is nine stored entries, each diagonal one six, so orders compare by it as
+/// by the scalar factor's fill, at a ninth of the cost of analysing that.
+pub fn block_fill(pattern: &BlockPattern, order: &[u32]) -> Result<usize, SolveError> {
+    let n = pattern.nodes;
+    let (col_ptr, row_idx) = node_graph(pattern);
+    let graph = SymbolicSparseColMatRef::new_checked(n, n, &col_ptr, None, &row_idx);
+    let fwd: Vec<usize> = order.iter().map(|&i| i as usize).collect();
+    let mut inv = vec![0usize; n];
+    for (new, &old) in fwd.iter().enumerate() {
+        inv[old] = new;
+    }
+    let params = CholeskySymbolicParams {
+        supernodal_flop_ratio_threshold: SupernodalThreshold::FORCE_SIMPLICIAL,
+        ..Default::default()
+    };
+    let ordering = SymmetricOrdering::Custom(PermRef::new_checked(&fwd, &inv, n));
+    let symbolic = factorize_symbolic_cholesky(graph, faer::Side::Lower, ordering, params)
+        .map_err(|e| SolveError::Factorization(format!("{e:?}")))?;
+    Ok(symbolic.len_val())
 }

@@ -58,16 +58,23 @@ pub enum SolveError {
 /// The fill-reducing ordering of the direct solver.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum FillOrdering {
-    /// Both orderings below are analysed and the one with the smaller factor kept
-    /// (the symbolic analysis is cheap next to the numeric factorisation). Default.
-    /// Measured: minimum degree wins on 10K-element tori, nested dissection on 100K.
+    /// Both orders below are found and the one whose factor of the node graph is
+    /// smaller is kept ([`block_fill`], which predicts the scalar factor's fill
+    /// exactly); only that one is analysed on the scalar matrix. Default. Measured:
+    /// minimum degree wins on 10K-element tori and on shattered bodies (pieces
+    /// joined by cut elements), nested dissection on whole 100K-element ones.
+    ///
+    /// [`block_fill`]: super::block_fill
     #[default]
     Auto,
     /// Geometric nested dissection of the mesh's nodes (see [`nested_dissection`]).
     ///
     /// [`nested_dissection`]: super::nested_dissection
     NestedDissection,
-    /// faer's approximate minimum degree on the scalar matrix.
+    /// faer's approximate minimum degree on the node graph ([`minimum_degree`]: the
+    /// same fill as on the scalar matrix, found on a ninth of the entries).
+    ///
+    /// [`minimum_degree`]: super::minimum_degree
     MinimumDegree,
 }
 

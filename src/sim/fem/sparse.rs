@@ -73,6 +73,12 @@ impl BlockPattern {
         3 * self.nodes
     }
 
+    /// The node graph (nodes sharing an element, each with itself) in CSC form:
+    /// column pointers and sorted row indices, one entry per node block.
+    pub fn node_graph(&self) -> (&[usize], &[u32]) {
+        (&self.adj_ptr, &self.adj)
+    }
+
     /// The nodes adjacent to node `j` (sharing an element with it, `j` included).
     pub fn neighbours(&self, j: u32) -> &[u32] {
         &self.adj[self.adj_ptr[j as usize]..self.adj_ptr[j as usize + 1]]

@@ -1,0 +1,85 @@
+//! Fill-reducing orders of the direct solver, found on the node graph: its factor's
+//! fill predicts the scalar factor's exactly, minimum degree on nodes fills the
+//! factor as little as on the scalar matrix, and `Auto` keeps the smaller of the two
+//! orders.
+
+use bevy_fracture::sim::fem::{
+    BlockPattern, FillOrdering, analyse, block_fill, dof_permutation, minimum_degree, nested_dissection,
+};
+use bevy_fracture::sim::mesh::{Resolution, torus};
+use bevy_fracture::sim::{Body, BodySettings, ElasticMaterial, TetMesh};
+use faer::perm::PermRef;
+use faer::sparse::SymbolicSparseColMatRef;
+use faer::sparse::linalg::SupernodalThreshold;
+use faer::sparse::linalg::cholesky::{CholeskySymbolicParams, SymmetricOrdering, factorize_symbolic_cholesky};
+
+fn mesh() -> TetMesh {
+    torus(0.5, 0.2, Resolution::TargetTets(3000)).unwrap()
+}
+
+/// Entries of the scalar factor's lower triangle (a simplicial analysis, which stores
+/// exactly the structural non-zeros) in the node order `order`.
+fn scalar_fill(pattern: &BlockPattern, order: &[u32]) -> usize {
+    let (fwd, inv) = dof_permutation(order);
+    let n = pattern.dim();
+    let sym = SymbolicSparseColMatRef::new_checked(n, n, &pattern.col_ptr, None, &pattern.row_idx);
+    let params = CholeskySymbolicParams {
+        supernodal_flop_ratio_threshold: SupernodalThreshold::FORCE_SIMPLICIAL,
+        ..Default::default()
+    };
+    let ordering = SymmetricOrdering::Custom(PermRef::new_checked(&fwd, &inv, n));
+    factorize_symbolic_cholesky(sym, faer::Side::Lower, ordering, params)
+        .unwrap()
+        .len_val()
+}
+
+#[test]
+fn the_node_graphs_fill_predicts_the_scalar_factors_fill_exactly() {
+    let mesh = mesh();
+    let pattern = BlockPattern::from_elements(mesh.node_count(), mesh.tets());
+    let n = pattern.nodes;
+    let orders = [
+        ("nested dissection", nested_dissection(mesh.nodes(), &pattern)),
+        ("minimum degree", minimum_degree(&pattern).unwrap()),
+        ("identity", (0..n as u32).collect()),
+    ];
+    for (name, order) in orders {
+        let blocks = block_fill(&pattern, &order).unwrap();
+        // Nine entries per block below the diagonal, six in each diagonal block.
+        assert_eq!(9 * blocks - 3 * n, scalar_fill(&pattern, &order), "{name}");
+    }
+}
+
+#[test]
+fn minimum_degree_on_the_node_graph_fills_the_factor_as_little_as_on_the_scalar_matrix() {
+    let mesh = mesh();
+    let pattern = BlockPattern::from_elements(mesh.node_count(), mesh.tets());
+    let on_nodes = analyse(&pattern, Some(&dof_permutation(&minimum_degree(&pattern).unwrap())))
+        .unwrap()
+        .len_val();
+    let on_scalars = analyse(&pattern, None).unwrap().len_val();
+    let ratio = on_nodes as f64 / on_scalars as f64;
+    eprintln!("factor entries: node graph {on_nodes}, scalar matrix {on_scalars} ({ratio:.4})");
+    assert!((ratio - 1.0).abs() < 0.02, "ratio {ratio}");
+}
+
+#[test]
+fn auto_keeps_the_order_whose_factor_is_smaller() {
+    let fill = |ordering| {
+        let settings = BodySettings {
+            ordering,
+            ..Default::default()
+        };
+        let mut body = Body::new(mesh(), ElasticMaterial::new(1e7, 0.3, 1000.0), settings).unwrap();
+        body.step(1e-3).unwrap();
+        body.factor_nnz()
+    };
+    let (nd, amd, auto) = (
+        fill(FillOrdering::NestedDissection),
+        fill(FillOrdering::MinimumDegree),
+        fill(FillOrdering::Auto),
+    );
+    eprintln!("factor entries: nested dissection {nd}, minimum degree {amd}, auto {auto}");
+    assert_ne!(nd, amd, "the test needs orders that differ");
+    assert_eq!(auto, nd.min(amd));
+}

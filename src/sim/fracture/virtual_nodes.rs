@@ -1008,61 +1008,78 @@ fn make_manifold(
     let tris = &surface.triangles;
     // Half-edges (3 t + k) by their edge {a, b} (lower vertex first) and then direction
     // (bit 31 set for the one from the higher vertex): both ways of an edge are one
-    // range, the uses from the lower vertex first, each in triangle order.
+    // range, the uses from the lower vertex first, each in triangle order. Bucketed by
+    // the lower vertex (a counting sort), then each bucket (a vertex's few edges)
+    // sorted by the higher one: the order a sort of all of them by edge would give.
     const BACK: u32 = 1 << 31;
-    let mut half: Vec<(u64, u32)> = Vec::with_capacity(3 * tris.len());
+    let mut bucket = vec![0u32; surface.vertex_tet.len() + 1];
+    for tri in tris {
+        for k in 0..3 {
+            bucket[tri[k].min(tri[(k + 1) % 3]) as usize + 1] += 1;
+        }
+    }
+    for v in 1..bucket.len() {
+        bucket[v] += bucket[v - 1];
+    }
+    let mut fill = bucket.clone();
+    let mut half: Vec<(u32, u32)> = vec![(0, 0); 3 * tris.len()];
     for (t, tri) in tris.iter().enumerate() {
         for k in 0..3 {
             let (a, b) = (tri[k], tri[(k + 1) % 3]);
-            let key = ((a.min(b) as u64) << 32) | a.max(b) as u64;
-            half.push((key, (3 * t + k) as u32 | if a > b { BACK } else { 0 }));
+            let slot = &mut fill[a.min(b) as usize];
+            half[*slot as usize] = (a.max(b), (3 * t + k) as u32 | if a > b { BACK } else { 0 });
+            *slot += 1;
         }
     }
-    half.sort_unstable();
     // Corners (3 t + k) joined into fans.
     let mut parent: Vec<u32> = (0..(3 * tris.len()) as u32).collect();
     let mut matched: Vec<(u32, u32)> = Vec::new();
-    let mut start = 0;
-    while start < half.len() {
-        let key = half[start].0;
-        let mut end = start + 1;
-        while end < half.len() && half[end].0 == key {
-            end += 1;
-        }
-        let mid = start + half[start..end].partition_point(|&(_, h)| h & BACK == 0);
-        let (uses, back) = (start..mid, mid..end);
-        start = end;
-        if (key >> 32) as u32 == key as u32 || uses.is_empty() || back.is_empty() {
-            continue;
-        }
-        // Nearly every edge is one use each way: paired without the search below.
-        let join = |parent: &mut Vec<u32>, h: u32, g: u32| {
-            let (t, k, t2, k2) = (h / 3, h % 3, g / 3, g % 3);
-            // h runs a → b in t, g runs b → a in t2: a's corners and b's corners meet.
-            union(parent, 3 * t + k, 3 * t2 + (k2 + 1) % 3);
-            union(parent, 3 * t + (k + 1) % 3, 3 * t2 + k2);
-        };
-        if uses.len() == 1 && back.len() == 1 {
-            let (h, g) = (half[uses.start].1, half[back.start].1 & !BACK);
-            matched.push((h, g));
-            join(&mut parent, h, g);
-            continue;
-        }
-        let fwd: Vec<u32> = half[uses].iter().map(|&(_, h)| h).collect();
-        let back: Vec<u32> = half[back].iter().map(|&(_, h)| h & !BACK).collect();
-        let mut taken = vec![false; back.len()];
-        for &h in &fwd {
-            let t = h / 3;
-            let pick = (0..back.len())
-                .find(|&i| {
-                    !taken[i] && (back.len() == 1 || same_side(drawn_by[t as usize], drawn_by[(back[i] / 3) as usize]))
-                })
-                .or_else(|| (0..back.len()).find(|&i| !taken[i]));
-            let Some(i) = pick else { break };
-            taken[i] = true;
-            let g = back[i];
-            matched.push((h, g));
-            join(&mut parent, h, g);
+    for low in 0..bucket.len() - 1 {
+        let edges = &mut half[bucket[low] as usize..bucket[low + 1] as usize];
+        edges.sort_unstable();
+        let mut start = 0;
+        while start < edges.len() {
+            let high = edges[start].0;
+            let mut end = start + 1;
+            while end < edges.len() && edges[end].0 == high {
+                end += 1;
+            }
+            let group = &edges[start..end];
+            start = end;
+            let mid = group.partition_point(|&(_, h)| h & BACK == 0);
+            let (uses, back) = (&group[..mid], &group[mid..]);
+            if high as usize == low || uses.is_empty() || back.is_empty() {
+                continue;
+            }
+            // Nearly every edge is one use each way: paired without the search below.
+            let join = |parent: &mut Vec<u32>, h: u32, g: u32| {
+                let (t, k, t2, k2) = (h / 3, h % 3, g / 3, g % 3);
+                // h runs a → b in t, g runs b → a in t2: a's corners and b's corners meet.
+                union(parent, 3 * t + k, 3 * t2 + (k2 + 1) % 3);
+                union(parent, 3 * t + (k + 1) % 3, 3 * t2 + k2);
+            };
+            if uses.len() == 1 && back.len() == 1 {
+                let (h, g) = (uses[0].1, back[0].1 & !BACK);
+                matched.push((h, g));
+                join(&mut parent, h, g);
+                continue;
+            }
+            let back: Vec<u32> = back.iter().map(|&(_, h)| h & !BACK).collect();
+            let mut taken = vec![false; back.len()];
+            for &(_, h) in uses {
+                let t = h / 3;
+                let pick = (0..back.len())
+                    .find(|&i| {
+                        !taken[i]
+                            && (back.len() == 1 || same_side(drawn_by[t as usize], drawn_by[(back[i] / 3) as usize]))
+                    })
+                    .or_else(|| (0..back.len()).find(|&i| !taken[i]));
+                let Some(i) = pick else { break };
+                taken[i] = true;
+                let g = back[i];
+                matched.push((h, g));
+                join(&mut parent, h, g);
+            }
         }
     }
     let mut vertex_of_fan: Vec<u32> = vec![u32::MAX; parent.len()];

@@ -211,3 +211,31 @@ fn every_cut_pattern_splits_an_element_into_pieces_whose_volumes_add_up_to_it() 
         }
     }
 }
+
+#[test]
+fn every_pattern_of_cut_edges_counts_the_pieces_it_builds() {
+    // The 64 patterns of cut edges of one element: the count without building the
+    // pieces (the split's fast path) agrees with the pieces built, which partition
+    // the four nodes into components joined by uncut edges.
+    let t = [0, 1, 2, 3];
+    for pattern in 0u32..64 {
+        let mut cuts = EdgeCuts::default();
+        for (k, &(i, j)) in TET_EDGES.iter().enumerate() {
+            if pattern & (1 << k) != 0 {
+                cuts.cut_edge(t[i], t[j], 0.5);
+            }
+        }
+        let pieces = cuts.pieces(&t);
+        let mut nodes: Vec<usize> = pieces.iter().flatten().copied().collect();
+        nodes.sort_unstable();
+        assert_eq!(nodes, [0, 1, 2, 3], "pattern {pattern:06b}");
+        for (k, &(i, j)) in TET_EDGES.iter().enumerate() {
+            let together = pieces.iter().any(|p| p.contains(&i) && p.contains(&j));
+            assert!(
+                pattern & (1 << k) != 0 || together,
+                "uncut edge {i}-{j} split, pattern {pattern:06b}"
+            );
+        }
+        assert_eq!(cuts.piece_count(&t), pieces.len(), "pattern {pattern:06b}");
+    }
+}

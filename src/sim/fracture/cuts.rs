@@ -275,6 +275,27 @@ impl EdgeCuts {
         added
     }
 
+    /// The number of the element's material pieces ([`EdgeCuts::pieces`]), without
+    /// building them.
+    pub fn piece_count(&self, tet: &[u32; 4]) -> usize {
+        let cut = self.pattern(tet);
+        if cut == [false; 6] {
+            return 1;
+        }
+        let mut root = [0u8, 1, 2, 3];
+        // Relabelling along uncut edges until nothing changes: at most three passes
+        // over six edges join four nodes.
+        for _ in 0..3 {
+            for (k, &(i, j)) in TET_EDGES.iter().enumerate() {
+                if !cut[k] {
+                    let m = root[i].min(root[j]);
+                    (root[i], root[j]) = (m, m);
+                }
+            }
+        }
+        (0..4).filter(|&i| root[i] == i as u8).count()
+    }
+
     /// The element's material pieces: the connected components of its local nodes
     /// through uncut edges, each sorted, in order of their smallest node.
     pub fn pieces(&self, tet: &[u32; 4]) -> Vec<Vec<usize>> {
@@ -469,7 +490,7 @@ impl EdgeCuts {
     /// pieces, or a face cut on all three edges — its cracks are walls from the
     /// cracks on its faces to its centroid ([`EdgeCuts::walls`]).
     pub fn is_planar(&self, tet: &[u32; 4]) -> bool {
-        self.pieces(tet).len() == 2 && FACES.iter().all(|f| self.face_cut_count(tet, f) < 3)
+        self.piece_count(tet) == 2 && FACES.iter().all(|f| self.face_cut_count(tet, f) < 3)
     }
 
     fn face_cut_count(&self, tet: &[u32; 4], face: &[usize; 3]) -> usize {

@@ -296,7 +296,7 @@ impl Fracturing {
                 continue;
             }
             for &f in &self.node_elements[a as usize] {
-                if tets[f as usize].contains(&b) && f as usize != e && cuts.pieces(&tets[f as usize]).len() == 1 {
+                if tets[f as usize].contains(&b) && f as usize != e && cuts.piece_count(&tets[f as usize]) == 1 {
                     cuts.cut_element(x, &tets[f as usize], normal);
                 }
             }

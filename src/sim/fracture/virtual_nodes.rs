@@ -466,13 +466,13 @@ pub fn split_domain(domain: &Domain, cuts: &EdgeCuts) -> Result<SplitMesh, Split
     for (e, t) in tets.iter().enumerate() {
         first_replica.push(replicas.len());
         let own = domain.owned[e];
-        let pieces = cuts.pieces(t);
         let base = mesh.material_fraction(e);
         let share = base * domain.share[e];
-        if pieces.len() == 1 {
+        if cuts.piece_count(t) == 1 {
             replicas.push((e, 0b1111, share));
             continue;
         }
+        let pieces = cuts.pieces(t);
         // The owned pieces divide the owned share by their volumes.
         let vols = domain
             .piece_volumes(cuts, e)
@@ -845,43 +845,44 @@ fn fractured_surface(
         }
     };
     for (r, (&e, &mask)) in element_origin.iter().zip(element_piece).enumerate() {
+        // The fine surface's clipping draws the cracks (below); a replica holding the
+        // whole element (uncut, or a crack stopping inside it) draws only boundary
+        // faces.
+        if !domain.boundary_drawn || (mask == 0b1111 && domain.boundary[e as usize] == 0) {
+            continue;
+        }
         let orig = mesh.tets()[e as usize];
         let piece: Vec<usize> = (0..4).filter(|&k| mask & (1 << k) != 0).collect();
         let planar = cuts.is_planar(&orig);
-        if domain.boundary_drawn {
-            for (f, face) in TET_FACES.iter().enumerate() {
-                if domain.boundary[e as usize] & (1 << f) == 0 {
-                    continue;
-                }
-                let polygons = if planar {
-                    vec![cuts.face_corners(&orig, face, &piece)]
-                } else {
-                    cuts.face_regions(&orig, face)
-                        .into_iter()
-                        .filter(|(m, _)| m & mask != 0)
-                        .map(|(_, p)| p)
-                        .collect()
-                };
-                for mut corners in polygons {
-                    // Fan from a crack front's cut point on an edge inside the piece
-                    // (it lies between two corners on one line), so no triangle is
-                    // flat; else from a node.
-                    let front =
-                        |c: &Corner| matches!(*c, Corner::Cut(u, v) if mask & (1 << u) != 0 && mask & (1 << v) != 0);
-                    if let Some(k) = corners
-                        .iter()
-                        .position(front)
-                        .or_else(|| corners.iter().position(|c| matches!(c, Corner::Node(_))))
-                    {
-                        corners.rotate_left(k);
-                    }
-                    let v = corners.into_iter().map(|c| vertex(&mut surface, r, &orig, c)).collect();
-                    fan(&mut surface, &mut drawn_by, r, v, false);
-                }
+        for (f, face) in TET_FACES.iter().enumerate() {
+            if domain.boundary[e as usize] & (1 << f) == 0 {
+                continue;
             }
-        }
-        if !domain.boundary_drawn {
-            continue; // the fine surface's clipping draws the cracks (below)
+            let polygons = if planar {
+                vec![cuts.face_corners(&orig, face, &piece)]
+            } else {
+                cuts.face_regions(&orig, face)
+                    .into_iter()
+                    .filter(|(m, _)| m & mask != 0)
+                    .map(|(_, p)| p)
+                    .collect()
+            };
+            for mut corners in polygons {
+                // Fan from a crack front's cut point on an edge inside the piece
+                // (it lies between two corners on one line), so no triangle is
+                // flat; else from a node.
+                let front =
+                    |c: &Corner| matches!(*c, Corner::Cut(u, v) if mask & (1 << u) != 0 && mask & (1 << v) != 0);
+                if let Some(k) = corners
+                    .iter()
+                    .position(front)
+                    .or_else(|| corners.iter().position(|c| matches!(c, Corner::Node(_))))
+                {
+                    corners.rotate_left(k);
+                }
+                let v = corners.into_iter().map(|c| vertex(&mut surface, r, &orig, c)).collect();
+                fan(&mut surface, &mut drawn_by, r, v, false);
+            }
         }
         if planar {
             if piece.len() < 4

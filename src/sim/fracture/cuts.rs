@@ -506,48 +506,7 @@ impl EdgeCuts {
     /// part every node from the others by segments to the face centre; a single cut
     /// is a crack front ending on the edge (a corner, no segment).
     pub fn face_regions(&self, tet: &[u32; 4], face: &[usize; 3]) -> Vec<(u8, Vec<Corner>)> {
-        let cut = |a: usize, b: usize| self.get(tet[a], tet[b]).is_some();
-        let three = self.face_cut_count(tet, face) == 3;
-        let mut label = [0usize, 1, 2];
-        for i in 0..3 {
-            if !cut(face[i], face[(i + 1) % 3]) {
-                let (a, b) = (label[i], label[(i + 1) % 3]);
-                let (lo, hi) = (a.min(b), a.max(b));
-                label.iter_mut().filter(|l| **l == hi).for_each(|l| *l = lo);
-            }
-        }
-        let mut center = *face;
-        center.sort_unstable();
-        let mut regions: Vec<(u8, Vec<Corner>)> = Vec::new();
-        for l in 0..3 {
-            let mask = (0..3).filter(|&i| label[i] == l).fold(0u8, |m, i| m | (1 << face[i]));
-            if mask == 0 {
-                continue;
-            }
-            let inside = |k: usize| mask & (1 << k) != 0;
-            let mut poly = Vec::with_capacity(6);
-            for k in 0..3 {
-                let (u, v) = (face[k], face[(k + 1) % 3]);
-                if inside(u) {
-                    poly.push(Corner::Node(u));
-                }
-                if cut(u, v) && (inside(u) || inside(v)) {
-                    poly.push(Corner::Cut(u, v));
-                }
-            }
-            if three {
-                // A corner region: node, cut, (centre), cut — the centre goes between
-                // its two cut points.
-                let n = poly.len();
-                if let Some(k) =
-                    (0..n).find(|&k| matches!(poly[k], Corner::Cut(..)) && matches!(poly[(k + 1) % n], Corner::Cut(..)))
-                {
-                    poly.insert(k + 1, Corner::FaceCenter(center));
-                }
-            }
-            regions.push((mask, poly));
-        }
-        regions
+        face_regions_of(&self.pattern(tet), face)
     }
 
     /// The crack walls bounding piece `piece` (local nodes as bits; a union of pieces
@@ -557,9 +516,10 @@ impl EdgeCuts {
     /// oriented out of the piece. The pieces, each the cone from the centroid over its
     /// face regions, tile the element exactly.
     pub fn walls(&self, tet: &[u32; 4], piece: u8) -> Vec<[Corner; 3]> {
+        let pattern = self.pattern(tet);
         let mut walls = Vec::new();
         for face in &FACES {
-            for (mask, poly) in self.face_regions(tet, face) {
+            for (mask, poly) in face_regions_of(&pattern, face) {
                 if mask & piece == 0 {
                     continue;
                 }
@@ -594,4 +554,63 @@ impl EdgeCuts {
             .map(|c| self.corner_position(x, tet, c))
             .collect()
     }
+}
+
+/// The index in [`TET_EDGES`] of the edge between local nodes `a` and `b`.
+fn edge_index(a: usize, b: usize) -> usize {
+    match (a.min(b), a.max(b)) {
+        (0, 1) => 0,
+        (0, 2) => 1,
+        (0, 3) => 2,
+        (1, 2) => 3,
+        (1, 3) => 4,
+        _ => 5,
+    }
+}
+
+/// [`EdgeCuts::face_regions`] of an element whose edges are cut as `pattern`
+/// ([`EdgeCuts::pattern`]): one lookup of each edge's cut, not one per use.
+fn face_regions_of(pattern: &[bool; 6], face: &[usize; 3]) -> Vec<(u8, Vec<Corner>)> {
+    let cut = |a: usize, b: usize| pattern[edge_index(a, b)];
+    let three = (0..3).all(|i| cut(face[i], face[(i + 1) % 3]));
+    let mut label = [0usize, 1, 2];
+    for i in 0..3 {
+        if !cut(face[i], face[(i + 1) % 3]) {
+            let (a, b) = (label[i], label[(i + 1) % 3]);
+            let (lo, hi) = (a.min(b), a.max(b));
+            label.iter_mut().filter(|l| **l == hi).for_each(|l| *l = lo);
+        }
+    }
+    let mut center = *face;
+    center.sort_unstable();
+    let mut regions: Vec<(u8, Vec<Corner>)> = Vec::new();
+    for l in 0..3 {
+        let mask = (0..3).filter(|&i| label[i] == l).fold(0u8, |m, i| m | (1 << face[i]));
+        if mask == 0 {
+            continue;
+        }
+        let inside = |k: usize| mask & (1 << k) != 0;
+        let mut poly = Vec::with_capacity(6);
+        for k in 0..3 {
+            let (u, v) = (face[k], face[(k + 1) % 3]);
+            if inside(u) {
+                poly.push(Corner::Node(u));
+            }
+            if cut(u, v) && (inside(u) || inside(v)) {
+                poly.push(Corner::Cut(u, v));
+            }
+        }
+        if three {
+            // A corner region: node, cut, (centre), cut — the centre goes between
+            // its two cut points.
+            let n = poly.len();
+            if let Some(k) =
+                (0..n).find(|&k| matches!(poly[k], Corner::Cut(..)) && matches!(poly[(k + 1) % n], Corner::Cut(..)))
+            {
+                poly.insert(k + 1, Corner::FaceCenter(center));
+            }
+        }
+        regions.push((mask, poly));
+    }
+    regions
 }

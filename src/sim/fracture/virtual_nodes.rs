@@ -816,7 +816,10 @@ fn fractured_surface(
     let mut surface = EmbeddedSurface::default();
     // The replica that drew each triangle.
     let mut drawn_by: Vec<u32> = Vec::new();
-    let mut vertex_of: HashMap<(u8, u32, u32, u32), u32> = HashMap::default();
+    // Splits of blasted boxes and notched bars drew 0.4–2.1 vertices per replica: sized
+    // so the map grows once at most, not step by step.
+    let mut vertex_of: HashMap<(u8, u32, u32, u32), u32> =
+        HashMap::with_capacity_and_hasher(tets.len(), Default::default());
     let mut vertex = |surface: &mut EmbeddedSurface, r: usize, orig: &[u32; 4], c: Corner| -> u32 {
         let t = &tets[r];
         let key = match c {
@@ -1108,7 +1111,7 @@ fn make_manifold(
     // edges between the same vertices (a flattened sphere's top and bottom chord):
     // every such pair but the first gets a midpoint vertex of its own, so each edge is
     // in exactly two triangles.
-    let mut seen: HashMap<(u32, u32), u32> = HashMap::default();
+    let mut seen: HashMap<(u32, u32), u32> = HashMap::with_capacity_and_hasher(matched.len(), Default::default());
     // Midpoints per (triangle, local edge); a triangle with several split edges is
     // re-fanned once, below.
     let mut mid: HashMap<(u32, u8), u32> = HashMap::default();

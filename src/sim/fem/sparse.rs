@@ -25,24 +25,40 @@ pub struct BlockPattern {
 impl BlockPattern {
     /// The pattern of node pairs that share an element.
     pub fn from_elements(nodes: usize, tets: &[[u32; 4]]) -> Self {
-        let mut pairs: Vec<(u32, u32)> = Vec::with_capacity(tets.len() * 16);
+        // Each column node's rows (with repeats), bucketed by a counting sort, then
+        // each column's few sorted and deduplicated in place.
+        let mut start = vec![0usize; nodes + 1];
         for t in tets {
-            for &a in t {
-                for &b in t {
-                    pairs.push((b, a)); // (column node, row node)
-                }
+            for &b in t {
+                start[b as usize + 1] += 4;
             }
         }
-        pairs.sort_unstable();
-        pairs.dedup();
-        let mut adj_ptr = vec![0usize; nodes + 1];
-        for &(j, _) in &pairs {
-            adj_ptr[j as usize + 1] += 1;
-        }
         for j in 0..nodes {
-            adj_ptr[j + 1] += adj_ptr[j];
+            start[j + 1] += start[j];
         }
-        let adj: Vec<u32> = pairs.iter().map(|p| p.1).collect();
+        let mut fill = start.clone();
+        let mut rows = vec![0u32; start[nodes]];
+        for t in tets {
+            for &b in t {
+                let at = &mut fill[b as usize];
+                rows[*at..*at + 4].copy_from_slice(t);
+                *at += 4;
+            }
+        }
+        let mut adj_ptr = vec![0usize; nodes + 1];
+        let mut adj: Vec<u32> = Vec::with_capacity(rows.len() / 2);
+        for j in 0..nodes {
+            let column = &mut rows[start[j]..start[j + 1]];
+            column.sort_unstable();
+            let mut last = None;
+            for &i in column.iter() {
+                if last != Some(i) {
+                    adj.push(i);
+                    last = Some(i);
+                }
+            }
+            adj_ptr[j + 1] = adj.len();
+        }
         let mut col_ptr = Vec::with_capacity(3 * nodes + 1);
         let mut row_idx = Vec::with_capacity(9 * adj.len());
         col_ptr.push(0);

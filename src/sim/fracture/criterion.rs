@@ -71,27 +71,47 @@ pub struct CrackCandidate {
 
 /// The face neighbours of every element (elements sharing a triangle with it).
 pub fn element_neighbours(mesh: &TetMesh) -> Vec<Vec<u32>> {
-    let mut faces: Vec<([u32; 3], u32)> = Vec::with_capacity(mesh.tet_count() * 4);
-    for (e, t) in mesh.tets().iter().enumerate() {
-        for skip in 0..4 {
-            let mut f = [0u32; 3];
-            let mut k = 0;
-            for (i, &n) in t.iter().enumerate() {
-                if i != skip {
-                    f[k] = n;
-                    k += 1;
-                }
+    let face = |t: &[u32; 4], skip: usize| {
+        let mut f = [0u32; 3];
+        let mut k = 0;
+        for (i, &n) in t.iter().enumerate() {
+            if i != skip {
+                f[k] = n;
+                k += 1;
             }
-            f.sort_unstable();
-            faces.push((f, e as u32));
+        }
+        f.sort_unstable();
+        f
+    };
+    // Faces with their element, bucketed by their lowest node (a counting sort), each
+    // bucket then sorted: the order one sort of all of them would give.
+    let mut start = vec![0usize; mesh.node_count() + 1];
+    for t in mesh.tets() {
+        for skip in 0..4 {
+            start[face(t, skip)[0] as usize + 1] += 1;
         }
     }
-    faces.sort_unstable();
+    for n in 0..mesh.node_count() {
+        start[n + 1] += start[n];
+    }
+    let mut fill = start.clone();
+    let mut faces: Vec<([u32; 3], u32)> = vec![([0; 3], 0); 4 * mesh.tet_count()];
+    for (e, t) in mesh.tets().iter().enumerate() {
+        for skip in 0..4 {
+            let f = face(t, skip);
+            faces[fill[f[0] as usize]] = (f, e as u32);
+            fill[f[0] as usize] += 1;
+        }
+    }
     let mut out = vec![Vec::new(); mesh.tet_count()];
-    for w in faces.windows(2) {
-        if w[0].0 == w[1].0 {
-            out[w[0].1 as usize].push(w[1].1);
-            out[w[1].1 as usize].push(w[0].1);
+    for n in 0..mesh.node_count() {
+        let bucket = &mut faces[start[n]..start[n + 1]];
+        bucket.sort_unstable();
+        for w in bucket.windows(2) {
+            if w[0].0 == w[1].0 {
+                out[w[0].1 as usize].push(w[1].1);
+                out[w[1].1 as usize].push(w[0].1);
+            }
         }
     }
     out

@@ -1,6 +1,6 @@
 //! [`TetMesh`]: rest positions and tetrahedra, validated on construction.
 
-use std::collections::HashMap;
+use rustc_hash::FxHashMap as HashMap;
 
 use super::EmbeddedSurface;
 use crate::sim::{Real, Vec3};
@@ -318,7 +318,7 @@ fn validate_elements_inner(nodes: &[Vec3], tets: &[[u32; 4]]) -> Result<(), Mesh
     if let Some(node) = used.iter().position(|u| !u) {
         return Err(MeshError::UnreferencedNode { node });
     }
-    let mut seen: HashMap<[u32; 4], usize> = HashMap::with_capacity(tets.len());
+    let mut seen: HashMap<[u32; 4], usize> = HashMap::with_capacity_and_hasher(tets.len(), Default::default());
     for (e, t) in tets.iter().enumerate() {
         let mut key = *t;
         key.sort_unstable();

@@ -767,11 +767,13 @@ impl Body {
                 FillOrdering::NestedDissection => nd(),
                 FillOrdering::MinimumDegree => minimum_degree(&self.pattern)?,
                 FillOrdering::Auto => {
-                    let (nd, amd) = (nd(), minimum_degree(&self.pattern)?);
-                    if block_fill(&self.pattern, &nd)? <= block_fill(&self.pattern, &amd)? {
-                        nd
-                    } else {
-                        amd
+                    // Nested dissection is counted only up to minimum degree's fill.
+                    let amd = minimum_degree(&self.pattern)?;
+                    let nd = nd();
+                    let amd_fill = block_fill(&self.pattern, &amd, None);
+                    match block_fill(&self.pattern, &nd, amd_fill) {
+                        Some(_) => nd,
+                        None => amd,
                     }
                 }
             };

@@ -44,9 +44,12 @@ fn the_node_graphs_fill_predicts_the_scalar_factors_fill_exactly() {
         ("identity", (0..n as u32).collect()),
     ];
     for (name, order) in orders {
-        let blocks = block_fill(&pattern, &order).unwrap();
+        let blocks = block_fill(&pattern, &order, None).unwrap();
         // Nine entries per block below the diagonal, six in each diagonal block.
         assert_eq!(9 * blocks - 3 * n, scalar_fill(&pattern, &order), "{name}");
+        // Counting stops once past a budget (the fill of the order compared with).
+        assert_eq!(block_fill(&pattern, &order, Some(blocks)), Some(blocks), "{name}");
+        assert_eq!(block_fill(&pattern, &order, Some(blocks - 1)), None, "{name}");
     }
 }
 

@@ -9,11 +9,8 @@
 //! compares the two.
 
 use faer::dyn_stack::{MemBuffer, MemStack};
-use faer::perm::PermRef;
 use faer::sparse::SymbolicSparseColMatRef;
-use faer::sparse::linalg::SupernodalThreshold;
 use faer::sparse::linalg::amd;
-use faer::sparse::linalg::cholesky::{CholeskySymbolicParams, SymmetricOrdering, factorize_symbolic_cholesky};
 
 use super::{BlockPattern, SolveError};
 use crate::sim::Vec3;
@@ -133,22 +130,38 @@ pub fn minimum_degree(pattern: &BlockPattern) -> Result<Vec<u32>, SolveError> {
 /// Node blocks of the Cholesky factor of `pattern`'s matrices in the node order
 /// `order` (the lower triangle, diagonal blocks included): each block below the
 /// diagonal is nine stored entries, each diagonal one six, so orders compare by it as
-/// by the scalar factor's fill, at a ninth of the cost of analysing that.
-pub fn block_fill(pattern: &BlockPattern, order: &[u32]) -> Result<usize, SolveError> {
+/// by the scalar factor's fill. Counted by walking each row's subtree of the
+/// elimination tree (Liu), in time proportional to the count; `None` as soon as it
+/// passes `budget`, so a poor order costs no more than the order it is compared with.
+pub fn block_fill(pattern: &BlockPattern, order: &[u32], budget: Option<usize>) -> Option<usize> {
+    const NONE: u32 = u32::MAX;
     let n = pattern.nodes;
-    let (col_ptr, row_idx) = node_graph(pattern);
-    let graph = SymbolicSparseColMatRef::new_checked(n, n, &col_ptr, None, &row_idx);
-    let fwd: Vec<usize> = order.iter().map(|&i| i as usize).collect();
-    let mut inv = vec![0usize; n];
-    for (new, &old) in fwd.iter().enumerate() {
-        inv[old] = new;
+    let mut position = vec![0u32; n];
+    for (k, &node) in order.iter().enumerate() {
+        position[node as usize] = k as u32;
     }
-    let params = CholeskySymbolicParams {
-        supernodal_flop_ratio_threshold: SupernodalThreshold::FORCE_SIMPLICIAL,
-        ..Default::default()
-    };
-    let ordering = SymmetricOrdering::Custom(PermRef::new_checked(&fwd, &inv, n));
-    let symbolic = factorize_symbolic_cholesky(graph, faer::Side::Lower, ordering, params)
-        .map_err(|e| SolveError::Factorization(format!("{e:?}")))?;
-    Ok(symbolic.len_val())
+    let mut parent = vec![NONE; n];
+    let mut visited = vec![NONE; n];
+    let (mut count, budget) = (n, budget.unwrap_or(usize::MAX));
+    for (k, &node) in order.iter().enumerate() {
+        let k = k as u32;
+        visited[k as usize] = k;
+        for &neighbour in pattern.neighbours(node) {
+            let mut i = position[neighbour as usize];
+            // Row k of the factor: the path from each earlier neighbour up the
+            // elimination tree to the first node already on it.
+            while i < k && visited[i as usize] != k {
+                visited[i as usize] = k;
+                if parent[i as usize] == NONE {
+                    parent[i as usize] = k;
+                }
+                count += 1;
+                i = parent[i as usize];
+            }
+        }
+        if count > budget {
+            return None;
+        }
+    }
+    Some(count)
 }

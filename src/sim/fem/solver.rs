@@ -131,7 +131,7 @@ impl SystemSolver {
                     .try_reserve_exact(symbolic.len_val())
                     .map_err(|_| SolveError::Factorization("out of memory".into()))?;
                 values.resize(symbolic.len_val(), 0.0);
-                let par = faer::get_global_parallelism();
+                let par = factor_parallelism(symbolic.len_val());
                 let mut mem =
                     MemBuffer::try_new(symbolic.factorize_numeric_llt_scratch::<Real>(par, Default::default()))
                         .map_err(|_| SolveError::Factorization("out of memory".into()))?;
@@ -285,6 +285,25 @@ impl SystemSolver {
 /// the pool's threads waking and yielding around factor-preconditioned iterations).
 fn solve_parallelism() -> faer::Par {
     faer::Par::Seq
+}
+
+/// Factors below this many stored entries (80 MB) are factorised on one thread.
+/// Measured on 2 cores (2026-12-18, two runs each): with faer's pool the notched bar's
+/// refactorisations (1.7M-entry factors; `bench notched_bar --res 6`) took 27.7 / 27.5
+/// ms per step against 13.3 / 13.9 on one thread, the soft 10K torus drop's mean step
+/// 97 / 95 ms against 83 / 80, and the 100K torus's 47M-entry factor the same either
+/// way (1.6–1.7 s); machines with more cores may gain from the pool sooner.
+const PARALLEL_FACTOR_ENTRIES: usize = 10_000_000;
+
+/// The parallelism of a numeric factorisation with `entries` stored entries: one
+/// thread unless the factor is large ([`PARALLEL_FACTOR_ENTRIES`]), else faer's
+/// global setting.
+fn factor_parallelism(entries: usize) -> faer::Par {
+    if entries < PARALLEL_FACTOR_ENTRIES {
+        faer::Par::Seq
+    } else {
+        faer::get_global_parallelism()
+    }
 }
 
 fn dot(a: &[Real], b: &[Real]) -> Real {

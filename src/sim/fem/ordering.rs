@@ -1,5 +1,8 @@
-//! Fill-reducing ordering for the sparse Cholesky factor: geometric nested dissection
-//! of the node graph, expanded to three degrees of freedom per node.
+//! Fill-reducing ordering for the sparse Cholesky factor, on the node graph (a node's
+//! three degrees of freedom share their neighbours, so the scalar matrix adds nothing
+//! but nine times the entries): geometric nested dissection, minimum degree, and the
+//! fill of a node order's factor to choose between them, each order expanded to three
+//! degrees of freedom per node.
 //!
 //! A mesh's nodes are split at the median of their longest extent; the nodes of one
 //! half that touch the other form the separator, numbered last, and each half is

@@ -283,8 +283,8 @@ impl EdgeCuts {
             return 1;
         }
         let mut root = [0u8, 1, 2, 3];
-        // Relabelling along uncut edges until nothing changes: at most three passes
-        // over six edges join four nodes.
+        // Each node takes the least label across its uncut edges; every pass carries
+        // labels one edge further at least, and a path joins four nodes in three.
         for _ in 0..3 {
             for (k, &(i, j)) in TET_EDGES.iter().enumerate() {
                 if !cut[k] {

@@ -83,26 +83,15 @@ pub fn element_neighbours(mesh: &TetMesh) -> Vec<Vec<u32>> {
         f.sort_unstable();
         f
     };
-    // Faces with their element, bucketed by their lowest node (a counting sort), each
-    // bucket then sorted: the order one sort of all of them would give.
-    let mut start = vec![0usize; mesh.node_count() + 1];
-    for t in mesh.tets() {
-        for skip in 0..4 {
-            start[face(t, skip)[0] as usize + 1] += 1;
-        }
-    }
-    for n in 0..mesh.node_count() {
-        start[n + 1] += start[n];
-    }
-    let mut fill = start.clone();
-    let mut faces: Vec<([u32; 3], u32)> = vec![([0; 3], 0); 4 * mesh.tet_count()];
-    for (e, t) in mesh.tets().iter().enumerate() {
-        for skip in 0..4 {
-            let f = face(t, skip);
-            faces[fill[f[0] as usize]] = (f, e as u32);
-            fill[f[0] as usize] += 1;
-        }
-    }
+    // Faces with their element, bucketed by their lowest node, each bucket then
+    // sorted: the order one sort of all of them would give.
+    let faces = || {
+        mesh.tets()
+            .iter()
+            .enumerate()
+            .flat_map(move |(e, t)| (0..4).map(move |skip| (face(t, skip), e as u32)))
+    };
+    let (mut faces, start) = crate::sim::bucket_by(mesh.node_count(), faces, |(f, _)| f[0] as usize);
     let mut out = vec![Vec::new(); mesh.tet_count()];
     for n in 0..mesh.node_count() {
         let bucket = &mut faces[start[n]..start[n + 1]];

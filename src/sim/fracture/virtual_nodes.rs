@@ -1016,30 +1016,21 @@ fn make_manifold(
     // the lower vertex (a counting sort), then each bucket (a vertex's few edges)
     // sorted by the higher one: the order a sort of all of them by edge would give.
     const BACK: u32 = 1 << 31;
-    let mut bucket = vec![0u32; surface.vertex_tet.len() + 1];
-    for tri in tris {
-        for k in 0..3 {
-            bucket[tri[k].min(tri[(k + 1) % 3]) as usize + 1] += 1;
-        }
-    }
-    for v in 1..bucket.len() {
-        bucket[v] += bucket[v - 1];
-    }
-    let mut fill = bucket.clone();
-    let mut half: Vec<(u32, u32)> = vec![(0, 0); 3 * tris.len()];
-    for (t, tri) in tris.iter().enumerate() {
-        for k in 0..3 {
-            let (a, b) = (tri[k], tri[(k + 1) % 3]);
-            let slot = &mut fill[a.min(b) as usize];
-            half[*slot as usize] = (a.max(b), (3 * t + k) as u32 | if a > b { BACK } else { 0 });
-            *slot += 1;
-        }
-    }
+    let half_edges = || {
+        tris.iter().enumerate().flat_map(|(t, tri)| {
+            (0..3).map(move |k| {
+                let (a, b) = (tri[k], tri[(k + 1) % 3]);
+                (a.min(b), a.max(b), (3 * t + k) as u32 | if a > b { BACK } else { 0 })
+            })
+        })
+    };
+    let (half, bucket) = crate::sim::bucket_by(surface.vertex_tet.len(), half_edges, |&(low, _, _)| low as usize);
+    let mut half: Vec<(u32, u32)> = half.into_iter().map(|(_, high, h)| (high, h)).collect();
     // Corners (3 t + k) joined into fans.
     let mut parent: Vec<u32> = (0..(3 * tris.len()) as u32).collect();
     let mut matched: Vec<(u32, u32)> = Vec::new();
     for low in 0..bucket.len() - 1 {
-        let edges = &mut half[bucket[low] as usize..bucket[low + 1] as usize];
+        let edges = &mut half[bucket[low]..bucket[low + 1]];
         edges.sort_unstable();
         let mut start = 0;
         while start < edges.len() {

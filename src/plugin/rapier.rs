@@ -995,7 +995,9 @@ pub(crate) fn snapshot_bodies(
 struct BodyQuery<'b> {
     contacts: &'b mut BodyContacts,
     this: Entity,
-    candidates: Vec<usize>,
+    /// The bodies whose bounds this body's step may reach (but not those it is
+    /// parting from), with their place in the solve if they are in it.
+    candidates: Vec<(usize, Option<usize>)>,
     friction: Real,
     restitution: Real,
 }
@@ -1003,24 +1005,24 @@ struct BodyQuery<'b> {
 impl ContactQuery for BodyQuery<'_> {
     fn begin(&mut self, min: &SimVec3, max: &SimVec3) -> bool {
         let this = self.contacts.index.get(&self.this).copied();
-        self.candidates = (0..self.contacts.snapshots.len())
+        let contacts = &*self.contacts;
+        // Looked up once per body here, not once per queried point.
+        self.candidates = (0..contacts.snapshots.len())
             .filter(|&i| Some(i) != this)
             .filter(|&i| {
-                let s = &self.contacts.snapshots[i];
+                let s = &contacts.snapshots[i];
                 (0..3).all(|d| s.min[d] <= max[d] && s.max[d] >= min[d])
             })
+            .filter(|&i| !contacts.opening.contains(&pair(self.this, contacts.entities[i])))
+            .map(|i| (i, contacts.solving.get(&contacts.entities[i]).copied()))
             .collect();
         !self.candidates.is_empty()
     }
 
     fn query(&mut self, from: &SimVec3, to: &SimVec3, margin: Real, out: &mut Vec<ContactPoint>) {
-        for &i in &self.candidates {
+        for &(i, partner) in &self.candidates {
             let entity = self.contacts.entities[i];
-            if self.contacts.opening.contains(&pair(self.this, entity)) {
-                continue;
-            }
             // Swept relative to the other body's own motion this step.
-            let partner = self.contacts.solving.get(&entity).copied();
             let snapshot = &mut self.contacts.snapshots[i];
             let to = to - snapshot.shift;
             let reach = (to - from).norm() + margin;

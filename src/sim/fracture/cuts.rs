@@ -278,22 +278,7 @@ impl EdgeCuts {
     /// The number of the element's material pieces ([`EdgeCuts::pieces`]), without
     /// building them.
     pub fn piece_count(&self, tet: &[u32; 4]) -> usize {
-        let cut = self.pattern(tet);
-        if cut == [false; 6] {
-            return 1;
-        }
-        let mut root = [0u8, 1, 2, 3];
-        // Each node takes the least label across its uncut edges; every pass carries
-        // labels one edge further at least, and a path joins four nodes in three.
-        for _ in 0..3 {
-            for (k, &(i, j)) in TET_EDGES.iter().enumerate() {
-                if !cut[k] {
-                    let m = root[i].min(root[j]);
-                    (root[i], root[j]) = (m, m);
-                }
-            }
-        }
-        (0..4).filter(|&i| root[i] == i as u8).count()
+        piece_count_of(&self.pattern(tet))
     }
 
     /// The element's material pieces: the connected components of its local nodes
@@ -490,13 +475,8 @@ impl EdgeCuts {
     /// pieces, or a face cut on all three edges — its cracks are walls from the
     /// cracks on its faces to its centroid ([`EdgeCuts::walls`]).
     pub fn is_planar(&self, tet: &[u32; 4]) -> bool {
-        self.piece_count(tet) == 2 && FACES.iter().all(|f| self.face_cut_count(tet, f) < 3)
-    }
-
-    fn face_cut_count(&self, tet: &[u32; 4], face: &[usize; 3]) -> usize {
-        (0..3)
-            .filter(|&i| self.get(tet[face[i]], tet[face[(i + 1) % 3]]).is_some())
-            .count()
+        let pattern = self.pattern(tet);
+        piece_count_of(&pattern) == 2 && !FACES.iter().any(|f| all_cut(&pattern, f))
     }
 
     /// The regions the cuts divide face `face` (local nodes, outward order) into, as
@@ -568,11 +548,35 @@ fn edge_index(a: usize, b: usize) -> usize {
     }
 }
 
+/// [`EdgeCuts::piece_count`] of an element whose edges are cut as `pattern`.
+fn piece_count_of(cut: &[bool; 6]) -> usize {
+    if *cut == [false; 6] {
+        return 1;
+    }
+    let mut root = [0u8, 1, 2, 3];
+    // Each node takes the least label across its uncut edges; every pass carries
+    // labels one edge further at least, and a path joins four nodes in three.
+    for _ in 0..3 {
+        for (k, &(i, j)) in TET_EDGES.iter().enumerate() {
+            if !cut[k] {
+                let m = root[i].min(root[j]);
+                (root[i], root[j]) = (m, m);
+            }
+        }
+    }
+    (0..4).filter(|&i| root[i] == i as u8).count()
+}
+
+/// Whether all three edges of face `face` (local nodes) are cut under `pattern`.
+fn all_cut(pattern: &[bool; 6], face: &[usize; 3]) -> bool {
+    (0..3).all(|i| pattern[edge_index(face[i], face[(i + 1) % 3])])
+}
+
 /// [`EdgeCuts::face_regions`] of an element whose edges are cut as `pattern`
 /// ([`EdgeCuts::pattern`]): one lookup of each edge's cut, not one per use.
 fn face_regions_of(pattern: &[bool; 6], face: &[usize; 3]) -> Vec<(u8, Vec<Corner>)> {
     let cut = |a: usize, b: usize| pattern[edge_index(a, b)];
-    let three = (0..3).all(|i| cut(face[i], face[(i + 1) % 3]));
+    let three = all_cut(pattern, face);
     let mut label = [0usize, 1, 2];
     for i in 0..3 {
         if !cut(face[i], face[(i + 1) % 3]) {

@@ -11,7 +11,8 @@ use crate::sim::contact::ContactSettings;
 use crate::sim::fem::FillOrdering;
 use crate::sim::fracture::{CrackCriterion, Fracturing};
 use crate::sim::{
-    Body, BodySettings, ElasticMaterial, ElementModel, LinearSolver, MassModel, TetMesh, Vec3 as SimVec3,
+    Body, BodySettings, CorotatedSystem, ElasticMaterial, ElementModel, LinearSolver, MassModel, TetMesh,
+    Vec3 as SimVec3,
 };
 
 /// Global simulation settings (a resource; change it at any time, new bodies and the
@@ -34,6 +35,9 @@ pub struct FractureSettings {
     /// [`FillOrdering::Auto`] (the smaller factor of nested dissection and minimum
     /// degree).
     pub ordering: FillOrdering,
+    /// How corotational bodies' implicit systems follow their elements' rotations.
+    /// Default [`CorotatedSystem::Exact`].
+    pub corotated: CorotatedSystem,
     /// A body whose every node moves slower than this, m/s, for [`Self::sleep_time`]
     /// falls asleep: it is no longer stepped (it is at rest, so stepping would not move
     /// it) until a force or an impulse arrives, gravity changes, or [`Sleeping`] is
@@ -142,6 +146,7 @@ impl Default for FractureSettings {
             solver: b.solver,
             gravity: Vec3::new(0.0, -9.81, 0.0),
             ordering: b.ordering,
+            corotated: b.corotated,
             sleep_speed: 1e-3,
             sleep_time: 0.5,
             crack: CrackCriterion::default(),
@@ -159,6 +164,7 @@ impl FractureSettings {
             solver: self.solver,
             gravity: SimVec3::new(self.gravity.x as f64, self.gravity.y as f64, self.gravity.z as f64),
             ordering: self.ordering,
+            corotated: self.corotated,
         }
     }
 }

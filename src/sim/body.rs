@@ -49,6 +49,55 @@ pub struct BodySettings {
     pub gravity: Vec3,
     /// Fill-reducing ordering of the direct solver. Default [`FillOrdering::Auto`].
     pub ordering: FillOrdering,
+    /// How a corotational body's system follows its elements' rotations (the direct
+    /// solver). Default [`CorotatedSystem::Exact`].
+    pub corotated: CorotatedSystem,
+}
+
+/// How the implicit system of a corotational body with the direct solver follows its
+/// elements' rotations. Either way the elastic force is the current rotations' (the
+/// corotated `Σ_e R K_e (Rᵀ p − x)`); what differs is the matrix the step inverts.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum CorotatedSystem {
+    /// Every step assembles the matrix of its own rotations and solves it to a
+    /// relative residual of 1e-8 (CG preconditioned by the kept factor, refactored
+    /// when that stops converging): the linearised implicit step exactly.
+    Exact,
+    /// The kept factor's matrix, turned with the body, is the step's system while
+    /// every element stays near the rotation it had (turned with the body) when the
+    /// factor was made: one solve per step, no assembly (a lagged Jacobian, as in a
+    /// modified Newton step). Past it the step is [`CorotatedSystem::Exact`]'s. The
+    /// implicit stiffness of an element turned by `θ` is off by about `2θ` of itself,
+    /// which changes the step's numerical damping, not its forces or its rest state.
+    /// "Near" is `max_drift` (the accuracy) or, where less, what keeps the step
+    /// stable: misplaced stiffness must stay a fraction of what the nodes' masses hold
+    /// at this Δt, a drift that falls with the squared Courant number `(c Δt / h)²`
+    /// (glass at 1/60 s: about 10⁻⁹ rad, below the rotation search's own tolerance,
+    /// so a stiff body keeps a lagged matrix while its elements keep the factor's
+    /// rotations — falling, thrown, resting undisturbed — and takes exact steps while
+    /// it deforms or spins).
+    Lagged {
+        /// Largest rotation of any element away from the factor's, rad (less where
+        /// stability needs it). Default [`CorotatedSystem::DEFAULT_DRIFT`].
+        max_drift: Real,
+    },
+}
+
+impl CorotatedSystem {
+    /// [`CorotatedSystem::Lagged`]'s default drift, rad (about 0.3°). Measured on a
+    /// cantilever (1 m × 0.1 m × 0.1 m, 20 × 2 × 2 cells, released from rest under
+    /// gravity, 300 steps at 1/60 s): the largest deviation from the exact steps'
+    /// trajectory, relative to the largest displacement, was 2·10⁻⁶, 1.7·10⁻⁴,
+    /// 1.0·10⁻³ and 2.4·10⁻⁴ for E = 10⁶, 10⁷, 10⁸ and 10⁹ Pa (0.02 rad: 5·10⁻⁴, 10⁻²,
+    /// 2·10⁻² and 2.4·10⁻⁴), with the same energy at the end to four digits.
+    pub const DEFAULT_DRIFT: Real = 0.005;
+
+    /// [`CorotatedSystem::Lagged`] with the default drift.
+    pub fn lagged() -> Self {
+        Self::Lagged {
+            max_drift: Self::DEFAULT_DRIFT,
+        }
+    }
 }
 
 impl Default for BodySettings {
@@ -59,6 +108,7 @@ impl Default for BodySettings {
             solver: LinearSolver::Direct,
             gravity: Vec3::new(0.0, -9.81, 0.0),
             ordering: FillOrdering::Auto,
+            corotated: CorotatedSystem::Exact,
         }
     }
 }
@@ -95,6 +145,9 @@ pub struct StepStats {
     pub refactored: bool,
     /// Conjugate-gradient iterations (0 for the direct solver).
     pub iterations: usize,
+    /// Whether the step solved a lagged system ([`CorotatedSystem::Lagged`]): the
+    /// kept factor's matrix, one solve.
+    pub lagged: bool,
 }
 
 /// Corotational elements with the direct solver: CG iterations allowed with a stale
@@ -104,6 +157,10 @@ const REUSE_ITERATIONS: usize = 8;
 /// linearly implicit step's own truncation error (measured: 4 iterations median on a
 /// swinging 10K-element torus, 3× faster than refactoring every step).
 const REUSE_TOLERANCE: Real = 1e-8;
+
+/// The fraction of a node's mass a lagged matrix may misplace of an element's
+/// implicit stiffness (see [`Body::lag_limits`]).
+const LAG_STABILITY: Real = 0.25;
 
 /// Most nodes a contact sample is a combination of (an edge midpoint: two vertices,
 /// each inside an element of four).
@@ -136,6 +193,12 @@ struct System {
     /// lumped or consistent mass is unchanged by it), so the factor is applied as
     /// `G A⁻¹ Gᵀ`, the turned body's inverse, by the step and by its contacts.
     turned: UnitQuaternion<Real>,
+    /// A corotational body's element rotations the factor's matrix was assembled
+    /// with (before `turned`), for [`CorotatedSystem::Lagged`]; empty otherwise.
+    rotations: Vec<UnitQuaternion<Real>>,
+    /// Per element, the least `|q · q_f|` (the cosine of half the angle between its
+    /// rotation `q` and the factor's `q_f`) a lagged step accepts.
+    least_dot: Vec<Real>,
 }
 
 impl System {
@@ -162,6 +225,22 @@ fn turn_nodes(x: &mut [Real], r: &Mat3) {
     }
 }
 
+/// Where contact tests a body's surface: each point a combination of nodes.
+struct Samples {
+    points: Vec<([u32; SAMPLE_NODES], [Real; SAMPLE_NODES])>,
+    /// The nodes the points combine, each once.
+    nodes: Vec<u32>,
+    /// Whether every point is a convex combination (no negative weight), so that it
+    /// lies in the box of its nodes.
+    convex: bool,
+}
+
+/// The corotated elements' rotations and stresses (Pa) at one configuration.
+struct Corotated {
+    rotations: Vec<UnitQuaternion<Real>>,
+    stresses: Vec<Mat3>,
+}
+
 /// A deformable body: a [`TetMesh`], a [`ElasticMaterial`] and the simulation state.
 pub struct Body {
     mesh: TetMesh,
@@ -180,6 +259,16 @@ pub struct Body {
     node_mass: Vec<Real>,
     stiffness: SymMatrix,
     rotations: Vec<UnitQuaternion<Real>>,
+    /// The element rotations `stiffness` was assembled with, kept for
+    /// [`CorotatedSystem::Lagged`] (its factor's); empty otherwise.
+    stiffness_rotations: Vec<UnitQuaternion<Real>>,
+    /// Whether `stiffness` is older than the last step's rotations (a lagged step
+    /// assembles nothing).
+    stiffness_stale: bool,
+    /// The corotated elements' rotations and stresses where the body is now (see
+    /// [`Body::corotated`]): the fracture criterion after a step and the next step's
+    /// elastic force share them.
+    current: std::sync::OnceLock<Corotated>,
     system: Option<System>,
     symbolic: Option<SymbolicFactor>,
     time: Real,
@@ -195,6 +284,9 @@ pub struct Body {
     /// The embedded surface's edges (vertex pairs as first met, each once), found when contact
     /// first samples their midpoints (the surface never changes in a body).
     surface_edges: std::sync::OnceLock<Vec<(u32, u32)>>,
+    /// Contact's samples of the surface, without and with edge midpoints, made on
+    /// first use (see [`Body::contact_samples`]).
+    samples: [std::sync::OnceLock<Samples>; 2],
     /// Counts the system's factorisations: the factor behind `A⁻¹` changes with it.
     factor_generation: u64,
     /// `A⁻¹` among the nodes of the last contact solve, kept while the factor is the
@@ -240,6 +332,9 @@ impl Body {
             node_mass: vec![0.0; nodes],
             stiffness: SymMatrix::zeros(pattern.clone()),
             rotations: vec![UnitQuaternion::identity(); mesh.tet_count()],
+            stiffness_rotations: Vec::new(),
+            stiffness_stale: false,
+            current: std::sync::OnceLock::new(),
             rest,
             shapes,
             slots,
@@ -254,6 +349,7 @@ impl Body {
             contact_warm: Default::default(),
             impact: None,
             surface_edges: std::sync::OnceLock::new(),
+            samples: Default::default(),
             factor_generation: 0,
             delassus: Default::default(),
         };
@@ -284,6 +380,13 @@ impl Body {
         self.mass = mass;
         self.node_mass = node_mass;
         self.stiffness = self.assemble_stiffness(|e, g| *g = self.shapes[e].grads);
+        self.current.take();
+        self.stiffness_rotations = match self.settings.corotated {
+            CorotatedSystem::Lagged { .. } => vec![UnitQuaternion::identity(); self.mesh.tet_count()],
+            CorotatedSystem::Exact => Vec::new(),
+        };
+        self.stiffness_stale = self.settings.model == ElementModel::Corotational
+            && self.rotations.iter().any(|q| *q != UnitQuaternion::identity());
         self.system = None;
     }
 
@@ -306,6 +409,16 @@ impl Body {
             }
         }
         k
+    }
+
+    /// The corotated `K` of element rotations `rotations`.
+    fn corotated_stiffness(&self, rotations: &[UnitQuaternion<Real>]) -> SymMatrix {
+        self.assemble_stiffness(|e, g| {
+            let r = rotations[e].to_rotation_matrix().into_inner();
+            for a in 0..4 {
+                g[a] = r * self.shapes[e].grads[a];
+            }
+        })
     }
 
     /// The mesh.
@@ -406,6 +519,7 @@ impl Body {
             let p = f(i, &self.mesh.nodes()[i]);
             self.positions[3 * i..3 * i + 3].copy_from_slice(p.as_slice());
         }
+        self.current.take();
     }
 
     /// Moves the body rigidly: every node from `p` to `rotation (p − from) + to`, m
@@ -418,6 +532,7 @@ impl Body {
             let p = rotation * (vec3(&self.positions, i) - from) + to;
             self.positions[3 * i..3 * i + 3].copy_from_slice(p.as_slice());
         }
+        self.current.take();
         if self.settings.model == ElementModel::Corotational {
             self.turn_frames(rotation);
         }
@@ -426,6 +541,7 @@ impl Body {
     /// Turns the corotated elements' rotations by `rotation`, and the direct
     /// solver's factor frame with them (CG rebuilds its system every step).
     fn turn_frames(&mut self, rotation: &UnitQuaternion<Real>) {
+        self.current.take();
         self.rotations.iter_mut().for_each(|q| *q = rotation * *q);
         if let Some(system) = self
             .system
@@ -662,18 +778,20 @@ impl Body {
 
     /// The elastic force term `g` of the step: `K (p − x)` for linear elements,
     /// `Σ_e R K_e (Rᵀ p − x)` for corotational ones, N (the force on the nodes is `−g`).
-    fn elastic_term(&self, rotations: &[UnitQuaternion<Real>], out: &mut [Real]) {
+    /// `corotated` holds the corotational elements' rotations and stresses (it is
+    /// found here when `None`).
+    fn elastic_term(&self, corotated: Option<&Corotated>, out: &mut [Real]) {
         match self.settings.model {
             ElementModel::Linear => {
                 let u = self.displacements_less_rigid();
                 self.stiffness.mul_vec(&u, out);
             }
             ElementModel::Corotational => {
+                let c = corotated.unwrap_or_else(|| self.corotated());
                 out.iter_mut().for_each(|v| *v = 0.0);
-                let (lambda, mu) = (self.material.lambda(), self.material.mu());
                 for (e, t) in self.mesh.tets().iter().enumerate() {
-                    let r = rotations[e].to_rotation_matrix().into_inner();
-                    let sigma = self.corotated_stress(e, t, &r, lambda, mu);
+                    let r = c.rotations[e].to_rotation_matrix().into_inner();
+                    let sigma = c.stresses[e];
                     for a in 0..4 {
                         let f = sigma * (r * self.shapes[e].grads[a]) * self.shapes[e].volume;
                         let i = 3 * t[a] as usize;
@@ -708,15 +826,25 @@ impl Body {
         f
     }
 
-    /// Element rotations for the current positions, warm-started from `from`.
-    fn current_rotations(&self, from: &[UnitQuaternion<Real>]) -> Vec<UnitQuaternion<Real>> {
-        (0..self.mesh.tet_count())
-            .map(|e| {
-                let mut q = from[e];
-                extract_rotation(&self.deformation_gradient(e), &mut q, 20);
-                q
-            })
-            .collect()
+    /// The corotated elements' rotations for the current positions (the search
+    /// warm-started from the kept ones) and their stresses.
+    fn corotated_now(&self) -> Corotated {
+        let (lambda, mu) = (self.material.lambda(), self.material.mu());
+        let (mut rotations, mut stresses) = (Vec::with_capacity(self.rotations.len()), Vec::new());
+        stresses.reserve_exact(self.rotations.len());
+        for (e, t) in self.mesh.tets().iter().enumerate() {
+            let mut q = self.rotations[e];
+            extract_rotation(&self.deformation_gradient(e), &mut q, 20);
+            rotations.push(q);
+            stresses.push(self.corotated_stress(e, t, &q.to_rotation_matrix().into_inner(), lambda, mu));
+        }
+        Corotated { rotations, stresses }
+    }
+
+    /// [`Self::corotated_now`], found once per configuration: kept until the
+    /// positions, the kept rotations or the material change.
+    fn corotated(&self) -> &Corotated {
+        self.current.get_or_init(|| self.corotated_now())
     }
 
     /// Builds `A = (1 + Δt α) M + (Δt β + Δt²) K + Δt μ I` with pinned rows and
@@ -746,11 +874,19 @@ impl Body {
     fn build_system(&mut self, dt: Real, a: SymMatrix) -> Result<(), SolveError> {
         self.ensure_symbolic()?;
         let solver = SystemSolver::new(&a, self.settings.solver, self.symbolic.as_ref())?;
+        let (rotations, least_dot) = match (self.settings.model, self.settings.corotated) {
+            (ElementModel::Corotational, CorotatedSystem::Lagged { max_drift }) => {
+                (self.stiffness_rotations.clone(), self.lag_limits(dt, max_drift))
+            }
+            _ => (Vec::new(), Vec::new()),
+        };
         self.system = Some(System {
             dt,
             a,
             solver,
             turned: UnitQuaternion::identity(),
+            rotations,
+            least_dot,
         });
         self.factor_generation += 1;
         Ok(())
@@ -863,23 +999,42 @@ impl Body {
         if !(dt.is_finite() && dt > 0.0) {
             return Err(StepError::InvalidTimeStep(dt));
         }
-        let n = self.dof_count();
         let mut stats = StepStats::default();
         self.impact = None;
-        let rotations = match self.settings.model {
+        // The elements' rotations and stresses where the body is (often found already,
+        // by the fracture criterion after the last step).
+        let corotated = match self.settings.model {
             ElementModel::Linear => None,
-            ElementModel::Corotational => {
-                let rot = self.current_rotations(&self.rotations);
-                self.stiffness = self.assemble_stiffness(|e, g| {
-                    let r = rot[e].to_rotation_matrix().into_inner();
-                    for a in 0..4 {
-                        g[a] = r * self.shapes[e].grads[a];
-                    }
-                });
-                Some(rot)
-            }
+            ElementModel::Corotational => Some(self.current.take().unwrap_or_else(|| self.corotated_now())),
         };
         let same_dt = self.system.as_ref().is_some_and(|s| s.dt.to_bits() == dt.to_bits());
+        if let (Some(c), CorotatedSystem::Lagged { .. }) = (&corotated, self.settings.corotated)
+            && same_dt
+            && self.settings.solver == LinearSolver::Direct
+            && self.within_drift(&c.rotations)
+        {
+            // The kept factor is the step's system: one solve, nothing assembled.
+            let mut v = self.step_rhs(dt, corotated.as_ref());
+            self.system
+                .as_ref()
+                .expect("same_dt implies a system")
+                .inverse_turned(&mut v, 1);
+            self.stiffness_stale = true;
+            stats.lagged = true;
+            return Ok(Predicted {
+                v,
+                rotations: corotated.map(|c| c.rotations),
+                stats,
+                sliding: Vec::new(),
+            });
+        }
+        if let Some(Corotated { rotations: rot, .. }) = &corotated {
+            self.stiffness = self.corotated_stiffness(rot);
+            self.stiffness_stale = false;
+            if matches!(self.settings.corotated, CorotatedSystem::Lagged { .. }) {
+                self.stiffness_rotations.clone_from(rot);
+            }
+        }
         // The corotated matrix changes every step. With the direct solver, the factor
         // of an earlier step's matrix, applied in the frame the body has turned to
         // since, preconditions CG on the new one (one iteration for a body turning as
@@ -900,18 +1055,7 @@ impl Body {
             self.build_system(dt, a)?;
             stats.refactored = true;
         }
-        let mut elastic = vec![0.0; n];
-        self.elastic_term(rotations.as_deref().unwrap_or(&self.rotations), &mut elastic);
-        let mut rhs = vec![0.0; n];
-        self.mass_times(&self.velocities, &mut rhs);
-        let g = self.settings.gravity;
-        for i in 0..n {
-            let f_ext = self.forces[i] + self.node_mass[i / 3] * g[i % 3];
-            rhs[i] += self.impulses[i] - dt * (elastic[i] - f_ext);
-            if self.pinned[i] {
-                rhs[i] = 0.0;
-            }
-        }
+        let rhs = self.step_rhs(dt, corotated.as_ref());
         let mut v = self.velocities.clone();
         let system = self.system.as_ref().expect("built above");
         let nearby = if reuse_factor {
@@ -938,10 +1082,72 @@ impl Body {
         }
         Ok(Predicted {
             v,
-            rotations,
+            rotations: corotated.map(|c| c.rotations),
             stats,
             sliding: Vec::new(),
         })
+    }
+
+    /// The implicit step's right-hand side `M v + J − Δt (g − f_ext)` with the elastic
+    /// term `g` (of `corotated`, for corotational elements), zero on pinned components.
+    fn step_rhs(&self, dt: Real, corotated: Option<&Corotated>) -> Vec<Real> {
+        let n = self.dof_count();
+        let mut elastic = vec![0.0; n];
+        self.elastic_term(corotated, &mut elastic);
+        let mut rhs = vec![0.0; n];
+        self.mass_times(&self.velocities, &mut rhs);
+        let g = self.settings.gravity;
+        for i in 0..n {
+            let f_ext = self.forces[i] + self.node_mass[i / 3] * g[i % 3];
+            rhs[i] += self.impulses[i] - dt * (elastic[i] - f_ext);
+            if self.pinned[i] {
+                rhs[i] = 0.0;
+            }
+        }
+        rhs
+    }
+
+    /// Per element, the cosine of half the largest rotation away from the factor's a
+    /// lagged step at `dt` takes: `max_drift`, or less where the element is stiff
+    /// against its mass at this step. A lagged matrix misplaces about `2 θ` of each
+    /// element's implicit stiffness `c_K k_e` (`c_K = Δt² + Δt β`, `k_e` its largest
+    /// stiffness per node, about `(λ + 2μ) V Σ|∇N_a|²`) into directions the factor
+    /// holds only by the node's mass share `m_e = ρ V / 4`; the step stays a
+    /// contraction while that is a fraction `LAG_STABILITY` of it, so
+    /// `θ ≤ LAG_STABILITY m_e / (2 c_K k_e)`: the squared Courant number `(c Δt / h)²`
+    /// sets how far a stiff body may turn from its factor (glass at 1/60 s: about
+    /// 10⁻⁹ rad, so only a body moving as a whole keeps a lagged matrix).
+    fn lag_limits(&self, dt: Real, max_drift: Real) -> Vec<Real> {
+        let ck = match self.material.damping {
+            Damping::Rayleigh { beta, .. } => dt * dt + dt * beta,
+            _ => dt * dt,
+        };
+        let modulus = self.material.lambda() + 2.0 * self.material.mu();
+        let rho = self.material.density;
+        self.shapes
+            .iter()
+            .map(|shape| {
+                let gradients: Real = shape.grads.iter().map(|g| g.norm_squared()).sum();
+                let stable = LAG_STABILITY * rho / (4.0 * 2.0 * ck * modulus * gradients).max(Real::MIN_POSITIVE);
+                // |q₁ · q₂| = cos(θ/2) for the angle θ between two rotations.
+                (0.5 * max_drift.min(stable).clamp(0.0, std::f64::consts::PI)).cos()
+            })
+            .collect()
+    }
+
+    /// Whether every element's rotation in `rotations` is as near the one the kept
+    /// factor was assembled with, turned with the body since, as a lagged step takes
+    /// ([`CorotatedSystem::Lagged`], [`Self::lag_limits`]).
+    fn within_drift(&self, rotations: &[UnitQuaternion<Real>]) -> bool {
+        let Some(system) = self.system.as_ref().filter(|s| s.rotations.len() == rotations.len()) else {
+            return false;
+        };
+        system
+            .rotations
+            .iter()
+            .zip(rotations)
+            .zip(&system.least_dot)
+            .all(|((f, r), least)| (system.turned * f).coords.dot(&r.coords).abs() >= *least)
     }
 
     /// The second half of a step: takes `predicted`'s velocities (adjusted by
@@ -967,6 +1173,7 @@ impl Body {
         }
         self.velocities = v;
         self.positions = p;
+        self.current.take();
         if let Some(rot) = rotations {
             // The elements turned with the body (and away from the factor): the next
             // step's rotation extraction starts from there.
@@ -1084,6 +1291,11 @@ impl Body {
         if !(duration.is_finite() && duration > 0.0) {
             return Err(StepError::InvalidTimeStep(duration));
         }
+        if self.stiffness_stale {
+            // Lagged steps assembled nothing: the impact sees the current rotations.
+            self.stiffness = self.corotated_stiffness(&self.rotations);
+            self.stiffness_stale = false;
+        }
         let a = self.system_matrix(duration);
         self.ensure_symbolic()?;
         let solver = SystemSolver::new(&a, self.settings.solver, self.symbolic.as_ref())?;
@@ -1166,7 +1378,23 @@ impl Body {
         out: &mut Gathered,
     ) -> ContactReport {
         let mut report = ContactReport::default();
-        let points = self.contact_samples(cs.edge_points);
+        let samples = self.contact_samples(cs.edge_points);
+        let margin = Vec3::repeat(cs.margin);
+        if samples.convex && !samples.points.is_empty() {
+            // Every sample lies in the box of its nodes' motion: nothing near it, and
+            // no sample needs to be placed.
+            let (mut lo, mut hi) = (Vec3::repeat(Real::INFINITY), Vec3::repeat(Real::NEG_INFINITY));
+            for &n in &samples.nodes {
+                let f = vec3(&self.positions, n as usize);
+                let t = f + vec3(v, n as usize) * dt;
+                lo = lo.inf(&f).inf(&t);
+                hi = hi.sup(&f).sup(&t);
+            }
+            if !query.begin(&(lo - margin), &(hi + margin)) {
+                return report;
+            }
+        }
+        let points = &samples.points;
         let at = |flat: &[Real], point: usize| -> Vec3 {
             let (t, w) = &points[point];
             (0..SAMPLE_NODES).map(|k| vec3(flat, t[k] as usize) * w[k]).sum()
@@ -1182,7 +1410,7 @@ impl Body {
             from.push(f);
             to.push(t);
         }
-        if count == 0 || !query.begin(&(lo - Vec3::repeat(cs.margin)), &(hi + Vec3::repeat(cs.margin))) {
+        if count == 0 || !query.begin(&(lo - margin), &(hi + margin)) {
             return report;
         }
         let mut slot = rustc_hash::FxHashMap::<(usize, usize), usize>::default();
@@ -1300,12 +1528,10 @@ impl Body {
                 self.stiffness.half_quadratic_form(&u)
             }
             ElementModel::Corotational => {
-                let rot = self.current_rotations(&self.rotations);
                 let (lambda, mu) = (self.material.lambda(), self.material.mu());
                 let mut energy = 0.0;
-                for (e, t) in self.mesh.tets().iter().enumerate() {
-                    let r = rot[e].to_rotation_matrix().into_inner();
-                    let sigma = self.corotated_stress(e, t, &r, lambda, mu);
+                for (e, sigma) in self.corotated().stresses.iter().enumerate() {
+                    let sigma = *sigma;
                     // ½ V σ : ε with ε = (σ − λ tr ε I)/(2μ): use ε from σ directly.
                     let tr = sigma.trace() / (3.0 * lambda + 2.0 * mu);
                     let eps = (sigma - Mat3::identity() * (lambda * tr)) / (2.0 * mu);
@@ -1330,30 +1556,23 @@ impl Body {
 
     /// Elastic forces on every node at the current configuration, N (`−g`).
     pub fn elastic_forces(&self) -> Vec<Vec3> {
-        let rot = match self.settings.model {
-            ElementModel::Linear => self.rotations.clone(),
-            ElementModel::Corotational => self.current_rotations(&self.rotations),
-        };
         let mut g = vec![0.0; self.dof_count()];
-        self.elastic_term(&rot, &mut g);
+        self.elastic_term(None, &mut g);
         (0..self.node_count()).map(|i| -vec3(&g, i)).collect()
     }
 
     /// Cauchy stress of element `e`, Pa (world frame; corotated for corotational
     /// elements). Constant over a linear element (eq. 15).
     pub fn element_stress(&self, e: usize) -> Mat3 {
-        let t = self.mesh.tets()[e];
-        let (lambda, mu) = (self.material.lambda(), self.material.mu());
-        let r = match self.settings.model {
-            ElementModel::Linear => Mat3::identity(),
-            ElementModel::Corotational => {
-                let mut q = self.rotations[e];
-                extract_rotation(&self.deformation_gradient(e), &mut q, 20);
-                q.to_rotation_matrix().into_inner()
-            }
-        };
         let impact = self.impact.as_ref().map_or(Mat3::zeros(), |s| s[e]);
-        self.corotated_stress(e, &t, &r, lambda, mu) + impact
+        let own = match self.settings.model {
+            ElementModel::Linear => {
+                let (lambda, mu) = (self.material.lambda(), self.material.mu());
+                self.corotated_stress(e, &self.mesh.tets()[e], &Mat3::identity(), lambda, mu)
+            }
+            ElementModel::Corotational => self.corotated().stresses[e],
+        };
+        own + impact
     }
 
     /// Largest principal stress τ_max of element `e`, Pa, and its direction n_max
@@ -1420,7 +1639,22 @@ impl Body {
     /// Where contact is tested, as convex combinations of nodes: the contact points
     /// ([`Self::contact_points`]) and, with `edges`, the midpoint of every surface
     /// edge (an edge cutting into another body's face between its vertices is seen).
-    fn contact_samples(&self, edges: bool) -> Vec<([u32; SAMPLE_NODES], [Real; SAMPLE_NODES])> {
+    /// Made once per body (its surface never changes).
+    fn contact_samples(&self, edges: bool) -> &Samples {
+        self.samples[edges as usize].get_or_init(|| {
+            let points = self.sample_points(edges);
+            let mut nodes: Vec<u32> = points
+                .iter()
+                .flat_map(|(t, w)| t.iter().zip(w).filter(|(_, w)| **w != 0.0).map(|(n, _)| *n))
+                .collect();
+            nodes.sort_unstable();
+            nodes.dedup();
+            let convex = points.iter().all(|(_, w)| w.iter().all(|w| *w >= 0.0));
+            Samples { points, nodes, convex }
+        })
+    }
+
+    fn sample_points(&self, edges: bool) -> Vec<([u32; SAMPLE_NODES], [Real; SAMPLE_NODES])> {
         let pad = |(t, w): ([u32; 4], [Real; 4])| {
             let (mut nodes, mut weights) = ([t[0]; SAMPLE_NODES], [0.0; SAMPLE_NODES]);
             nodes[..4].copy_from_slice(&t);
@@ -1521,8 +1755,8 @@ impl Body {
         self.mesh.surface().enclosed_volume(&self.surface_positions())
     }
 
-    /// The assembled stiffness matrix (the corotated one of the last step for
-    /// corotational elements).
+    /// The assembled stiffness matrix (for corotational elements the corotated one of
+    /// the last step that assembled it: a [`CorotatedSystem::Lagged`] step does not).
     pub fn stiffness(&self) -> &SymMatrix {
         &self.stiffness
     }
@@ -1543,11 +1777,13 @@ impl Body {
 mod tests {
     use super::*;
 
-    /// A free 0.4 m × 0.2 m × 0.1 m glass block (corotational, no gravity).
+    /// A free 0.4 m × 0.2 m × 0.1 m glass block (corotational, no gravity; the exact
+    /// system, which assembles the step's matrix that these tests factor afresh).
     fn glass_block() -> Body {
         let settings = BodySettings {
             model: ElementModel::Corotational,
             gravity: Vec3::zeros(),
+            corotated: CorotatedSystem::Exact,
             ..Default::default()
         };
         let mesh =

@@ -10,7 +10,7 @@ pub mod fracture;
 pub mod material;
 pub mod mesh;
 
-pub use body::{Body, BodyError, BodySettings, StepError, StepStats};
+pub use body::{Body, BodyError, BodySettings, CorotatedSystem, StepError, StepStats};
 pub use fem::{ElementModel, LinearSolver, MassModel};
 pub use material::{Damping, ElasticMaterial, MaterialError};
 pub use mesh::{EmbeddedSurface, MeshError, TetMesh};

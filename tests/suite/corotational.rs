@@ -243,3 +243,154 @@ fn a_body_turning_as_a_whole_keeps_its_factor_and_matches_a_converged_solve() {
     // travels 1 m (3 rad/s × 2 s × 0.17 m): agreement to 1e-7 of that.
     assert!(diff < 1e-7, "turned-frame steps agree with converged CG: {diff:e} m");
 }
+
+/// Steps `body` `steps` times by `dt`; returns how many steps refactored and how many
+/// solved a lagged system.
+fn count_steps(body: &mut Body, steps: usize, dt: f64) -> (usize, usize) {
+    let (mut refactors, mut lagged) = (0, 0);
+    for _ in 0..steps {
+        let stats = body.step(dt).unwrap();
+        refactors += stats.refactored as usize;
+        lagged += stats.lagged as usize;
+    }
+    (refactors, lagged)
+}
+
+/// With [`CorotatedSystem::Lagged`] the kept factor is the step's matrix: a stiff
+/// cube thrown tilted (its elements keep the factor's rotations while it flies) takes
+/// one solve a step, no assembly, no CG, and lands where converged CG puts it — the
+/// factor is the exact matrix of a body moving as a whole. (Glass at 1/60 s lags
+/// only within ~10⁻⁹ rad of the factor, below the rotation search's 10⁻⁷: a spinning
+/// cube's elements, found afresh as the centrifugal strain builds, take exact steps
+/// about four times in five.)
+#[test]
+fn a_lagged_system_moves_a_thrown_body_as_converged_solves_do_with_one_solve_a_step() {
+    use bevy_fracture::sim::{CorotatedSystem, LinearSolver};
+    let run = |solver, corotated| {
+        let settings = BodySettings {
+            model: ElementModel::Corotational,
+            solver,
+            corotated,
+            ..Default::default()
+        };
+        let mesh = bevy_fracture::sim::mesh::box_lattice(Vec3::repeat(-0.1), Vec3::repeat(0.1), [3; 3]).unwrap();
+        let mut body = Body::new(mesh, ElasticMaterial::new(70e9, 0.22, 2500.0), settings).unwrap();
+        let tilt = nalgebra::UnitQuaternion::from_axis_angle(&Vec3::x_axis(), 0.7);
+        body.place_rigidly(&tilt, Vec3::zeros(), Vec3::new(0.0, 1.0, 0.0));
+        body.set_velocities(|_, _| Vec3::new(1.0, 2.0, 0.5));
+        let start = body.position(0);
+        let counts = count_steps(&mut body, 120, 1.0 / 60.0);
+        let travel = (body.position(0) - start).norm();
+        (body.positions_flat().to_vec(), counts, travel)
+    };
+    let (lagged, (refactors, single), travel) = run(LinearSolver::Direct, CorotatedSystem::lagged());
+    let (cg, _, _) = run(
+        LinearSolver::ConjugateGradient {
+            tolerance: 1e-13,
+            max_iterations: 20_000,
+        },
+        CorotatedSystem::Exact,
+    );
+    let diff = lagged.iter().zip(&cg).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    eprintln!(
+        "thrown cube, lagged: {refactors} refactored, {single} of 120 lagged, corner travelled {travel:.2} m, |lagged − CG| = {diff:.2e} m"
+    );
+    assert_eq!(
+        (refactors, single),
+        (1, 119),
+        "one factorisation, then one solve a step"
+    );
+    // Converged CG solves the same linearised step: agreement to 1e-7 of the distance
+    // travelled (the solvers' tolerances).
+    assert!(
+        diff < 1e-7 * travel,
+        "lagged steps agree with converged CG: {diff:e} m in {travel} m"
+    );
+}
+
+/// Where a lag would not hold the step stable it is not taken: a stiff cantilever
+/// (E = 10⁸ Pa, Δt = 1/60 s: Courant number ~10) bending under gravity turns its
+/// elements by ~10⁻² rad, far past what its mass holds of a misplaced stiffness, so
+/// every step is exact — bit for bit the exact system's.
+#[test]
+fn a_lagged_system_takes_exact_steps_where_a_lag_would_not_be_stable() {
+    use bevy_fracture::sim::CorotatedSystem;
+    let run = |corotated| {
+        let settings = BodySettings {
+            model: ElementModel::Corotational,
+            corotated,
+            ..Default::default()
+        };
+        let material = ElasticMaterial::new(1e8, 0.3, 1000.0);
+        let mut body = Body::new(boxed([1.0, 0.1, 0.1], [10, 1, 1]), material, settings).unwrap();
+        body.pin_where(|p| p.x < 1e-9);
+        let counts = count_steps(&mut body, 120, 1.0 / 60.0);
+        (body.positions_flat().to_vec(), counts)
+    };
+    let (exact, _) = run(CorotatedSystem::Exact);
+    let (lagged, (_, single)) = run(CorotatedSystem::lagged());
+    assert_eq!(single, 0, "no lagged step");
+    assert_eq!(lagged, exact, "the exact steps, bit for bit");
+}
+
+/// A corotated body's element rotations and stresses are found once per
+/// configuration and shared by the fracture criterion and the next step; they must
+/// follow every change of the configuration: a stretch, a rigid turn (which must not
+/// change the principal stress), a stiffer material (twice the stress of the same
+/// strain), a step. Each is compared with a body made afresh in that state.
+#[test]
+fn element_stresses_follow_every_change_of_positions_and_material() {
+    let stretch = |x: &Vec3| Vec3::new(1.01 * x.x, x.y, x.z);
+    let fresh = |youngs: f64, f: &dyn Fn(&Vec3) -> Vec3| {
+        let settings = BodySettings {
+            model: ElementModel::Corotational,
+            gravity: Vec3::zeros(),
+            ..Default::default()
+        };
+        let mut b = Body::new(
+            boxed([1.0, 0.4, 0.2], [5, 2, 1]),
+            ElasticMaterial::new(youngs, 0.3, 1000.0),
+            settings,
+        )
+        .unwrap();
+        b.set_positions(|_, x| f(x));
+        b
+    };
+    let tau = |b: &Body| {
+        (0..b.mesh().tet_count())
+            .map(|e| b.principal_stress(e).0)
+            .fold(0.0, f64::max)
+    };
+    let mut body = block(ElementModel::Corotational);
+    assert_eq!(tau(&body), 0.0, "at rest");
+    body.set_positions(|_, x| stretch(x));
+    let stretched = tau(&body);
+    assert_eq!(stretched, tau(&fresh(1e6, &stretch)));
+    assert!(stretched > 1e3, "a 1 % stretch of 1 MPa material: {stretched} Pa");
+    let turn = nalgebra::UnitQuaternion::from_axis_angle(&Vec3::z_axis(), 0.7);
+    body.place_rigidly(&turn, Vec3::zeros(), Vec3::new(0.0, 1.0, 0.0));
+    let turned = tau(&body);
+    assert!(
+        (turned - stretched).abs() < 1e-9 * stretched,
+        "{turned} Pa after turning, {stretched} before"
+    );
+    body.set_material(ElasticMaterial::new(2e6, 0.3, 1000.0)).unwrap();
+    let stiffer = tau(&body);
+    assert!(
+        (stiffer - 2.0 * turned).abs() < 1e-9 * stiffer,
+        "{stiffer} Pa, twice {turned}"
+    );
+    body.step(1e-3).unwrap();
+    let positions = body.positions();
+    let mut again = fresh(2e6, &|x: &Vec3| *x);
+    again.set_positions(|i, _| positions[i]);
+    let (stepped, expected) = (tau(&body), tau(&again));
+    assert!(
+        stepped < stiffer,
+        "the stretched block springs back: {stepped} Pa after, {stiffer} before"
+    );
+    assert!(
+        (stepped - expected).abs() < 1e-9 * expected,
+        "{stepped} Pa, afresh {expected}"
+    );
+}

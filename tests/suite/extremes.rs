@@ -6,7 +6,7 @@
 //! (50 m/s into E = 1e4 Pa, c = 3 m/s) that inverts elements can transiently raise
 //! the energy (measured up to 3.3× at ν = 0.49, Δt = 1/60 s) before it decays.
 
-use bevy_fracture::sim::{Body, BodySettings, ElasticMaterial, ElementModel, Vec3};
+use bevy_fracture::sim::{Body, BodySettings, CorotatedSystem, ElasticMaterial, ElementModel, Vec3};
 
 use crate::boxed;
 
@@ -48,15 +48,27 @@ fn kick_and_step(
     (e1, peak)
 }
 
+/// The element models and, for corotational ones, both ways their system follows the
+/// rotations (a lagged matrix kept where it would not hold the step stable blew a
+/// kicked E = 10¹² Pa fragment at Δt = 1/20 s up 500-fold).
+fn models() -> [(ElementModel, CorotatedSystem); 3] {
+    [
+        (ElementModel::Linear, CorotatedSystem::Exact),
+        (ElementModel::Corotational, CorotatedSystem::Exact),
+        (ElementModel::Corotational, CorotatedSystem::lagged()),
+    ]
+}
+
 #[test]
 fn extreme_stiffness_incompressibility_and_time_steps_stay_finite_and_bounded() {
     let mut report = Vec::new();
-    for model in [ElementModel::Linear, ElementModel::Corotational] {
+    for (model, corotated) in models() {
         for e in [1e4, 1e7, 1e10, 1e12] {
             for nu in [0.0, 0.3, 0.49, 0.499] {
                 for dt in [1e-4, 1.0 / 60.0, 1.0 / 20.0] {
                     let settings = BodySettings {
                         model,
+                        corotated,
                         ..Default::default()
                     };
                     let mut body = Body::new(
@@ -66,14 +78,14 @@ fn extreme_stiffness_incompressibility_and_time_steps_stay_finite_and_bounded() 
                     )
                     .unwrap();
                     body.pin_where(|p| p.x < 1e-9);
-                    let label = format!("{model:?} E={e} ν={nu} Δt={dt}");
+                    let label = format!("{model:?} {corotated:?} E={e} ν={nu} Δt={dt}");
                     let (e1, peak) = kick_and_step(&mut body, |p| p.x > 0.8, dt, 30, model, &label);
                     report.push(peak - e1);
                 }
             }
         }
     }
-    assert_eq!(report.len(), 96);
+    assert_eq!(report.len(), 144);
 }
 
 /// After fracture the bodies keep stepping stably under the same matrix: a bar with a
@@ -106,19 +118,20 @@ fn fractured_bodies_stay_finite_and_bounded_at_the_extremes() {
     let s = split(&mesh, &cuts).unwrap();
     assert_eq!(s.fragments.len(), 2, "one crack through, one stopping inside");
     let mut cases = 0;
-    for model in [ElementModel::Linear, ElementModel::Corotational] {
+    for (model, corotated) in models() {
         for e in [1e4, 1e7, 1e10, 1e12] {
             for nu in [0.0, 0.3, 0.49, 0.499] {
                 for dt in [1e-4, 1.0 / 60.0, 1.0 / 20.0] {
                     for f in 0..s.fragments.len() {
                         let settings = BodySettings {
                             model,
+                            corotated,
                             ..Default::default()
                         };
                         let (fragment, _) = s.fragment_mesh(f).unwrap();
                         let mut body = Body::new(fragment, ElasticMaterial::new(e, nu, 1000.0), settings).unwrap();
                         body.pin_where(|p| p.x < 1e-9);
-                        let label = format!("fragment {f}, {model:?} E={e} ν={nu} Δt={dt}");
+                        let label = format!("fragment {f}, {model:?} {corotated:?} E={e} ν={nu} Δt={dt}");
                         kick_and_step(&mut body, |p| p.x > 0.8 || p.x < 0.3, dt, 20, model, &label);
                         cases += 1;
                     }
@@ -126,7 +139,7 @@ fn fractured_bodies_stay_finite_and_bounded_at_the_extremes() {
             }
         }
     }
-    assert_eq!(cases, 192);
+    assert_eq!(cases, 288);
 }
 
 /// Bodies that are breaking — a blast cracking a block, at most stiffnesses into 2–36

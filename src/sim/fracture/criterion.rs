@@ -113,6 +113,8 @@ pub struct StressField {
     neighbours: Vec<Vec<u32>>,
     volumes: Vec<Real>,
     strength: Vec<Real>,
+    /// The least of `strength`, Pa.
+    weakest: Real,
     smoothed: Option<Vec<Mat3>>,
 }
 
@@ -128,13 +130,14 @@ impl StressField {
     pub fn with_keys(body: &Body, criterion: CrackCriterion, key: impl Fn(usize) -> u64) -> Self {
         let mesh = body.mesh();
         let d_max = body.material().fracture_stress;
-        let strength = (0..mesh.tet_count())
+        let strength: Vec<Real> = (0..mesh.tet_count())
             .map(|e| match criterion.spread {
                 StrengthSpread::None => d_max,
                 StrengthSpread::Weibull { modulus, seed } => d_max * weibull_unit_mean(modulus, seed, key(e)),
             })
             .collect();
         Self {
+            weakest: strength.iter().copied().fold(Real::INFINITY, Real::min),
             criterion,
             neighbours: element_neighbours(mesh),
             volumes: (0..mesh.tet_count())
@@ -168,6 +171,16 @@ impl StressField {
         compared: impl Fn(usize, &Mat3) -> Option<Mat3>,
     ) -> Vec<CrackCandidate> {
         let raw: Vec<Mat3> = (0..body.mesh().tet_count()).map(|e| body.element_stress(e)).collect();
+        let a = self.criterion.temporal_smoothing.clamp(0.0, 0.999);
+        // The spatial blend is a convex combination of elements' stresses, so no
+        // element's is above the largest raw one (|λ| ≤ ‖σ‖_F): when that is below
+        // every strength and no earlier stress is blended in, nothing cracks, and
+        // the smoothing is skipped.
+        let largest = raw.iter().map(|s| s.norm()).fold(0.0, Real::max);
+        if a == 0.0 && largest <= self.weakest {
+            self.smoothed = None;
+            return Vec::new();
+        }
         let w = self.criterion.spatial_smoothing.clamp(0.0, 1.0);
         let spatial: Vec<Mat3> = raw
             .iter()
@@ -186,7 +199,6 @@ impl StressField {
                 own * (1.0 - w) + mean * w
             })
             .collect();
-        let a = self.criterion.temporal_smoothing.clamp(0.0, 0.999);
         let smoothed = match self.smoothed.take() {
             Some(prev) if a > 0.0 => spatial.iter().zip(&prev).map(|(s, p)| s * (1.0 - a) + p * a).collect(),
             _ => spatial,

@@ -52,6 +52,17 @@ fn model(a: &Args) -> ElementModel {
     }
 }
 
+/// `--corotated exact|lagged` (`--drift` rad for lagged; default exact).
+fn corotated(a: &Args) -> bevy_fracture::sim::CorotatedSystem {
+    use bevy_fracture::sim::CorotatedSystem;
+    match get(a, "corotated", "exact") {
+        "lagged" => CorotatedSystem::Lagged {
+            max_drift: num(a, "drift", CorotatedSystem::DEFAULT_DRIFT),
+        },
+        _ => CorotatedSystem::Exact,
+    }
+}
+
 fn mass(a: &Args) -> MassModel {
     match get(a, "mass", "lumped") {
         "consistent" => MassModel::Consistent,
@@ -119,6 +130,7 @@ fn cantilever(a: &Args) -> Value {
         solver: solver(a),
         gravity: Vec3::zeros(),
         ordering: ordering(a),
+        corotated: corotated(a),
     };
     let mut body = Body::new(mesh, material, settings).expect("valid body");
     body.pin_where(|p| p.x < 1e-9);
@@ -662,7 +674,8 @@ fn watch_scene(world: &mut bevy::prelude::World, t: f64, deepest: &mut f64, rest
 
 /// A torus dropped on rapier ground (Fig. 1) in the real Bevy + rapier app: per step
 /// wall time split into contact / solve / fracture, fragments, deepest penetration,
-/// when everything came to rest.
+/// when everything came to rest (`--corotated exact|lagged`, `--drift` rad: the
+/// corotated system; `--trace 1`: every step's times).
 #[cfg(feature = "rapier")]
 fn torus_drop(a: &Args) -> Value {
     use bevy::prelude::*;
@@ -673,11 +686,20 @@ fn torus_drop(a: &Args) -> Value {
     let steps = num(a, "steps", 240usize);
     let hz = num(a, "hz", 60.0f64);
     let rigidify = num(a, "rigidify", 1usize) != 0;
-    let (mut app, _) = common::torus_drop::app(tets, height, common::torus_drop::material(&name), hz);
-    app.world_mut()
-        .resource_mut::<bevy_fracture::prelude::FractureSettings>()
-        .rigidify
-        .enabled = rigidify;
+    // `--trace 1`: each step's times on stderr.
+    let trace = num(a, "trace", 0usize) != 0;
+    let mut app = common::torus_drop::rapier_app(hz);
+    let mut settings = app
+        .world_mut()
+        .resource_mut::<bevy_fracture::prelude::FractureSettings>();
+    settings.rigidify.enabled = rigidify;
+    // Before the torus is spawned: a body takes the settings it is made with.
+    settings.corotated = corotated(a);
+    app.world_mut().spawn(common::torus_drop::body(
+        tets,
+        height,
+        common::torus_drop::material(&name),
+    ));
     let (mut total, mut contact, mut solve, mut fracture) = (vec![], vec![], vec![], vec![]);
     let (mut deepest, mut rest_time) = (0.0f64, None);
     let size = 2.0 * (common::torus_drop::MAJOR + common::torus_drop::MINOR);
@@ -691,6 +713,12 @@ fn torus_drop(a: &Args) -> Value {
         contact.push(tm.contact_s * 1e3);
         solve.push(tm.solve_s * 1e3);
         fracture.push(tm.fracture_s * 1e3);
+        if trace {
+            eprintln!(
+                "step {step} total {:.2} contact {:.2} solve {:.2} fracture {:.2} ms",
+                total[step], contact[step], solve[step], fracture[step]
+            );
+        }
         watch_scene(world, (step + 1) as f64 / hz, &mut deepest, &mut rest_time);
     }
     let end = census(app.world_mut());
@@ -699,7 +727,7 @@ fn torus_drop(a: &Args) -> Value {
     json!({
         "scenario": "torus_drop", "tets": tets, "height_m": height, "material": name, "steps": steps,
         "dt_s": 1.0 / hz,
-        "rigidify": rigidify,
+        "rigidify": rigidify, "corotated": format!("{:?}", corotated(a)),
         "fragments": end.fragments,
         "rigid_fragments": end.rigid,
         "settled_ms_per_step": median(settled),

@@ -84,12 +84,13 @@ pub enum CorotatedSystem {
 }
 
 impl CorotatedSystem {
-    /// [`CorotatedSystem::Lagged`]'s default drift, rad (about 0.3°). Measured on a
-    /// cantilever (1 m × 0.1 m × 0.1 m, 20 × 2 × 2 cells, released from rest under
-    /// gravity, 300 steps at 1/60 s): the largest deviation from the exact steps'
-    /// trajectory, relative to the largest displacement, was 2·10⁻⁶, 1.7·10⁻⁴,
-    /// 1.0·10⁻³ and 2.4·10⁻⁴ for E = 10⁶, 10⁷, 10⁸ and 10⁹ Pa (0.02 rad: 5·10⁻⁴, 10⁻²,
-    /// 2·10⁻² and 2.4·10⁻⁴), with the same energy at the end to four digits.
+    /// [`CorotatedSystem::Lagged`]'s default drift, rad (about 0.3°): the accuracy
+    /// cap. Measured before the stability bound of [`CorotatedSystem::Lagged`] (a
+    /// cantilever 1 m × 0.1 m × 0.1 m, 20 × 2 × 2 cells, released under gravity, 300
+    /// steps at 1/60 s), the largest deviation from the exact trajectory was 2·10⁻⁶,
+    /// 1.7·10⁻⁴, 1.0·10⁻³ and 2.4·10⁻⁴ of the largest displacement for E = 10⁶, 10⁷,
+    /// 10⁸ and 10⁹ Pa (at 0.02 rad: 5·10⁻⁴, 10⁻², 2·10⁻², 2.4·10⁻⁴), the same energy at
+    /// the end to four digits; with the bound such bending bodies take exact steps.
     pub const DEFAULT_DRIFT: Real = 0.005;
 
     /// [`CorotatedSystem::Lagged`] with the default drift.

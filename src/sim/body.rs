@@ -260,9 +260,6 @@ pub struct Body {
     node_mass: Vec<Real>,
     stiffness: SymMatrix,
     rotations: Vec<UnitQuaternion<Real>>,
-    /// The element rotations `stiffness` was assembled with, kept for
-    /// [`CorotatedSystem::Lagged`] (its factor's); empty otherwise.
-    stiffness_rotations: Vec<UnitQuaternion<Real>>,
     /// Whether `stiffness` is older than the last step's rotations (a lagged step
     /// assembles nothing).
     stiffness_stale: bool,
@@ -333,7 +330,6 @@ impl Body {
             node_mass: vec![0.0; nodes],
             stiffness: SymMatrix::zeros(pattern.clone()),
             rotations: vec![UnitQuaternion::identity(); mesh.tet_count()],
-            stiffness_rotations: Vec::new(),
             stiffness_stale: false,
             current: std::sync::OnceLock::new(),
             rest,
@@ -382,10 +378,6 @@ impl Body {
         self.node_mass = node_mass;
         self.stiffness = self.assemble_stiffness(|e, g| *g = self.shapes[e].grads);
         self.current.take();
-        self.stiffness_rotations = match self.settings.corotated {
-            CorotatedSystem::Lagged { .. } => vec![UnitQuaternion::identity(); self.mesh.tet_count()],
-            CorotatedSystem::Exact => Vec::new(),
-        };
         self.stiffness_stale = self.settings.model == ElementModel::Corotational
             && self.rotations.iter().any(|q| *q != UnitQuaternion::identity());
         self.system = None;
@@ -875,19 +867,13 @@ impl Body {
     fn build_system(&mut self, dt: Real, a: SymMatrix) -> Result<(), SolveError> {
         self.ensure_symbolic()?;
         let solver = SystemSolver::new(&a, self.settings.solver, self.symbolic.as_ref())?;
-        let (rotations, least_dot) = match (self.settings.model, self.settings.corotated) {
-            (ElementModel::Corotational, CorotatedSystem::Lagged { max_drift }) => {
-                (self.stiffness_rotations.clone(), self.lag_limits(dt, max_drift))
-            }
-            _ => (Vec::new(), Vec::new()),
-        };
         self.system = Some(System {
             dt,
             a,
             solver,
             turned: UnitQuaternion::identity(),
-            rotations,
-            least_dot,
+            rotations: Vec::new(),
+            least_dot: Vec::new(),
         });
         self.factor_generation += 1;
         Ok(())
@@ -1032,9 +1018,6 @@ impl Body {
         if let Some(Corotated { rotations: rot, .. }) = &corotated {
             self.stiffness = self.corotated_stiffness(rot);
             self.stiffness_stale = false;
-            if matches!(self.settings.corotated, CorotatedSystem::Lagged { .. }) {
-                self.stiffness_rotations.clone_from(rot);
-            }
         }
         // The corotated matrix changes every step. With the direct solver, the factor
         // of an earlier step's matrix, applied in the frame the body has turned to
@@ -1080,6 +1063,15 @@ impl Body {
                 let system = self.system.as_ref().expect("built above");
                 stats.iterations = system.solver.solve(&system.a, &rhs, &mut v)?;
             }
+        }
+        if stats.refactored
+            && let (Some(c), CorotatedSystem::Lagged { max_drift }) = (&corotated, self.settings.corotated)
+        {
+            // A lagged step compares its rotations with the new factor's.
+            let least_dot = self.lag_limits(dt, max_drift);
+            let system = self.system.as_mut().expect("built above");
+            system.rotations.clone_from(&c.rotations);
+            system.least_dot = least_dot;
         }
         Ok(Predicted {
             v,

@@ -693,6 +693,7 @@ fn torus_drop(a: &Args) -> Value {
         .world_mut()
         .resource_mut::<bevy_fracture::prelude::FractureSettings>();
     settings.rigidify.enabled = rigidify;
+    settings.contact.warm_start = num(a, "warm", 0usize) != 0;
     // Before the torus is spawned: a body takes the settings it is made with.
     settings.corotated = corotated(a);
     app.world_mut().spawn(common::torus_drop::body(
@@ -727,7 +728,7 @@ fn torus_drop(a: &Args) -> Value {
     json!({
         "scenario": "torus_drop", "tets": tets, "height_m": height, "material": name, "steps": steps,
         "dt_s": 1.0 / hz,
-        "rigidify": rigidify, "corotated": format!("{:?}", corotated(a)),
+        "rigidify": rigidify, "corotated": format!("{:?}", corotated(a)), "warm_start": num(a, "warm", 0usize) != 0,
         "fragments": end.fragments,
         "rigid_fragments": end.rigid,
         "settled_ms_per_step": median(settled),

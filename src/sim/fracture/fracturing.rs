@@ -470,34 +470,68 @@ impl FractureSet {
         }
     }
 
-    /// Steps every body by `dt` (s), then fractures it. A failing body stops the step
-    /// with its index; bodies before it have moved.
+    /// Steps every body by `dt` (s), then fractures it. A body whose step or fracture
+    /// fails is left as that part found it (see [`crate::sim::StepError`],
+    /// [`FractureError`]) and the first such error by index is returned; the others
+    /// have moved, and the fragments they broke into are in the set.
+    ///
+    /// The bodies are independent until their fragments join the set, so they are
+    /// stepped in parallel (rayon); what each does, and the order fragments are added
+    /// and events reported in, is the same as one after another, so runs stay
+    /// bit-identical. The times in [`SetStep`] are summed over the bodies (with more
+    /// than one core, more than the step's wall time).
     pub fn step(&mut self, dt: Real) -> Result<SetStep, SetError> {
+        use rayon::prelude::*;
+        let stepped: Vec<Result<(SetStep, Vec<Fragment>), SetError>> = self
+            .bodies
+            .par_iter_mut()
+            .enumerate()
+            .map(|(i, (body, fracture))| {
+                let mut out = SetStep::default();
+                let t = std::time::Instant::now();
+                let stats = body.step(dt).map_err(|error| SetError::Step { body: i, error })?;
+                let seconds = t.elapsed().as_secs_f64();
+                out.step_seconds = seconds;
+                if stats.refactored {
+                    out.refactor_seconds = seconds;
+                }
+                let t = std::time::Instant::now();
+                let events = fracture
+                    .step(body)
+                    .map_err(|error| SetError::Fracture { body: i, error })?;
+                out.fracture_seconds = t.elapsed().as_secs_f64();
+                out.cracked_elements = events.cracked_elements;
+                out.crack_area = events.crack_area;
+                out.topology_changes = events.topology_changed as usize;
+                out.broken_off = events.broken_off;
+                out.rebuild_seconds = events.rebuild_seconds;
+                out.criterion_seconds = events.criterion_seconds;
+                Ok((out, fracture.take_fragments()))
+            })
+            .collect();
         let mut out = SetStep::default();
-        let mut born = Vec::new();
-        for (i, (body, fracture)) in self.bodies.iter_mut().enumerate() {
-            let t = std::time::Instant::now();
-            let stats = body.step(dt).map_err(|error| SetError::Step { body: i, error })?;
-            let seconds = t.elapsed().as_secs_f64();
-            out.step_seconds += seconds;
-            if stats.refactored {
-                out.refactor_seconds += seconds;
-            }
-            let t = std::time::Instant::now();
-            let events = fracture
-                .step(body)
-                .map_err(|error| SetError::Fracture { body: i, error })?;
-            out.fracture_seconds += t.elapsed().as_secs_f64();
-            out.cracked_elements.extend(&events.cracked_elements);
-            out.crack_area += events.crack_area;
-            out.topology_changes += events.topology_changed as usize;
-            out.broken_off += events.broken_off;
-            out.rebuild_seconds += events.rebuild_seconds;
-            out.criterion_seconds += events.criterion_seconds;
-            born.extend(fracture.take_fragments().into_iter().map(|f| (f.body, f.fracture)));
+        let (mut born, mut failed) = (Vec::new(), None);
+        for result in stepped {
+            let (one, fragments) = match result {
+                Ok(done) => done,
+                Err(error) => {
+                    failed.get_or_insert(error);
+                    continue;
+                }
+            };
+            out.step_seconds += one.step_seconds;
+            out.refactor_seconds += one.refactor_seconds;
+            out.fracture_seconds += one.fracture_seconds;
+            out.cracked_elements.extend(one.cracked_elements);
+            out.crack_area += one.crack_area;
+            out.topology_changes += one.topology_changes;
+            out.broken_off += one.broken_off;
+            out.rebuild_seconds += one.rebuild_seconds;
+            out.criterion_seconds += one.criterion_seconds;
+            born.extend(fragments.into_iter().map(|f| (f.body, f.fracture)));
         }
         self.bodies.extend(born);
-        Ok(out)
+        failed.map_or(Ok(out), Err)
     }
 
     /// The bodies with a surface to draw. Fracture glues pieces of scaffolding alone

@@ -52,14 +52,15 @@ fn model(a: &Args) -> ElementModel {
     }
 }
 
-/// `--corotated exact|lagged` (`--drift` rad for lagged; default exact).
+/// `--corotated exact|lagged` (`--drift` rad for lagged; default the library's).
 fn corotated(a: &Args) -> bevy_fracture::sim::CorotatedSystem {
     use bevy_fracture::sim::CorotatedSystem;
-    match get(a, "corotated", "exact") {
-        "lagged" => CorotatedSystem::Lagged {
+    match a.get("corotated").map(String::as_str) {
+        Some("exact") => CorotatedSystem::Exact,
+        Some("lagged") => CorotatedSystem::Lagged {
             max_drift: num(a, "drift", CorotatedSystem::DEFAULT_DRIFT),
         },
-        _ => CorotatedSystem::Exact,
+        _ => BodySettings::default().corotated,
     }
 }
 

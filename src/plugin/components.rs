@@ -36,7 +36,8 @@ pub struct FractureSettings {
     /// degree).
     pub ordering: FillOrdering,
     /// How corotational bodies' implicit systems follow their elements' rotations.
-    /// Default [`CorotatedSystem::Exact`].
+    /// Default [`CorotatedSystem::lagged`] (lagged where that is stable, exact
+    /// elsewhere).
     pub corotated: CorotatedSystem,
     /// A body whose every node moves slower than this, m/s, for [`Self::sleep_time`]
     /// falls asleep: it is no longer stepped (it is at rest, so stepping would not move

@@ -50,7 +50,8 @@ pub struct BodySettings {
     /// Fill-reducing ordering of the direct solver. Default [`FillOrdering::Auto`].
     pub ordering: FillOrdering,
     /// How a corotational body's system follows its elements' rotations (the direct
-    /// solver). Default [`CorotatedSystem::Exact`].
+    /// solver). Default [`CorotatedSystem::lagged`] (lagged where that is stable,
+    /// exact elsewhere).
     pub corotated: CorotatedSystem,
 }
 
@@ -109,7 +110,7 @@ impl Default for BodySettings {
             solver: LinearSolver::Direct,
             gravity: Vec3::new(0.0, -9.81, 0.0),
             ordering: FillOrdering::Auto,
-            corotated: CorotatedSystem::Exact,
+            corotated: CorotatedSystem::lagged(),
         }
     }
 }

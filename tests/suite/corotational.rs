@@ -119,6 +119,8 @@ fn corotational_steps_reusing_an_old_factor_match_a_fresh_solve() {
         let settings = BodySettings {
             model: ElementModel::Corotational,
             solver,
+            // The exact system: the stale factor preconditions CG on the step's matrix.
+            corotated: bevy_fracture::sim::CorotatedSystem::Exact,
             ..Default::default()
         };
         let material = ElasticMaterial::new(youngs, 0.3, 1000.0);
@@ -211,6 +213,8 @@ fn a_body_turning_as_a_whole_keeps_its_factor_and_matches_a_converged_solve() {
         let settings = BodySettings {
             model: ElementModel::Corotational,
             solver,
+            // The exact system: the turned factor preconditions CG on the step's matrix.
+            corotated: bevy_fracture::sim::CorotatedSystem::Exact,
             ..Default::default()
         };
         let mesh = bevy_fracture::sim::mesh::box_lattice(Vec3::repeat(-0.1), Vec3::repeat(0.1), [3; 3]).unwrap();

@@ -1374,9 +1374,12 @@ impl Body {
         let mut report = ContactReport::default();
         let samples = self.contact_samples(cs.edge_points);
         let margin = Vec3::repeat(cs.margin);
-        if samples.convex && !samples.points.is_empty() {
-            // Every sample lies in the box of its nodes' motion: nothing near it, and
-            // no sample needs to be placed.
+        // Every sample of a convex set lies in the box of its nodes' motion: asked
+        // about that box, the query need not be asked again about the samples' own
+        // (its candidates near the larger box include those near the smaller), and
+        // with nothing near it no sample is placed.
+        let node_box = samples.convex && !samples.points.is_empty();
+        if node_box {
             let (mut lo, mut hi) = (Vec3::repeat(Real::INFINITY), Vec3::repeat(Real::NEG_INFINITY));
             for &n in &samples.nodes {
                 let f = vec3(&self.positions, n as usize);
@@ -1404,7 +1407,7 @@ impl Body {
             from.push(f);
             to.push(t);
         }
-        if count == 0 || !query.begin(&(lo - margin), &(hi + margin)) {
+        if count == 0 || (!node_box && !query.begin(&(lo - margin), &(hi + margin))) {
             return report;
         }
         let mut slot = rustc_hash::FxHashMap::<(usize, usize), usize>::default();

@@ -267,11 +267,13 @@ struct BreakRun {
     volume_err: f64,
 }
 
-/// Steps `set` for `steps` steps of `dt`, calling `load` before each, and measures.
+/// Steps `set` for `steps` steps of `dt`, calling `load` before each, and measures;
+/// with `trace`, each step's times, bodies and topology changes go to stderr.
 fn run_breaking(
     set: &mut bevy_fracture::sim::fracture::FractureSet,
     steps: usize,
     dt: f64,
+    trace: bool,
     mut load: impl FnMut(usize, &mut bevy_fracture::sim::fracture::FractureSet),
 ) -> BreakRun {
     let (mass, volume) = (set.total_mass(), set.material_volume());
@@ -285,6 +287,15 @@ fn run_breaking(
         run.rebuild_ms.push(r.rebuild_seconds * 1e3);
         run.criterion_ms.push(r.criterion_seconds * 1e3);
         run.refactor_ms.push(r.refactor_seconds * 1e3);
+        if trace {
+            eprintln!(
+                "step {step}: {:.2} ms, fracture {:.2} ms (summed over bodies), {} bodies, {} topology changes",
+                t.elapsed().as_secs_f64() * 1e3,
+                r.fracture_seconds * 1e3,
+                set.bodies.len(),
+                r.topology_changes
+            );
+        }
         run.cracked.extend(r.cracked_elements);
         if r.topology_changes > 0 {
             run.changes.push(step);
@@ -402,7 +413,7 @@ fn notched_bar(a: &Args) -> Value {
     body.pin_where(|p| p.x < 1e-9);
     let criterion = criterion_of(a, None);
     let mut set = FractureSet::new(body, criterion);
-    let run = run_breaking(&mut set, steps, 1e-3, |step, set| {
+    let run = run_breaking(&mut set, steps, 1e-3, num(a, "trace", 0usize) != 0, |step, set| {
         let ramp = (step as f64 / 30.0).min(1.0);
         for (body, _) in &mut set.bodies {
             body.apply_surface_force(Vec3::new(load * ramp, 0.0, 0.0), |p| (p.x - 1.0).abs() < 1e-9);
@@ -455,7 +466,7 @@ fn wall(a: &Args) -> Value {
     let mut body = Body::new(mesh, material, settings).expect("valid body");
     body.pin_where(|p| p.y < 1e-9);
     let mut set = FractureSet::new(body, criterion_of(a, None));
-    let run = run_breaking(&mut set, steps, 1e-3, |step, set| {
+    let run = run_breaking(&mut set, steps, 1e-3, num(a, "trace", 0usize) != 0, |step, set| {
         let p = pressure * (step as f64 / 100.0).min(1.0);
         for (body, _) in &mut set.bodies {
             body.apply_surface_force(Vec3::new(0.0, 0.0, -p * w * h), |x| (x.z - t).abs() < 1e-9);
@@ -521,7 +532,7 @@ fn explode(a: &Args) -> Value {
     let impulse: f64 = num(a, "impulse", 20.0 * body.total_mass());
     let energy = body.apply_explosion(center, impulse, 1.5 * half);
     let mut set = FractureSet::new(body, criterion_of(a, Some(6.0)));
-    let run = run_breaking(&mut set, steps, dt, |_, _| {});
+    let run = run_breaking(&mut set, steps, dt, num(a, "trace", 0usize) != 0, |_, _| {});
     merge(
         json!({
             "scenario": "explode", "shape": name, "impulse_ns": impulse, "blast_energy_j": energy,
@@ -836,6 +847,7 @@ fn scatter(a: &Args) -> Value {
     let kick = num(a, "impulse", 10.0f64);
     let rigidify = num(a, "rigidify", 1usize) != 0;
     let warm = num(a, "warm", 0usize) != 0;
+    let trace = num(a, "trace", 0usize) != 0;
     let shape = get(a, "shape", "sphere").to_string();
     let mesh = shape_mesh(&shape, tets);
     let (lo, hi) = mesh.bounds();
@@ -880,8 +892,34 @@ fn scatter(a: &Args) -> Value {
         let t = Instant::now();
         app.update();
         total.push(t.elapsed().as_secs_f64() * 1e3);
+        if trace {
+            let c = census(app.world_mut());
+            eprintln!(
+                "step {step}: {:.2} ms, {} pieces, {} rigid, {} asleep",
+                total[step], c.fragments, c.rigid, c.asleep
+            );
+        }
     }
     let end = census(app.world_mut());
+    if trace {
+        // What keeps the pieces left in FEM there: their strain and kinetic energy per
+        // mass against the hand-over's threshold, and whether they sleep.
+        use bevy_fracture::plugin::{RelaxedTime, Sleeping};
+        let world = app.world_mut();
+        let mut q = world.query::<(&SimBody, &RelaxedTime, Option<&Sleeping>)>();
+        for (b, relaxed, asleep) in q.iter(world) {
+            let m = b.0.total_mass();
+            eprintln!(
+                "fem piece: {} tets, {:.3} kg, strain {:.2e} J/kg, kinetic {:.2e} J/kg, relaxed {:.2} s{}",
+                b.0.mesh().tet_count(),
+                m,
+                b.0.elastic_energy() / m,
+                b.0.kinetic_energy() / m,
+                relaxed.0,
+                if asleep.is_some() { ", asleep" } else { "" }
+            );
+        }
+    }
     let settled = total[total.len().saturating_sub(hz as usize)..].to_vec();
     json!({
         "scenario": "scatter", "shape": shape, "tets": tets, "young_pa": young, "dmax_pa": d_max,

@@ -894,8 +894,14 @@ fn scatter(a: &Args) -> Value {
         total.push(t.elapsed().as_secs_f64() * 1e3);
         if trace {
             let c = census(app.world_mut());
+            let world = app.world_mut();
+            let meshes = world
+                .query_filtered::<&bevy_rapier3d::prelude::Collider, bevy::prelude::With<bevy_fracture::prelude::RigidFragment>>()
+                .iter(world)
+                .filter(|c| c.raw.as_trimesh().is_some())
+                .count();
             eprintln!(
-                "step {step}: {:.2} ms, {} pieces, {} rigid, {} asleep",
+                "step {step}: {:.2} ms, {} pieces, {} rigid ({meshes} with a mesh collider), {} asleep",
                 total[step], c.fragments, c.rigid, c.asleep
             );
         }

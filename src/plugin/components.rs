@@ -60,9 +60,10 @@ pub struct FractureSettings {
 }
 
 /// A fragment whose strain energy has stayed low for a while is handed to rapier as a
-/// rigid body (collider: the convex hull of its surface; its mass, centre of mass,
-/// inertia and velocity kept), which costs a rigid body's step instead of an implicit
-/// FEM solve; a sudden change of its velocity (an impact) hands it back to FEM. The
+/// rigid body (collider: the convex hull of its surface, or the surface itself as a
+/// triangle mesh where the hull would reach into a collider or hold part of a body
+/// still in FEM; its mass, centre of mass, inertia and velocity kept), which costs a
+/// rigid body's step instead of an implicit FEM solve; a sudden change of its velocity (an impact) hands it back to FEM. The
 /// piece a broken body keeps on its own entity counts as a fragment; a body with
 /// pinned nodes is never handed over.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -1115,9 +1115,10 @@ type Relaxing<'a> = (
 /// Hands fragments whose strain energy per mass stayed below
 /// [`super::RigidifySettings::max_strain_energy`] for
 /// [`super::RigidifySettings::relax_time`] to rapier: a dynamic rigid body at the
-/// fragment's centre of mass, the convex hull of its surface as collider, its exact
-/// mass and inertia (principal axes) and its linear and angular momentum. The piece
-/// a broken body keeps counts as a fragment; intact bodies are handed over with
+/// fragment's centre of mass, the convex hull of its surface as collider (or, for a
+/// concave piece whose hull would reach into a collider or an FEM body, its surface
+/// as a triangle mesh), its exact mass and inertia (principal axes) and its linear
+/// and angular momentum. The piece a broken body keeps counts as a fragment; intact bodies are handed over with
 /// [`super::RigidifySettings::whole_bodies`]; pinned bodies never.
 pub(crate) fn rigidify_relaxed_fragments(
     time: Res<Time>,
@@ -1133,6 +1134,8 @@ pub(crate) fn rigidify_relaxed_fragments(
     }
     let context = context.single().ok();
     let dt = time.delta_secs_f64();
+    // Those relaxed long enough.
+    let mut ready = Vec::new();
     for (entity, sim, mut relaxed, fragment, fracture) in &mut bodies {
         let body = &sim.0;
         let broken = fracture.is_some_and(|f| f.0.split().is_some());
@@ -1145,22 +1148,65 @@ pub(crate) fn rigidify_relaxed_fragments(
             continue;
         }
         relaxed.0 += dt;
-        if relaxed.0 < rules.relax_time as Real {
-            continue;
+        if relaxed.0 >= rules.relax_time as Real {
+            ready.push(entity);
         }
-        let Some(rigid) = rigid_state(body) else { continue };
-        // The hull of a concave piece is larger than the piece: where it would reach
+    }
+    if ready.is_empty() {
+        return;
+    }
+    // Where the bodies staying in FEM touch things: rapier does not see them, so a
+    // collider must be checked against them here.
+    let fem: Vec<FemPoints> = bodies
+        .iter()
+        .map(|(entity, sim, ..)| {
+            let points: Vec<Vec3> = sim.0.contact_points().iter().map(glam).collect();
+            let (min, max) = points.iter().fold((Vec3::INFINITY, Vec3::NEG_INFINITY), |(lo, hi), p| {
+                (lo.min(*p), hi.max(*p))
+            });
+            FemPoints {
+                entity,
+                min,
+                max,
+                points,
+            }
+        })
+        .collect();
+    for entity in ready {
+        let Ok((_, sim, mut relaxed, ..)) = bodies.get_mut(entity) else {
+            continue;
+        };
+        let body = &sim.0;
+        let Some(mut rigid) = rigid_state(body) else { continue };
+        // The hull of a concave piece is larger than the piece. Where it would reach
         // into a rapier collider the piece rests against (a neighbour in a heap),
         // rapier would push the two apart, the jump would wake the piece back into
-        // FEM, and it would relax and come back, over and over. Such a piece stays in
-        // FEM until its hull is clear.
+        // FEM, and it would relax and come back, over and over; where it would hold
+        // part of a body still in FEM (which rapier does not see), that body would
+        // find itself inside a rigid neighbour and be pushed out of it (a small awake
+        // cube caught so in a notch flew off at 4 m/s: `tests/suite/rapier_contact.rs`;
+        // in the blasted heap of `bench scatter` most jagged pieces' hulls hold a
+        // neighbour so, and keeping them in FEM instead doubled its settled cost).
+        // Such a piece goes over with its own closed surface as a triangle mesh
+        // (crack faces through elements make jagged pieces, their hulls 1.3–5× their
+        // volume), and stays in FEM while even that reaches into a collider.
         let reach = settings.contact.margin.max(0.01 * rigid.reach as Real);
-        if context
-            .as_ref()
-            .is_some_and(|c| hull_overlaps(c, entity, &rigid, reach))
-        {
-            relaxed.0 = 0.0;
-            continue;
+        let into_collider = |rigid: &RigidState| {
+            context
+                .as_ref()
+                .is_some_and(|c| collider_overlaps(c, entity, rigid, reach))
+        };
+        let own = surface_collider(body, &rigid.center);
+        if into_collider(&rigid) || engulfs_fem_points(&rigid, own.as_ref(), entity, &fem, reach) {
+            let Some(mesh) = own else {
+                relaxed.0 = 0.0;
+                continue;
+            };
+            rigid.collider = mesh;
+            if into_collider(&rigid) {
+                relaxed.0 = 0.0;
+                continue;
+            }
         }
         let mut e = commands.entity(entity);
         e.insert((
@@ -1192,9 +1238,58 @@ pub(crate) fn rigidify_relaxed_fragments(
     }
 }
 
-/// Whether `rigid`'s hull, placed at its centre, reaches more than `depth` m into a
-/// rapier collider other than `entity`'s own.
-fn hull_overlaps(
+/// A body staying in FEM: its contact points and their box, m.
+struct FemPoints {
+    entity: Entity,
+    min: Vec3,
+    max: Vec3,
+    points: Vec<Vec3>,
+}
+
+/// Whether `rigid`'s collider, placed at its centre, holds a contact point of an FEM
+/// body other than `entity` deeper than `depth` m that `own` (the piece's own surface
+/// as a triangle mesh, placed alike) does not hold: a neighbour the collider would
+/// engulf. Points inside the piece's own surface are where the two already overlap in
+/// FEM (pieces of one body do not collide until their crack opens), which the
+/// hand-over neither adds nor removes.
+fn engulfs_fem_points(
+    rigid: &RigidState,
+    own: Option<&Collider>,
+    entity: Entity,
+    fem: &[FemPoints],
+    depth: Real,
+) -> bool {
+    let pose = Pose::from_translation(glam(&rigid.center));
+    let shape = rigid.collider.raw.as_ref();
+    let aabb = shape.compute_aabb(&pose);
+    let (lo, hi) = (Vec3::from(aabb.mins), Vec3::from(aabb.maxs));
+    let own = own.and_then(|c| c.raw.as_trimesh());
+    fem.iter()
+        .filter(|f| f.entity != entity && f.min.cmple(hi).all() && f.max.cmpge(lo).all())
+        .flat_map(|f| &f.points)
+        .filter(|p| p.cmpge(lo).all() && p.cmple(hi).all())
+        .any(|&p| {
+            let projected = shape.project_point(&pose, p, false);
+            projected.is_inside
+                && (p - projected.point).length() as Real > depth
+                && !own.is_some_and(|mesh| mesh.contains_point(&pose, p))
+        })
+}
+
+/// The closed, outward surface of `body` as a triangle-mesh collider about `center`,
+/// oriented (so what is inside it is known), if parry takes it as one.
+fn surface_collider(body: &crate::sim::Body, center: &SimVec3) -> Option<Collider> {
+    let triangles = body.mesh().surface().triangles.clone();
+    if triangles.is_empty() {
+        return None;
+    }
+    let vertices: Vec<Vec3> = body.surface_positions().iter().map(|p| glam(&(p - center))).collect();
+    Collider::trimesh_with_flags(vertices, triangles, TriMeshFlags::ORIENTED).ok()
+}
+
+/// Whether `rigid`'s collider, placed at its centre, reaches more than `depth` m into
+/// a rapier collider other than `entity`'s own.
+fn collider_overlaps(
     context: &bevy_rapier3d::plugin::RapierContext<'_>,
     entity: Entity,
     rigid: &RigidState,

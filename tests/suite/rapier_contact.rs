@@ -407,27 +407,37 @@ fn intact_bodies_go_to_rapier_only_when_asked_and_pinned_bodies_never() {
     assert!(!handed(true, true, true), "a pinned fragment was handed over");
 }
 
+/// The U of the hull tests: 0.3 × 0.2 × 0.1 m, a 0.1 m notch in the middle of its top.
+fn u_shape() -> FracturableBody {
+    let keep = |i: usize, j: usize, _k: usize| !(i == 1 && j == 1);
+    let mesh =
+        bevy_fracture::sim::mesh::box_lattice_where(SimVec3::zeros(), SimVec3::new(0.3, 0.2, 0.1), [3, 2, 1], keep)
+            .unwrap();
+    FracturableBody::new(mesh, ElasticMaterial::new(1e8, 0.3, 1000.0))
+}
+
+/// Whether `e` was handed to rapier, and whether its collider is a triangle mesh (its
+/// own surface) rather than a convex hull.
+fn handed_with_mesh(app: &App, e: Entity) -> (bool, bool) {
+    let rigid = app.world().get::<RigidFragment>(e).is_some();
+    assert_ne!(rigid, app.world().get::<SimBody>(e).is_some(), "one of FEM and rigid");
+    let mesh = app
+        .world()
+        .get::<Collider>(e)
+        .is_some_and(|c| c.raw.as_trimesh().is_some());
+    (rigid, mesh)
+}
+
 #[test]
-fn a_concave_body_whose_hull_would_reach_into_a_collider_stays_in_fem() {
-    // A U (0.3 × 0.2 × 0.1 m, a 0.1 m notch in the middle of its top) at rest, with a
-    // fixed post standing in its notch 2 cm clear of every face: the FEM body never
-    // touches it, but its convex hull (the rigid collider) would hold the post 8 cm
-    // deep, and rapier would push the two apart. It stays in FEM; without the post it
-    // is handed over.
+fn a_concave_body_whose_hull_would_reach_into_a_collider_goes_over_with_its_own_surface() {
+    // The U at rest, with a fixed post standing in its notch 2 cm clear of every face:
+    // the FEM body never touches it, but its convex hull would hold the post 8 cm deep,
+    // and rapier would push the two apart. It is handed over with its own surface as
+    // a triangle mesh, which holds nothing; without the post, with its hull.
     let handed = |post: bool| {
         let mut app = app(Vec3::ZERO, true);
         app.world_mut().resource_mut::<FractureSettings>().rigidify.whole_bodies = true;
-        let keep = |i: usize, j: usize, _k: usize| !(i == 1 && j == 1);
-        let mesh =
-            bevy_fracture::sim::mesh::box_lattice_where(SimVec3::zeros(), SimVec3::new(0.3, 0.2, 0.1), [3, 2, 1], keep)
-                .unwrap();
-        let e = app
-            .world_mut()
-            .spawn((
-                FracturableBody::new(mesh, ElasticMaterial::new(1e8, 0.3, 1000.0)),
-                Transform::default(),
-            ))
-            .id();
+        let e = app.world_mut().spawn((u_shape(), Transform::default())).id();
         if post {
             app.world_mut().spawn((
                 RigidBody::Fixed,
@@ -438,12 +448,60 @@ fn a_concave_body_whose_hull_would_reach_into_a_collider_stays_in_fem() {
         for _ in 0..60 {
             app.update();
         }
-        let rigid = app.world().get::<RigidFragment>(e).is_some();
-        assert_ne!(rigid, app.world().get::<SimBody>(e).is_some(), "one of FEM and rigid");
-        rigid
+        handed_with_mesh(&app, e)
     };
-    assert!(handed(false), "the relaxed U was not handed over");
-    assert!(!handed(true), "the U was handed over with its hull around the post");
+    assert_eq!(handed(false), (true, false), "the relaxed U went over with its hull");
+    assert_eq!(
+        handed(true),
+        (true, true),
+        "the U went over with its surface around the post"
+    );
+}
+
+#[test]
+fn a_concave_body_is_not_handed_over_with_a_hull_around_a_body_still_in_fem() {
+    // The U at rest with a small FEM cube (6 cm, tough, not handed over: it is pinned
+    // to stay in FEM) floating in its notch 2 cm clear of every face. Rapier does not
+    // see the cube, so only the hand-over can know the U's hull would hold it, 4 cm
+    // deep: the cube, inside a rigid neighbour, would be pushed out of it. The U goes
+    // over with its own surface, and the cube stays where it was.
+    let mut app = app(Vec3::ZERO, true);
+    {
+        let mut settings = app.world_mut().resource_mut::<FractureSettings>();
+        settings.rigidify.whole_bodies = true;
+        // Awake, as a piece in a heap that something keeps moving is.
+        settings.sleep_speed = 0.0;
+    }
+    let u = app.world_mut().spawn((u_shape(), Transform::default())).id();
+    let small = app
+        .world_mut()
+        .spawn((
+            cube(0.06, 2, ElasticMaterial::new(1e9, 0.3, 1000.0)),
+            Transform::from_xyz(0.15, 0.15, 0.05),
+        ))
+        .id();
+    app.update();
+    let start = body(&app, small).center_of_mass();
+    app.world_mut()
+        .get_mut::<SimBody>(small)
+        .expect("the cube is simulated")
+        .0
+        .pin_nodes([0]);
+    for _ in 0..90 {
+        app.update();
+    }
+    assert_eq!(
+        handed_with_mesh(&app, u),
+        (true, true),
+        "the U went over with its hull around the cube"
+    );
+    let b = body(&app, small);
+    let moved = (b.center_of_mass() - start).norm();
+    let speed = (0..b.node_count()).map(|i| b.velocity(i).norm()).fold(0.0, f64::max);
+    assert!(
+        moved < 1e-4 && speed < 1e-3,
+        "the cube was pushed: moved {moved} m, speed {speed} m/s"
+    );
 }
 
 /// Drops the fragment 0.3 m onto rapier ground sliding at 1 m/s, with or without the

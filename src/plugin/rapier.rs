@@ -1262,7 +1262,7 @@ fn engulfs_fem_points(
     let pose = Pose::from_translation(glam(&rigid.center));
     let shape = rigid.collider.raw.as_ref();
     let aabb = shape.compute_aabb(&pose);
-    let (lo, hi) = (Vec3::from(aabb.mins), Vec3::from(aabb.maxs));
+    let (lo, hi) = (aabb.mins, aabb.maxs);
     let own = own.and_then(|c| c.raw.as_trimesh());
     fem.iter()
         .filter(|f| f.entity != entity && f.min.cmple(hi).all() && f.max.cmpge(lo).all())

@@ -1246,8 +1246,9 @@ struct FemPoints {
     points: Vec<Vec3>,
 }
 
-/// Whether `rigid`'s collider, placed at its centre, holds a contact point of an FEM
-/// body other than `entity` deeper than `depth` m that `own` (the piece's own surface
+/// Whether `rigid`'s collider (its convex hull: a convex projection says inside),
+/// placed at its centre, holds a contact point of an FEM body other than `entity`
+/// deeper than `depth` m that `own` (the piece's own surface
 /// as a triangle mesh, placed alike) does not hold: a neighbour the collider would
 /// engulf. Points inside the piece's own surface are where the two already overlap in
 /// FEM (pieces of one body do not collide until their crack opens), which the

@@ -295,6 +295,16 @@ fn run_breaking(
                 set.bodies.len(),
                 r.topology_changes
             );
+            for c in &r.changes {
+                eprintln!(
+                    "  body {}: {} elements, {} newly cut, {} broken off, {:.2} ms",
+                    c.body,
+                    c.elements_before,
+                    c.cracked,
+                    c.broken_off,
+                    c.seconds * 1e3
+                );
+            }
         }
         run.cracked.extend(r.cracked_elements);
         if r.topology_changes > 0 {

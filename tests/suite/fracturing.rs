@@ -40,7 +40,18 @@ fn run(fracture_stress: f64, steps: usize) -> (FractureSet, Vec<usize>) {
             let tip = body.mesh().nodes_where(|p| p.x > 1.0 - 1e-9);
             body.apply_force_to(&tip, Vec3::new(1e4 * ramp, 0.0, 0.0));
         }
+        let before: Vec<usize> = set.bodies.iter().map(|(b, _)| b.mesh().tet_count()).collect();
         let report = set.step(1e-3).unwrap();
+        // The report names every body that changed, as it was, and what broke off it.
+        assert_eq!(report.changes.len(), report.topology_changes);
+        assert_eq!(
+            report.changes.iter().map(|c| c.broken_off).sum::<usize>(),
+            report.broken_off
+        );
+        // (A crack front inside the material cuts without changing the topology.)
+        assert!(report.changes.iter().map(|c| c.cracked).sum::<usize>() <= report.cracked_elements.len());
+        assert_eq!(set.bodies.len(), before.len() + report.broken_off);
+        assert!(report.changes.iter().all(|c| c.elements_before == before[c.body]));
         if report.topology_changes > 0 {
             changes.push(step);
             assert!(

@@ -438,6 +438,24 @@ pub struct SetStep {
     /// Of `step_seconds`, the time of the body steps that refactored (a new body's
     /// first step: ordering, symbolic and numeric factorisation, one solve), s.
     pub refactor_seconds: Real,
+    /// Each body whose topology changed, in body order.
+    pub changes: Vec<TopologyChange>,
+}
+
+/// One body's topology change in a [`FractureSet::step`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TopologyChange {
+    /// Index into [`FractureSet::bodies`] (the body as it was before the step; the
+    /// fragments it broke into are added at the end).
+    pub body: usize,
+    /// Elements (replicas) of the body before the change.
+    pub elements_before: usize,
+    /// Elements newly cut.
+    pub cracked: usize,
+    /// Fragments that broke off.
+    pub broken_off: usize,
+    /// The body's fracture time this step (criterion, topology, assembly), s.
+    pub seconds: Real,
 }
 
 /// Why a [`FractureSet::step`] failed, and on which body.
@@ -496,10 +514,20 @@ impl FractureSet {
                     out.refactor_seconds = seconds;
                 }
                 let t = std::time::Instant::now();
+                let elements_before = body.mesh().tet_count();
                 let events = fracture
                     .step(body)
                     .map_err(|error| SetError::Fracture { body: i, error })?;
                 out.fracture_seconds = t.elapsed().as_secs_f64();
+                if events.topology_changed {
+                    out.changes.push(TopologyChange {
+                        body: i,
+                        elements_before,
+                        cracked: events.cracked_elements.len(),
+                        broken_off: events.broken_off,
+                        seconds: out.fracture_seconds,
+                    });
+                }
                 out.cracked_elements = events.cracked_elements;
                 out.crack_area = events.crack_area;
                 out.topology_changes = events.topology_changed as usize;
@@ -528,6 +556,7 @@ impl FractureSet {
             out.broken_off += one.broken_off;
             out.rebuild_seconds += one.rebuild_seconds;
             out.criterion_seconds += one.criterion_seconds;
+            out.changes.extend(one.changes);
             born.extend(fragments.into_iter().map(|f| (f.body, f.fracture)));
         }
         self.bodies.extend(born);

@@ -15,5 +15,7 @@ mod virtual_nodes;
 
 pub use criterion::{CrackCandidate, CrackCriterion, StrengthSpread, StressField, element_neighbours};
 pub use cuts::{Corner, EdgeCuts, MIN_CUT_PARAMETER, TET_EDGES, TET_FACES};
-pub use fracturing::{FractureError, FractureEvents, FractureSet, Fracturing, Fragment, SetError, SetStep};
+pub use fracturing::{
+    FractureError, FractureEvents, FractureSet, Fracturing, Fragment, SetError, SetStep, TopologyChange,
+};
 pub use virtual_nodes::{Domain, SplitError, SplitMesh, split, split_domain};

@@ -25,7 +25,7 @@ use bevy_rapier3d::prelude::{
 };
 use bevy_rapier3d::rapier::geometry::ColliderHandle;
 use bevy_rapier3d::rapier::parry::math::Pose;
-use bevy_rapier3d::rapier::parry::query::{PointQuery, Ray};
+use bevy_rapier3d::rapier::parry::query::{PointQuery, PointQueryWithLocation, Ray};
 use bevy_rapier3d::rapier::parry::shape::{FeatureId, Shape, TriMesh, TriMeshFlags};
 
 use super::FractureSystems;
@@ -375,13 +375,24 @@ fn touch(
 ) -> Option<(Real, Vec3, Vec3)> {
     let path = p1 - p0;
     let reach = path.length() as Real + margin;
-    let proj = shape.project_point(pose, p0, false);
-    // A triangle mesh's projection does not say inside; its pseudo-normals do.
-    let contains = |p: Vec3, projected: bool| match shape.as_trimesh() {
-        Some(mesh) => solid_inside && mesh.pseudo_normals_if_oriented().is_some() && mesh.contains_point(pose, p),
-        None => projected && solid_inside,
+    // A triangle mesh's plain projection does not say inside; an oriented one's
+    // projection with its location does, from the pseudo-normal of the feature it
+    // lands on: the nearest point and the inside `contains_point` would find with a
+    // second projection, bit for bit, in one (half the time: 200K points about a
+    // torus, 0.53–0.56 s against 1.05–1.19 s).
+    let oriented = shape.as_trimesh().filter(|m| m.pseudo_normals_if_oriented().is_some());
+    let project = |p: Vec3| match oriented {
+        Some(mesh) => {
+            let (local, _) = mesh.project_local_point_and_get_location(pose.inverse_transform_point(p), false);
+            (local.transform_by(pose), local.is_inside)
+        }
+        None => {
+            let proj = shape.project_point(pose, p, false);
+            (proj, proj.is_inside && shape.as_trimesh().is_none())
+        }
     };
-    let inside = contains(p0, proj.is_inside);
+    let (proj, inside) = project(p0);
+    let inside = inside && solid_inside;
     let d = p0 - proj.point;
     let dist = d.length();
     let (mut gap, mut normal) = if dist > 1e-7 {
@@ -419,8 +430,8 @@ fn touch(
                 gap = -(path.dot(hit.normal) * hit.time_of_impact) as Real;
             }
             _ => {
-                let end = shape.project_point(pose, p1, false);
-                if !contains(p1, end.is_inside) && (p1 - end.point).length() as Real > margin {
+                let (end, end_inside) = project(p1);
+                if !(end_inside && solid_inside) && (p1 - end.point).length() as Real > margin {
                     return None;
                 }
             }

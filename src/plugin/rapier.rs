@@ -25,7 +25,7 @@ use bevy_rapier3d::prelude::{
 };
 use bevy_rapier3d::rapier::geometry::ColliderHandle;
 use bevy_rapier3d::rapier::parry::math::Pose;
-use bevy_rapier3d::rapier::parry::query::{PointQuery, PointQueryWithLocation, Ray};
+use bevy_rapier3d::rapier::parry::query::{PointProjection, PointQuery, PointQueryWithLocation, Ray};
 use bevy_rapier3d::rapier::parry::shape::{FeatureId, Shape, TriMesh, TriMeshFlags};
 
 use super::FractureSystems;
@@ -362,6 +362,16 @@ struct RapierQuery<'a, 'c> {
     this: Entity,
 }
 
+/// The nearest point of an oriented triangle mesh at `pose` to `p`, and whether `p`
+/// is inside it: one projection with its location, inside from the pseudo-normal of
+/// the feature it lands on — the point `project_point` and the answer
+/// `contains_point` give, bit for bit, with one traversal instead of two (200K points
+/// about a torus: 0.53–0.56 s against 1.05–1.19 s).
+fn project_oriented(mesh: &TriMesh, pose: &Pose, p: Vec3) -> (PointProjection, bool) {
+    let (local, _) = mesh.project_local_point_and_get_location(pose.inverse_transform_point(p), false);
+    (local.transform_by(pose), local.is_inside)
+}
+
 /// What a vertex moving from `p0` to `p1` touches on `shape` at `pose`: the gap at
 /// `p0` (negative inside), the outward normal and the nearest point, or `None` when
 /// it stays farther than `margin`.
@@ -375,17 +385,10 @@ fn touch(
 ) -> Option<(Real, Vec3, Vec3)> {
     let path = p1 - p0;
     let reach = path.length() as Real + margin;
-    // A triangle mesh's plain projection does not say inside; an oriented one's
-    // projection with its location does, from the pseudo-normal of the feature it
-    // lands on: the nearest point and the inside `contains_point` would find with a
-    // second projection, bit for bit, in one (half the time: 200K points about a
-    // torus, 0.53–0.56 s against 1.05–1.19 s).
     let oriented = shape.as_trimesh().filter(|m| m.pseudo_normals_if_oriented().is_some());
+    // A triangle mesh's plain projection does not say inside; an oriented one's does.
     let project = |p: Vec3| match oriented {
-        Some(mesh) => {
-            let (local, _) = mesh.project_local_point_and_get_location(pose.inverse_transform_point(p), false);
-            (local.transform_by(pose), local.is_inside)
-        }
+        Some(mesh) => project_oriented(mesh, pose, p),
         None => {
             let proj = shape.project_point(pose, p, false);
             (proj, proj.is_inside && shape.as_trimesh().is_none())
@@ -919,9 +922,10 @@ impl BodyContacts {
                 if mesh.pseudo_normals_if_oriented().is_none() {
                     continue;
                 }
-                let deep = inside
-                    .iter()
-                    .any(|&p| mesh.contains_point(&pose, p) && mesh.distance_to_point(&pose, p, false) as Real > depth);
+                let deep = inside.iter().any(|&p| {
+                    let (proj, inside) = project_oriented(mesh, &pose, p);
+                    inside && (p - proj.point).length() as Real > depth
+                });
                 if deep {
                     self.woken.insert(sleeper);
                     break;
@@ -1207,9 +1211,21 @@ pub(crate) fn rigidify_relaxed_fragments(
                 .as_ref()
                 .is_some_and(|c| collider_overlaps(c, entity, rigid, reach))
         };
-        let own = surface_collider(body, &rigid.center);
-        if into_collider(&rigid) || engulfs_fem_points(&rigid, own.as_ref(), entity, &fem, reach) {
-            let Some(mesh) = own else {
+        // Built only when needed: to tell a neighbour's overlap from a swallowed one,
+        // or as the collider.
+        let (own, center) = (std::cell::OnceCell::new(), rigid.center);
+        let own_mesh = || own.get_or_init(|| surface_collider(body, &center)).as_ref();
+        let swallows = || {
+            engulfs_fem_points(
+                &rigid,
+                || own_mesh().and_then(|c| c.raw.as_trimesh()),
+                entity,
+                &fem,
+                reach,
+            )
+        };
+        if into_collider(&rigid) || swallows() {
+            let Some(mesh) = own_mesh().cloned() else {
                 relaxed.0 = 0.0;
                 continue;
             };
@@ -1264,9 +1280,9 @@ struct FemPoints {
 /// engulf. Points inside the piece's own surface are where the two already overlap in
 /// FEM (pieces of one body do not collide until their crack opens), which the
 /// hand-over neither adds nor removes.
-fn engulfs_fem_points(
+fn engulfs_fem_points<'a>(
     rigid: &RigidState,
-    own: Option<&Collider>,
+    own: impl Fn() -> Option<&'a TriMesh>,
     entity: Entity,
     fem: &[FemPoints],
     depth: Real,
@@ -1275,7 +1291,6 @@ fn engulfs_fem_points(
     let shape = rigid.collider.raw.as_ref();
     let aabb = shape.compute_aabb(&pose);
     let (lo, hi) = (aabb.mins, aabb.maxs);
-    let own = own.and_then(|c| c.raw.as_trimesh());
     fem.iter()
         .filter(|f| f.entity != entity && f.min.cmple(hi).all() && f.max.cmpge(lo).all())
         .flat_map(|f| &f.points)
@@ -1284,7 +1299,7 @@ fn engulfs_fem_points(
             let projected = shape.project_point(&pose, p, false);
             projected.is_inside
                 && (p - projected.point).length() as Real > depth
-                && !own.is_some_and(|mesh| mesh.contains_point(&pose, p))
+                && !own().is_some_and(|mesh| project_oriented(mesh, &pose, p).1)
         })
 }
 

@@ -372,9 +372,26 @@ fn project_oriented(mesh: &TriMesh, pose: &Pose, p: Vec3) -> (PointProjection, b
     (local.transform_by(pose), local.is_inside)
 }
 
+/// [`project_oriented`] for a point that matters only within `within` of the surface:
+/// `None` when no triangle is that near. The traversal stops at `within`, so a vertex
+/// inside a neighbour's box but away from its surface (most of them, in a heap of
+/// rigid fragments) visits a few nodes instead of searching the whole mesh for its
+/// nearest triangle.
+fn project_oriented_within(mesh: &TriMesh, pose: &Pose, p: Vec3, within: Real) -> Option<(PointProjection, bool)> {
+    // Slightly wider than asked: the caller's own comparisons decide at `within`.
+    let bound = (within as f32) * (1.0 + 1e-4) + 1e-7;
+    let (local, _) =
+        mesh.project_local_point_and_get_location_with_max_dist(pose.inverse_transform_point(p), false, bound)?;
+    Some((local.transform_by(pose), local.is_inside))
+}
+
 /// What a vertex moving from `p0` to `p1` touches on `shape` at `pose`: the gap at
 /// `p0` (negative inside), the outward normal and the nearest point, or `None` when
-/// it stays farther than `margin`.
+/// it stays farther than `margin`. On an oriented triangle mesh (a fragment's surface)
+/// a vertex deeper inside than `deepest` touches nothing: there the nearest face is no
+/// guide to the way out (pushing along it launched pieces), and such overlaps are left
+/// to part by themselves; it also bounds the mesh's projection
+/// ([`project_oriented_within`]).
 fn touch(
     shape: &dyn Shape,
     pose: &Pose,
@@ -382,19 +399,24 @@ fn touch(
     p1: Vec3,
     margin: Real,
     solid_inside: bool,
+    deepest: Real,
 ) -> Option<(Real, Vec3, Vec3)> {
     let path = p1 - p0;
     let reach = path.length() as Real + margin;
     let oriented = shape.as_trimesh().filter(|m| m.pseudo_normals_if_oriented().is_some());
     // A triangle mesh's plain projection does not say inside; an oriented one's does.
-    let project = |p: Vec3| match oriented {
-        Some(mesh) => project_oriented(mesh, pose, p),
+    // On an oriented mesh only points within `within`, or inside by up to `deepest`,
+    // matter (`None` for the others).
+    let project = |p: Vec3, within: Real| match oriented {
+        Some(mesh) => project_oriented_within(mesh, pose, p, within.max(deepest)).filter(|(proj, inside)| {
+            (p - proj.point).length() as Real <= if *inside && solid_inside { deepest } else { within }
+        }),
         None => {
             let proj = shape.project_point(pose, p, false);
-            (proj, proj.is_inside && shape.as_trimesh().is_none())
+            Some((proj, proj.is_inside && shape.as_trimesh().is_none()))
         }
     };
-    let (proj, inside) = project(p0);
+    let (proj, inside) = project(p0, reach)?;
     let inside = inside && solid_inside;
     let d = p0 - proj.point;
     let dist = d.length();
@@ -433,7 +455,11 @@ fn touch(
                 gap = -(path.dot(hit.normal) * hit.time_of_impact) as Real;
             }
             _ => {
-                let (end, end_inside) = project(p1);
+                // Rare (a path that misses the face it ends behind): projected in full.
+                let (end, end_inside) = match oriented {
+                    Some(mesh) => project_oriented(mesh, pose, p1),
+                    None => project(p1, margin)?,
+                };
                 if !(end_inside && solid_inside) && (p1 - end.point).length() as Real > margin {
                     return None;
                 }
@@ -485,6 +511,14 @@ impl ContactQuery for RapierQuery<'_, '_> {
             let Some(collider) = colliders.get(handle) else {
                 continue;
             };
+            // A rigid fragment's closed surface: no point inside it is farther from it
+            // than half its box's thinnest extent (a line along that axis leaves the
+            // box, so crosses the surface, within that), so every inside point is
+            // found by a projection bounded there.
+            let deepest = collider.shape().as_trimesh().map_or(Real::INFINITY, |mesh| {
+                let extent = mesh.local_aabb().extents();
+                0.501 * extent.x.min(extent.y).min(extent.z) as Real
+            });
             let Some((gap, normal, at)) = touch(
                 collider.shape(),
                 collider.position(),
@@ -492,6 +526,7 @@ impl ContactQuery for RapierQuery<'_, '_> {
                 glam(to),
                 margin,
                 true,
+                deepest,
             ) else {
                 continue;
             };
@@ -540,28 +575,29 @@ struct SceneQuery<'a, 'c, 'b> {
 
 impl ContactQuery for SceneQuery<'_, '_, '_> {
     fn begin(&mut self, min: &SimVec3, max: &SimVec3) -> bool {
-        let rapier = self.rapier.as_mut().is_some_and(|r| r.begin(min, max));
+        // A rigid fragment is a rapier collider; with a relative whose crack has not
+        // opened it does not collide, as between two FEM pieces: not a candidate.
+        let (opening, this) = (&self.bodies.contacts.opening, self.bodies.this);
+        let rapier = self.rapier.as_mut().is_some_and(|r| {
+            r.begin(min, max) && {
+                if !opening.is_empty() {
+                    let colliders = &r.context.colliders;
+                    r.candidates.retain(|&(handle, _, _)| {
+                        colliders
+                            .collider_entity(handle)
+                            .is_none_or(|e| !opening.contains(&pair(this, e)))
+                    });
+                }
+                !r.candidates.is_empty()
+            }
+        });
         let bodies = self.bodies.begin(min, max);
         rapier || bodies
     }
 
     fn query(&mut self, from: &SimVec3, to: &SimVec3, margin: Real, out: &mut Vec<ContactPoint>) {
         if let Some(r) = self.rapier.as_mut().filter(|r| !r.candidates.is_empty()) {
-            let first = out.len();
             r.query(from, to, margin, out);
-            // A rigid fragment is a rapier collider; with a relative whose crack has not
-            // opened it does not collide, as between two FEM pieces.
-            let (opening, this) = (&self.bodies.contacts.opening, self.bodies.this);
-            if !opening.is_empty() {
-                let mut k = first;
-                while k < out.len() {
-                    if opening.contains(&pair(this, Entity::from_bits(out[k].other))) {
-                        out.swap_remove(k);
-                    } else {
-                        k += 1;
-                    }
-                }
-            }
         }
         if !self.bodies.candidates.is_empty() {
             self.bodies.query(from, to, margin, out);
@@ -814,8 +850,8 @@ impl BodyContacts {
                 let mut found = Vec::new();
                 for p in near {
                     // Swept against where the awake surface is heading.
-                    let Some((gap, normal, at)) = touch(mesh, &pose, glam(&p), glam(&(p - shift)), margin, oriented)
-                    else {
+                    let (from, to) = (glam(&p), glam(&(p - shift)));
+                    let Some((gap, normal, at)) = touch(mesh, &pose, from, to, margin, oriented, 0.1 * thinnest) else {
                         continue;
                     };
                     if -gap > 0.1 * thinnest {
@@ -923,8 +959,8 @@ impl BodyContacts {
                     continue;
                 }
                 let deep = inside.iter().any(|&p| {
-                    let (proj, inside) = project_oriented(mesh, &pose, p);
-                    inside && (p - proj.point).length() as Real > depth
+                    project_oriented_within(mesh, &pose, p, depth)
+                        .is_some_and(|(proj, inside)| inside && (p - proj.point).length() as Real > depth)
                 });
                 if deep {
                     self.woken.insert(sleeper);
@@ -1049,12 +1085,12 @@ impl ContactQuery for BodyQuery<'_> {
                 .fold(Real::INFINITY, Real::min);
             let Some((mesh, pose)) = snapshot.mesh() else { continue };
             let oriented = mesh.pseudo_normals_if_oriented().is_some();
-            let Some((gap, normal, at)) = touch(mesh, &pose, glam(from), glam(&to), margin, oriented) else {
+            // Deep inside a piece (a tenth of its thinnest extent), nothing is touched
+            // (see `touch`); nor is a face that deep along a vertex's path.
+            let Some((gap, normal, at)) = touch(mesh, &pose, glam(from), glam(&to), margin, oriented, 0.1 * thinnest)
+            else {
                 continue;
             };
-            // Deep inside a piece (a tenth of its thinnest extent), the nearest face is
-            // no guide to the way out and pushing along it launched pieces; such
-            // overlaps are left to part by themselves.
             if -gap > 0.1 * thinnest {
                 continue;
             }

@@ -959,8 +959,8 @@ impl BodyContacts {
                     continue;
                 }
                 let deep = inside.iter().any(|&p| {
-                    project_oriented_within(mesh, &pose, p, depth)
-                        .is_some_and(|(proj, inside)| inside && (p - proj.point).length() as Real > depth)
+                    let (proj, inside) = project_oriented(mesh, &pose, p);
+                    inside && (p - proj.point).length() as Real > depth
                 });
                 if deep {
                     self.woken.insert(sleeper);

@@ -234,6 +234,30 @@ fn two_bodies_collide_without_passing_through_each_other_and_keep_their_momentum
 }
 
 #[test]
+fn a_sleeping_body_found_deep_inside_an_awake_one_is_woken() {
+    // No gravity, nothing moving: a cube 3 cm into a sleeping one (as a crack that just
+    // opened can leave two pieces). The sleeper's corners are that deep inside the
+    // awake cube, past what contact holds: it is woken, so both sides part it.
+    let mut app = app(Vec3::ZERO, true);
+    let material = ElasticMaterial::new(1e7, 0.3, 1000.0);
+    let sleeper = app
+        .world_mut()
+        .spawn((cube(0.2, 3, material), Transform::default()))
+        .id();
+    app.world_mut()
+        .spawn((cube(0.2, 3, material), Transform::from_xyz(0.17, 0.0, 0.0)));
+    app.update();
+    app.world_mut()
+        .entity_mut(sleeper)
+        .insert(bevy_fracture::prelude::Sleeping);
+    app.update();
+    assert!(
+        app.world().get::<bevy_fracture::prelude::Sleeping>(sleeper).is_none(),
+        "a sleeper 3 cm inside an awake body stayed asleep"
+    );
+}
+
+#[test]
 fn a_body_meeting_a_sleeping_bodys_corner_with_its_face_does_not_sink_into_it() {
     // No gravity: a sleeping cube (a fixed obstacle) turned to point a corner at a
     // cube drifting onto it face first, the corner striking between the face's

@@ -362,3 +362,87 @@ fn every_way_of_cutting_an_element_of_a_fine_surface_body_leaves_its_surface_clo
     }
     assert!(tried > 100, "{tried} cases");
 }
+
+/// A split's surface as its triangles, each corner named by the replica it lies in and
+/// its weights there (to 1e-9: a cut parameter read from the other end of its edge
+/// rounds differently), each triangle turned to start at its least corner (so the
+/// orientation stays), sorted: two surfaces that draw the same triangles compare
+/// equal however their vertices are numbered.
+fn drawn(s: &bevy_fracture::sim::fracture::SplitMesh) -> Vec<[(u32, [i64; 4]); 3]> {
+    let surface = s.mesh.surface();
+    let corner = |v: u32| {
+        let v = v as usize;
+        (
+            surface.vertex_tet[v],
+            surface.vertex_bary[v].map(|w| (w * 1e9).round() as i64),
+        )
+    };
+    let mut out: Vec<_> = surface
+        .triangles
+        .iter()
+        .map(|t| {
+            let mut c = t.map(corner);
+            let first = (0..3).min_by_key(|&k| c[k]).unwrap();
+            c.rotate_left(first);
+            c
+        })
+        .collect();
+    out.sort_unstable();
+    out
+}
+
+#[test]
+fn each_fragment_split_taken_from_its_parent_split_is_the_split_of_its_own_domain() {
+    use bevy_fracture::sim::fracture::{Domain, split_domain};
+    // Crossing cracks (four fragments, elements cut twice) and a branch (three).
+    let mesh = boxed([1.0, 1.0, 1.0], [5, 5, 5]);
+    let mut crossing = EdgeCuts::default();
+    cut_by(&mesh, &mut crossing, plane, |_| true);
+    cut_by(&mesh, &mut crossing, plane2, |_| true);
+    let mut branch = EdgeCuts::default();
+    cut_by(&mesh, &mut branch, plane, |_| true);
+    cut_by(&mesh, &mut branch, plane2, |p| plane(p) > 0.0);
+    for (cuts, count) in [(crossing, 4), (branch, 3)] {
+        let domain = Domain::new(mesh.clone());
+        let s = split_domain(&domain, &cuts).unwrap();
+        let subs = domain.fragments(&s, &cuts);
+        let taken = s
+            .restricted(&domain, &subs)
+            .expect("a block is drawn by its own boundary");
+        assert_eq!(taken.len(), count);
+        for (f, ((sub, sub_cuts, _), t)) in subs.iter().zip(&taken).enumerate() {
+            let fresh = split_domain(sub, sub_cuts).unwrap();
+            assert_eq!(
+                t.mesh.tets(),
+                fresh.mesh.tets(),
+                "fragment {f}: the same replicas over the same copies"
+            );
+            assert_eq!(t.mesh.nodes(), fresh.mesh.nodes(), "fragment {f}");
+            assert_eq!(
+                (
+                    &t.node_origin,
+                    &t.element_origin,
+                    &t.element_piece,
+                    &t.first_replica,
+                    &t.fragments
+                ),
+                (
+                    &fresh.node_origin,
+                    &fresh.element_origin,
+                    &fresh.element_piece,
+                    &fresh.first_replica,
+                    &fresh.fragments
+                ),
+                "fragment {f}"
+            );
+            for r in 0..t.mesh.tet_count() {
+                let (a, b) = (t.mesh.material_fraction(r), fresh.mesh.material_fraction(r));
+                assert!(
+                    (a - b).abs() <= 1e-15 * b,
+                    "fragment {f}, replica {r}: material {a} against {b}"
+                );
+            }
+            assert_eq!(drawn(t), drawn(&fresh), "fragment {f}: the same surface");
+        }
+    }
+}

@@ -218,8 +218,14 @@ impl Fracturing {
         }
         // The material came apart: one body per fragment, each on its own domain.
         let mut pieces = Vec::with_capacity(next.fragments.len());
-        for (domain, sub_cuts, parent_element) in self.domain.fragments(&next, &cuts) {
-            let split = split_domain(&domain, &sub_cuts)?;
+        let subs = self.domain.fragments(&next, &cuts);
+        // Each fragment's split of its own domain, from this one where it can be.
+        let mut restricted = next.restricted(&self.domain, &subs).map(Vec::into_iter);
+        for (domain, sub_cuts, parent_element) in subs {
+            let split = match restricted.as_mut().and_then(Iterator::next) {
+                Some(split) => split,
+                None => split_domain(&domain, &sub_cuts)?,
+            };
             // Each node of the fragment's split is the node of `next` in the replica of
             // the same element holding the same material.
             let mut to_next = vec![0u32; split.mesh.node_count()];

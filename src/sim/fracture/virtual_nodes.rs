@@ -115,6 +115,122 @@ impl SplitMesh {
     }
 }
 
+impl SplitMesh {
+    /// The split of each fragment's own domain (`subs`: [`Domain::fragments`] of
+    /// `parent` under this split, in fragment order), taken from this split instead of
+    /// splitting each domain again — the same replicas, node copies (numbered the same
+    /// way: by first use, replica by replica), material fractions and surface
+    /// triangles, since a fragment's replicas were glued only to each other and its
+    /// surface vertices are keyed by its own copies. Only for a domain drawn by its
+    /// own boundary: on a fine surface, pieces of scaffolding glued back to a
+    /// fragment are pieces of its own domain's split again (`None`).
+    pub fn restricted(&self, parent: &Domain, subs: &[(Domain, EdgeCuts, Vec<u32>)]) -> Option<Vec<SplitMesh>> {
+        if !parent.boundary_drawn || subs.len() != self.fragments.len() {
+            return None;
+        }
+        let parent_tets = parent.mesh.tets();
+        // Scratch maps, reset after each fragment: parent node and element to the
+        // fragment domain's, this split's node copies and replicas to the fragment's.
+        let mut sub_node = vec![NONE; parent.mesh.node_count()];
+        let mut sub_element = vec![NONE; parent_tets.len()];
+        let mut copy = vec![NONE; self.mesh.node_count()];
+        let mut replica = vec![NONE; self.mesh.tet_count()];
+        let s = self.mesh.surface();
+        let mut vertex_local = vec![NONE; s.vertex_count()];
+        let mut by_replica: Vec<Vec<u32>> = vec![Vec::new(); self.mesh.tet_count()];
+        for (ti, tri) in s.triangles.iter().enumerate() {
+            by_replica[s.vertex_tet[tri[0] as usize] as usize].push(ti as u32);
+        }
+        let mut out = Vec::with_capacity(subs.len());
+        for ((sub, _, elements), replicas) in subs.iter().zip(&self.fragments) {
+            for (l, &e) in elements.iter().enumerate() {
+                sub_element[e as usize] = l as u32;
+                for (&g, &n) in parent_tets[e as usize].iter().zip(&sub.mesh.tets()[l]) {
+                    sub_node[g as usize] = n;
+                }
+            }
+            let mut nodes = Vec::new();
+            let mut node_origin = Vec::new();
+            let mut tets = Vec::with_capacity(replicas.len());
+            let mut fraction = Vec::with_capacity(replicas.len());
+            let mut element_origin = Vec::with_capacity(replicas.len());
+            let mut element_piece = Vec::with_capacity(replicas.len());
+            let mut first_replica = vec![0u32; elements.len() + 1];
+            for (i, &r) in replicas.iter().enumerate() {
+                replica[r as usize] = i as u32;
+                tets.push(self.mesh.tets()[r as usize].map(|n| {
+                    let slot = &mut copy[n as usize];
+                    if *slot == NONE {
+                        *slot = nodes.len() as u32;
+                        nodes.push(self.mesh.nodes()[n as usize]);
+                        node_origin.push(sub_node[self.node_origin[n as usize] as usize]);
+                    }
+                    *slot
+                }));
+                fraction.push(self.mesh.material_fraction(r as usize));
+                let l = sub_element[self.element_origin[r as usize] as usize];
+                element_origin.push(l);
+                element_piece.push(self.element_piece[r as usize]);
+                first_replica[l as usize + 1] += 1;
+            }
+            for l in 0..elements.len() {
+                first_replica[l + 1] += first_replica[l];
+            }
+            // The fragment's triangles (all of a triangle's vertices lie in replicas of
+            // one fragment), in this split's order.
+            let mut mine: Vec<u32> = replicas
+                .iter()
+                .flat_map(|&r| by_replica[r as usize].iter().copied())
+                .collect();
+            mine.sort_unstable();
+            let mut surface = EmbeddedSurface::default();
+            for &ti in &mine {
+                let tri = s.triangles[ti as usize];
+                if !s.crack.is_empty() {
+                    surface.crack.push(s.is_crack(ti as usize));
+                }
+                surface.triangles.push(tri.map(|v| {
+                    let slot = &mut vertex_local[v as usize];
+                    if *slot == NONE {
+                        *slot = surface.vertex_tet.len() as u32;
+                        surface.vertex_tet.push(replica[s.vertex_tet[v as usize] as usize]);
+                        surface.vertex_bary.push(s.vertex_bary[v as usize]);
+                    }
+                    *slot
+                }));
+            }
+            // Reset the scratch maps.
+            for &ti in &mine {
+                for &v in &s.triangles[ti as usize] {
+                    vertex_local[v as usize] = NONE;
+                }
+            }
+            for &r in replicas {
+                replica[r as usize] = NONE;
+                for &n in &self.mesh.tets()[r as usize] {
+                    copy[n as usize] = NONE;
+                }
+            }
+            for &e in elements {
+                sub_element[e as usize] = NONE;
+                for &g in &parent_tets[e as usize] {
+                    sub_node[g as usize] = NONE;
+                }
+            }
+            let count = tets.len() as u32;
+            out.push(SplitMesh {
+                mesh: TetMesh::fractured(nodes, tets, fraction, surface).ok()?,
+                node_origin,
+                element_origin,
+                element_piece,
+                first_replica,
+                fragments: vec![(0..count).collect()],
+            });
+        }
+        Some(out)
+    }
+}
+
 fn find(parent: &mut [u32], mut i: u32) -> u32 {
     while parent[i as usize] != i {
         parent[i as usize] = parent[parent[i as usize] as usize];

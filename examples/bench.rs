@@ -387,7 +387,10 @@ fn criterion_of(a: &Args, default_weibull: Option<f64>) -> bevy_fracture::sim::f
         spatial_smoothing: num(a, "smoothing", 0.5),
         temporal_smoothing: num(a, "temporal", 0.0),
         spread: match weibull {
-            Some(modulus) if modulus > 0.0 => StrengthSpread::Weibull { modulus, seed: 1 },
+            Some(modulus) if modulus > 0.0 => StrengthSpread::Weibull {
+                modulus,
+                seed: num(a, "seed", 1u64),
+            },
             _ => StrengthSpread::None,
         },
         max_cracks_per_step: num(a, "max-cracks", 64),

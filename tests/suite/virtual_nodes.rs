@@ -211,12 +211,19 @@ fn check_fragments(mesh: &TetMesh, cuts: &EdgeCuts) -> Vec<f64> {
     volumes
 }
 
+/// Two cracks right through `mesh`, along [`plane`] and [`plane2`]; with `branch`,
+/// the second only on the first's +x side, ending on it.
+fn two_cracks(mesh: &TetMesh, branch: bool) -> EdgeCuts {
+    let mut cuts = EdgeCuts::default();
+    cut_by(mesh, &mut cuts, plane, |_| true);
+    cut_by(mesh, &mut cuts, plane2, |p| !branch || plane(p) > 0.0);
+    cuts
+}
+
 #[test]
 fn two_cracks_that_cross_cut_elements_twice_and_make_four_closed_fragments() {
     let mesh = boxed([1.0, 1.0, 1.0], [5, 5, 5]);
-    let mut cuts = EdgeCuts::default();
-    cut_by(&mesh, &mut cuts, plane, |_| true);
-    cut_by(&mesh, &mut cuts, plane2, |_| true);
+    let cuts = two_cracks(&mesh, false);
     let twice = mesh.tets().iter().filter(|t| cuts.pieces(t).len() > 2).count();
     assert!(twice > 0, "elements on both planes are cut into more than two pieces");
     let mut volumes = check_fragments(&mesh, &cuts);
@@ -251,10 +258,7 @@ fn two_cracks_that_cross_cut_elements_twice_and_make_four_closed_fragments() {
 fn a_crack_that_branches_off_another_makes_three_closed_fragments() {
     // The first crack right through; the second only on its +x side, ending on it.
     let mesh = boxed([1.0, 1.0, 1.0], [5, 5, 5]);
-    let mut cuts = EdgeCuts::default();
-    cut_by(&mesh, &mut cuts, plane, |_| true);
-    cut_by(&mesh, &mut cuts, plane2, |p| plane(p) > 0.0);
-    let volumes = check_fragments(&mesh, &cuts);
+    let volumes = check_fragments(&mesh, &two_cracks(&mesh, true));
     assert_eq!(volumes.len(), 3, "a branch on one side: {volumes:?}");
 }
 
@@ -396,13 +400,7 @@ fn each_fragment_split_taken_from_its_parent_split_is_the_split_of_its_own_domai
     use bevy_fracture::sim::fracture::{Domain, split_domain};
     // Crossing cracks (four fragments, elements cut twice) and a branch (three).
     let mesh = boxed([1.0, 1.0, 1.0], [5, 5, 5]);
-    let mut crossing = EdgeCuts::default();
-    cut_by(&mesh, &mut crossing, plane, |_| true);
-    cut_by(&mesh, &mut crossing, plane2, |_| true);
-    let mut branch = EdgeCuts::default();
-    cut_by(&mesh, &mut branch, plane, |_| true);
-    cut_by(&mesh, &mut branch, plane2, |p| plane(p) > 0.0);
-    for (cuts, count) in [(crossing, 4), (branch, 3)] {
+    for (cuts, count) in [(two_cracks(&mesh, false), 4), (two_cracks(&mesh, true), 3)] {
         let domain = Domain::new(mesh.clone());
         let s = split_domain(&domain, &cuts).unwrap();
         let subs = domain.fragments(&s, &cuts);

@@ -388,10 +388,11 @@ fn project_oriented_within(mesh: &TriMesh, pose: &Pose, p: Vec3, within: Real) -
 /// What a vertex moving from `p0` to `p1` touches on `shape` at `pose`: the gap at
 /// `p0` (negative inside), the outward normal and the nearest point, or `None` when
 /// it stays farther than `margin`. On an oriented triangle mesh (a fragment's surface)
-/// a vertex deeper inside than `deepest` touches nothing: there the nearest face is no
-/// guide to the way out (pushing along it launched pieces), and such overlaps are left
-/// to part by themselves; it also bounds the mesh's projection
-/// ([`project_oriented_within`]).
+/// a vertex deeper inside than `deepest` touches nothing, and the mesh's projection
+/// stops there ([`project_oriented_within`]): an FEM piece passes a tenth of its
+/// thinnest extent (deeper, the nearest face is no guide to the way out, and pushing
+/// along it launched pieces), a rigid fragment half its box's thinnest extent (no
+/// point inside lies deeper).
 fn touch(
     shape: &dyn Shape,
     pose: &Pose,

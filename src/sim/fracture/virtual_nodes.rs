@@ -113,9 +113,7 @@ impl SplitMesh {
         }
         Ok((TetMesh::fractured(nodes, tets, fraction, surface)?, origin))
     }
-}
 
-impl SplitMesh {
     /// The split of each fragment's own domain (`subs`: [`Domain::fragments`] of
     /// `parent` under this split, in fragment order), taken from this split instead of
     /// splitting each domain again — the same replicas, node copies (numbered the same

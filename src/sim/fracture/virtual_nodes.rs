@@ -934,10 +934,27 @@ fn fractured_surface(
     // so the map grows once at most, not step by step.
     let mut vertex_of: HashMap<(u8, u32, u32, u32), u32> =
         HashMap::with_capacity_and_hasher(tets.len(), Default::default());
+    // A node copy's vertex and a replica's centroid are looked up by index (most
+    // corners are boundary faces' nodes), the others by key.
+    let copies = tets.iter().flatten().max().map_or(0, |&n| n as usize + 1);
+    let mut node_vertex = vec![u32::MAX; copies];
+    let mut centroid_vertex = vec![u32::MAX; tets.len()];
     let mut vertex = |surface: &mut EmbeddedSurface, r: usize, orig: &[u32; 4], c: Corner| -> u32 {
         let t = &tets[r];
+        let make = |surface: &mut EmbeddedSurface| {
+            surface.vertex_tet.push(r as u32);
+            surface.vertex_bary.push(cuts.corner_weights(orig, c));
+            (surface.vertex_tet.len() - 1) as u32
+        };
+        let by_index = |slot: &mut u32, surface: &mut EmbeddedSurface| {
+            if *slot == u32::MAX {
+                *slot = make(surface);
+            }
+            *slot
+        };
         let key = match c {
-            Corner::Node(k) => (0, t[k], 0, 0),
+            Corner::Node(k) => return by_index(&mut node_vertex[t[k] as usize], surface),
+            Corner::Centroid => return by_index(&mut centroid_vertex[r], surface),
             // Unordered: where both sides of a crack have the same copies (its front,
             // where the material still holds together) they share the vertex.
             Corner::Cut(u, v) => (1, t[u].min(t[v]), t[u].max(t[v]), 0),
@@ -946,13 +963,8 @@ fn fractured_surface(
                 k.sort_unstable();
                 (2, k[0], k[1], k[2])
             }
-            Corner::Centroid => (3, r as u32, 0, 0),
         };
-        *vertex_of.entry(key).or_insert_with(|| {
-            surface.vertex_tet.push(r as u32);
-            surface.vertex_bary.push(cuts.corner_weights(orig, c));
-            (surface.vertex_tet.len() - 1) as u32
-        })
+        *vertex_of.entry(key).or_insert_with(|| make(surface))
     };
     let fan = |surface: &mut EmbeddedSurface, drawn_by: &mut Vec<u32>, r: usize, v: Vec<u32>, crack: bool| {
         for k in 1..v.len().saturating_sub(1) {

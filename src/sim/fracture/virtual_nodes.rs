@@ -67,51 +67,77 @@ impl SplitMesh {
     /// The mesh of one fragment on its own, with the original node of each of its
     /// nodes.
     pub fn fragment_mesh(&self, fragment: usize) -> Result<(TetMesh, Vec<u32>), MeshError> {
-        let mut local = HashMap::default();
-        let mut nodes = Vec::new();
-        let mut origin = Vec::new();
-        let mut tets = Vec::new();
-        let mut fraction = Vec::new();
-        let mut element_local = vec![u32::MAX; self.mesh.tet_count()];
-        for &e in &self.fragments[fragment] {
-            element_local[e as usize] = tets.len() as u32;
-            let t = self.mesh.tets()[e as usize];
-            tets.push(t.map(|n| {
-                *local.entry(n).or_insert_with(|| {
-                    nodes.push(self.mesh.nodes()[n as usize]);
-                    origin.push(self.node_origin[n as usize]);
-                    (nodes.len() - 1) as u32
-                })
+        let part = self.part(&self.fragments[fragment], None, &mut PartScratch::for_split(self));
+        let origin = part.copies.iter().map(|&n| self.node_origin[n as usize]).collect();
+        Ok((
+            TetMesh::fractured(part.nodes, part.tets, part.fraction, part.surface)?,
+            origin,
+        ))
+    }
+
+    /// The elements `replicas` (one fragment's, in order) on their own: their node
+    /// copies numbered by first use, replica by replica, and the drawn surface's
+    /// triangles on them (`triangles`, in order, or found among all), vertices numbered
+    /// by first use. Leaves `scratch` as it found it.
+    fn part(&self, replicas: &[u32], triangles: Option<&[u32]>, scratch: &mut PartScratch) -> Part {
+        let mut part = Part::default();
+        for (i, &r) in replicas.iter().enumerate() {
+            scratch.replica[r as usize] = i as u32;
+            part.tets.push(self.mesh.tets()[r as usize].map(|n| {
+                let slot = &mut scratch.copy[n as usize];
+                if *slot == NONE {
+                    *slot = part.nodes.len() as u32;
+                    part.nodes.push(self.mesh.nodes()[n as usize]);
+                    part.copies.push(n);
+                }
+                *slot
             }));
-            fraction.push(self.mesh.material_fraction(e as usize));
+            part.fraction.push(self.mesh.material_fraction(r as usize));
         }
-        // The fragment's share of the drawn surface: triangles on its elements.
         let s = self.mesh.surface();
-        let mut surface = EmbeddedSurface::default();
-        let mut vertex_local = vec![u32::MAX; s.vertex_count()];
-        for (ti, tri) in s.triangles.iter().enumerate() {
-            if tri
-                .iter()
-                .any(|&v| element_local[s.vertex_tet[v as usize] as usize] == u32::MAX)
-            {
-                continue;
+        let found: Vec<u32>;
+        let triangles = match triangles {
+            Some(t) => t,
+            None => {
+                found = (0..s.triangles.len() as u32)
+                    .filter(|&t| {
+                        s.triangles[t as usize]
+                            .iter()
+                            .all(|&v| scratch.replica[s.vertex_tet[v as usize] as usize] != NONE)
+                    })
+                    .collect();
+                &found
             }
+        };
+        let surface = &mut part.surface;
+        for &ti in triangles {
             if !s.crack.is_empty() {
-                surface.crack.push(s.is_crack(ti));
+                surface.crack.push(s.is_crack(ti as usize));
             }
-            surface.triangles.push(tri.map(|v| {
-                let slot = &mut vertex_local[v as usize];
-                if *slot == u32::MAX {
+            surface.triangles.push(s.triangles[ti as usize].map(|v| {
+                let slot = &mut scratch.vertex[v as usize];
+                if *slot == NONE {
                     *slot = surface.vertex_tet.len() as u32;
                     surface
                         .vertex_tet
-                        .push(element_local[s.vertex_tet[v as usize] as usize]);
+                        .push(scratch.replica[s.vertex_tet[v as usize] as usize]);
                     surface.vertex_bary.push(s.vertex_bary[v as usize]);
                 }
                 *slot
             }));
         }
-        Ok((TetMesh::fractured(nodes, tets, fraction, surface)?, origin))
+        for &ti in triangles {
+            for &v in &s.triangles[ti as usize] {
+                scratch.vertex[v as usize] = NONE;
+            }
+        }
+        for &r in replicas {
+            scratch.replica[r as usize] = NONE;
+        }
+        for &n in &part.copies {
+            scratch.copy[n as usize] = NONE;
+        }
+        part
     }
 
     /// The split of each fragment's own domain (`subs`: [`Domain::fragments`] of
@@ -128,13 +154,11 @@ impl SplitMesh {
         }
         let parent_tets = parent.mesh.tets();
         // Scratch maps, reset after each fragment: parent node and element to the
-        // fragment domain's, this split's node copies and replicas to the fragment's.
+        // fragment domain's.
         let mut sub_node = vec![NONE; parent.mesh.node_count()];
         let mut sub_element = vec![NONE; parent_tets.len()];
-        let mut copy = vec![NONE; self.mesh.node_count()];
-        let mut replica = vec![NONE; self.mesh.tet_count()];
+        let mut scratch = PartScratch::for_split(self);
         let s = self.mesh.surface();
-        let mut vertex_local = vec![NONE; s.vertex_count()];
         let mut by_replica: Vec<Vec<u32>> = vec![Vec::new(); self.mesh.tet_count()];
         for (ti, tri) in s.triangles.iter().enumerate() {
             by_replica[s.vertex_tet[tri[0] as usize] as usize].push(ti as u32);
@@ -147,33 +171,6 @@ impl SplitMesh {
                     sub_node[g as usize] = n;
                 }
             }
-            let mut nodes = Vec::new();
-            let mut node_origin = Vec::new();
-            let mut tets = Vec::with_capacity(replicas.len());
-            let mut fraction = Vec::with_capacity(replicas.len());
-            let mut element_origin = Vec::with_capacity(replicas.len());
-            let mut element_piece = Vec::with_capacity(replicas.len());
-            let mut first_replica = vec![0u32; elements.len() + 1];
-            for (i, &r) in replicas.iter().enumerate() {
-                replica[r as usize] = i as u32;
-                tets.push(self.mesh.tets()[r as usize].map(|n| {
-                    let slot = &mut copy[n as usize];
-                    if *slot == NONE {
-                        *slot = nodes.len() as u32;
-                        nodes.push(self.mesh.nodes()[n as usize]);
-                        node_origin.push(sub_node[self.node_origin[n as usize] as usize]);
-                    }
-                    *slot
-                }));
-                fraction.push(self.mesh.material_fraction(r as usize));
-                let l = sub_element[self.element_origin[r as usize] as usize];
-                element_origin.push(l);
-                element_piece.push(self.element_piece[r as usize]);
-                first_replica[l as usize + 1] += 1;
-            }
-            for l in 0..elements.len() {
-                first_replica[l + 1] += first_replica[l];
-            }
             // The fragment's triangles (all of a triangle's vertices lie in replicas of
             // one fragment), in this split's order.
             let mut mine: Vec<u32> = replicas
@@ -181,33 +178,23 @@ impl SplitMesh {
                 .flat_map(|&r| by_replica[r as usize].iter().copied())
                 .collect();
             mine.sort_unstable();
-            let mut surface = EmbeddedSurface::default();
-            for &ti in &mine {
-                let tri = s.triangles[ti as usize];
-                if !s.crack.is_empty() {
-                    surface.crack.push(s.is_crack(ti as usize));
-                }
-                surface.triangles.push(tri.map(|v| {
-                    let slot = &mut vertex_local[v as usize];
-                    if *slot == NONE {
-                        *slot = surface.vertex_tet.len() as u32;
-                        surface.vertex_tet.push(replica[s.vertex_tet[v as usize] as usize]);
-                        surface.vertex_bary.push(s.vertex_bary[v as usize]);
-                    }
-                    *slot
-                }));
+            let part = self.part(replicas, Some(&mine), &mut scratch);
+            let node_origin = part
+                .copies
+                .iter()
+                .map(|&n| sub_node[self.node_origin[n as usize] as usize])
+                .collect();
+            let element_origin: Vec<u32> = replicas
+                .iter()
+                .map(|&r| sub_element[self.element_origin[r as usize] as usize])
+                .collect();
+            let element_piece = replicas.iter().map(|&r| self.element_piece[r as usize]).collect();
+            let mut first_replica = vec![0u32; elements.len() + 1];
+            for &l in &element_origin {
+                first_replica[l as usize + 1] += 1;
             }
-            // Reset the scratch maps.
-            for &ti in &mine {
-                for &v in &s.triangles[ti as usize] {
-                    vertex_local[v as usize] = NONE;
-                }
-            }
-            for &r in replicas {
-                replica[r as usize] = NONE;
-                for &n in &self.mesh.tets()[r as usize] {
-                    copy[n as usize] = NONE;
-                }
+            for l in 0..elements.len() {
+                first_replica[l + 1] += first_replica[l];
             }
             for &e in elements {
                 sub_element[e as usize] = NONE;
@@ -215,9 +202,9 @@ impl SplitMesh {
                     sub_node[g as usize] = NONE;
                 }
             }
-            let count = tets.len() as u32;
+            let count = part.tets.len() as u32;
             out.push(SplitMesh {
-                mesh: TetMesh::fractured(nodes, tets, fraction, surface).ok()?,
+                mesh: TetMesh::fractured(part.nodes, part.tets, part.fraction, part.surface).ok()?,
                 node_origin,
                 element_origin,
                 element_piece,
@@ -226,6 +213,35 @@ impl SplitMesh {
             });
         }
         Some(out)
+    }
+}
+
+/// One fragment's part of a split ([`SplitMesh::part`]).
+#[derive(Default)]
+struct Part {
+    nodes: Vec<Vec3>,
+    /// For each node, the split's node copy it is.
+    copies: Vec<u32>,
+    tets: Vec<[u32; 4]>,
+    fraction: Vec<Real>,
+    surface: EmbeddedSurface,
+}
+
+/// Maps from a split's node copies, replicas and surface vertices to a part's
+/// (`NONE` where unset).
+struct PartScratch {
+    copy: Vec<u32>,
+    replica: Vec<u32>,
+    vertex: Vec<u32>,
+}
+
+impl PartScratch {
+    fn for_split(split: &SplitMesh) -> Self {
+        Self {
+            copy: vec![NONE; split.mesh.node_count()],
+            replica: vec![NONE; split.mesh.tet_count()],
+            vertex: vec![NONE; split.mesh.surface().vertex_count()],
+        }
     }
 }
 

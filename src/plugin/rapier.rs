@@ -355,8 +355,9 @@ pub(crate) fn apply_rigid_impulses(
 /// point projections and ray casts on each candidate's shape.
 struct RapierQuery<'a, 'c> {
     context: &'a bevy_rapier3d::plugin::RapierContext<'c>,
-    /// The colliders in the body's swept box, with their world boxes (min, max).
-    candidates: Vec<(ColliderHandle, Vec3, Vec3)>,
+    /// The colliders in the body's swept box, with their world boxes (min, max) and
+    /// how deep inside a vertex still touches them (`touch`'s `deepest`, m).
+    candidates: Vec<(ColliderHandle, Vec3, Vec3, Real)>,
     /// The body asking: a rigid fragment just woken back into FEM is still in
     /// rapier's sets until rapier's next step, and must not touch itself.
     this: Entity,
@@ -488,8 +489,17 @@ impl ContactQuery for RapierQuery<'_, '_> {
             .filter(|&&e| e != self.this)
             .filter_map(|e| map.get(e).copied())
             .filter_map(|h| {
-                let aabb = colliders.get(h)?.compute_aabb();
-                Some((h, aabb.mins, aabb.maxs))
+                let collider = colliders.get(h)?;
+                let aabb = collider.compute_aabb();
+                // A rigid fragment's closed surface: no point inside it is farther from
+                // it than half its box's thinnest extent (a line along that axis leaves
+                // the box, so crosses the surface, within that), so every inside point
+                // is found by a projection bounded there.
+                let deepest = collider.shape().as_trimesh().map_or(Real::INFINITY, |mesh| {
+                    let extent = mesh.local_aabb().extents();
+                    0.501 * extent.x.min(extent.y).min(extent.z) as Real
+                });
+                Some((h, aabb.mins, aabb.maxs, deepest))
             })
             .collect();
         !self.candidates.is_empty()
@@ -505,21 +515,13 @@ impl ContactQuery for RapierQuery<'_, '_> {
         // convex projection reported as deep inside a rigid fragment's hull for
         // vertices outside the hull's box: seen 5 mm outside, reported 11 mm deep.)
         let reach = ((to - from).norm() + margin) as f32;
-        for &(handle, min, max) in &self.candidates {
+        for &(handle, min, max, deepest) in &self.candidates {
             if (min - p).max(p - max).max(Vec3::ZERO).length() > reach * 1.001 + 1e-6 {
                 continue;
             }
             let Some(collider) = colliders.get(handle) else {
                 continue;
             };
-            // A rigid fragment's closed surface: no point inside it is farther from it
-            // than half its box's thinnest extent (a line along that axis leaves the
-            // box, so crosses the surface, within that), so every inside point is
-            // found by a projection bounded there.
-            let deepest = collider.shape().as_trimesh().map_or(Real::INFINITY, |mesh| {
-                let extent = mesh.local_aabb().extents();
-                0.501 * extent.x.min(extent.y).min(extent.z) as Real
-            });
             let Some((gap, normal, at)) = touch(
                 collider.shape(),
                 collider.position(),
@@ -583,7 +585,7 @@ impl ContactQuery for SceneQuery<'_, '_, '_> {
             r.begin(min, max) && {
                 if !opening.is_empty() {
                     let colliders = &r.context.colliders;
-                    r.candidates.retain(|&(handle, _, _)| {
+                    r.candidates.retain(|&(handle, ..)| {
                         colliders
                             .collider_entity(handle)
                             .is_none_or(|e| !opening.contains(&pair(this, e)))

@@ -913,9 +913,18 @@ fn scatter(a: &Args) -> Value {
                 .iter(world)
                 .filter(|c| c.raw.as_trimesh().is_some())
                 .count();
+            let t = world.resource::<FractureTimings>();
             eprintln!(
-                "step {step}: {:.2} ms, {} pieces, {} rigid ({meshes} with a mesh collider), {} asleep",
-                total[step], c.fragments, c.rigid, c.asleep
+                "step {step}: {:.2} ms (contact {:.2}, solve {:.2}, fracture {:.2}; {} contacts, deepest {:.1} mm), {} pieces, {} rigid ({meshes} with a mesh collider), {} asleep",
+                total[step],
+                t.contact_s * 1e3,
+                t.solve_s * 1e3,
+                t.fracture_s * 1e3,
+                t.contacts,
+                t.max_penetration_m * 1e3,
+                c.fragments,
+                c.rigid,
+                c.asleep
             );
         }
     }

@@ -1,9 +1,10 @@
 //! The maximum principal stress criterion (§1.4): nothing cracks below the fracture
 //! stress or without stress; a notched bar in tension cracks at the notch, normal to
 //! the load; Weibull strengths have the stated mean and spread; the per-step bound
-//! holds.
+//! holds; the candidates are those of the stated blend, shortcuts and all.
 
-use bevy_fracture::sim::fracture::{CrackCriterion, StrengthSpread, StressField};
+use bevy_fracture::sim::fem::principal_stress;
+use bevy_fracture::sim::fracture::{CrackCriterion, StrengthSpread, StressField, element_neighbours};
 use bevy_fracture::sim::mesh::box_lattice_where;
 use bevy_fracture::sim::{Body, BodySettings, ElasticMaterial, Vec3};
 
@@ -179,4 +180,49 @@ fn at_most_max_cracks_per_step_crack_and_the_most_overstressed_go_first() {
     for w in everything.windows(2) {
         assert!(w[0].tau_max / w[0].strength >= w[1].tau_max / w[1].strength);
     }
+}
+
+#[test]
+fn the_candidates_are_those_of_blending_every_element_with_its_neighbours() {
+    // The criterion skips the eigen-decomposition of elements whose stress norm is
+    // below their strength (|λ| ≤ ‖σ‖_F): it must find exactly what blending every
+    // element with the volume-weighted mean of its face neighbours and comparing
+    // τ_max finds. A notched bar with spread strengths puts many elements near their
+    // strength, on either side.
+    let body = bar_in_tension(1e4, true, 1.5e6);
+    let criterion = CrackCriterion {
+        spread: StrengthSpread::Weibull { modulus: 4.0, seed: 3 },
+        max_cracks_per_step: usize::MAX,
+        ..Default::default()
+    };
+    let mut field = StressField::new(&body, criterion);
+    let found = field.update(&body);
+    let mesh = body.mesh();
+    let neighbours = element_neighbours(mesh);
+    let volume = |e: usize| mesh.tet_volume(e) * mesh.material_fraction(e);
+    let w = criterion.spatial_smoothing;
+    let mut every: Vec<(usize, f64)> = (0..mesh.tet_count())
+        .filter_map(|e| {
+            let nb = &neighbours[e];
+            let v: f64 = nb.iter().map(|&n| volume(n as usize)).sum();
+            let mean = nb
+                .iter()
+                .map(|&n| body.element_stress(n as usize) * volume(n as usize))
+                .sum::<bevy_fracture::sim::Mat3>()
+                / v;
+            let s = body.element_stress(e) * (1.0 - w) + mean * w;
+            let (tau, _) = principal_stress(&s);
+            (tau > field.strength(e)).then_some((e, tau / field.strength(e)))
+        })
+        .collect();
+    every.sort_by(|x, y| y.1.total_cmp(&x.1).then(x.0.cmp(&y.0)));
+    assert!(
+        every.len() > 20 && every.len() < mesh.tet_count() / 2,
+        "a band of elements is near their strength: {} of {}",
+        every.len(),
+        mesh.tet_count()
+    );
+    let found: Vec<usize> = found.iter().map(|c| c.element).collect();
+    let every: Vec<usize> = every.iter().map(|c| c.0).collect();
+    assert_eq!(found, every);
 }

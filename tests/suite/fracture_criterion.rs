@@ -6,7 +6,7 @@
 use bevy_fracture::sim::fem::principal_stress;
 use bevy_fracture::sim::fracture::{CrackCriterion, StrengthSpread, StressField, element_neighbours};
 use bevy_fracture::sim::mesh::box_lattice_where;
-use bevy_fracture::sim::{Body, BodySettings, ElasticMaterial, Vec3};
+use bevy_fracture::sim::{Body, BodySettings, ElasticMaterial, Mat3, Vec3};
 
 use crate::boxed;
 
@@ -201,16 +201,13 @@ fn the_candidates_are_those_of_blending_every_element_with_its_neighbours() {
     let neighbours = element_neighbours(mesh);
     let volume = |e: usize| mesh.tet_volume(e) * mesh.material_fraction(e);
     let w = criterion.spatial_smoothing;
+    let raw: Vec<Mat3> = (0..mesh.tet_count()).map(|e| body.element_stress(e)).collect();
     let mut every: Vec<(usize, f64)> = (0..mesh.tet_count())
         .filter_map(|e| {
             let nb = &neighbours[e];
             let v: f64 = nb.iter().map(|&n| volume(n as usize)).sum();
-            let mean = nb
-                .iter()
-                .map(|&n| body.element_stress(n as usize) * volume(n as usize))
-                .sum::<bevy_fracture::sim::Mat3>()
-                / v;
-            let s = body.element_stress(e) * (1.0 - w) + mean * w;
+            let mean = nb.iter().map(|&n| raw[n as usize] * volume(n as usize)).sum::<Mat3>() / v;
+            let s = raw[e] * (1.0 - w) + mean * w;
             let (tau, _) = principal_stress(&s);
             (tau > field.strength(e)).then_some((e, tau / field.strength(e)))
         })

@@ -1564,8 +1564,16 @@ impl Body {
         let impact = self.impact.as_ref().map_or(Mat3::zeros(), |s| s[e]);
         let own = match self.settings.model {
             ElementModel::Linear => {
+                // `corotated_stress` with R = I, without the products by it (the
+                // fracture criterion asks this of every element every step).
                 let (lambda, mu) = (self.material.lambda(), self.material.mu());
-                self.corotated_stress(e, &self.mesh.tets()[e], &Mat3::identity(), lambda, mu)
+                let mut grad_u = Mat3::zeros();
+                for (a, &i) in self.mesh.tets()[e].iter().enumerate() {
+                    let i = i as usize;
+                    grad_u += (vec3(&self.positions, i) - vec3(&self.rest, i)) * self.shapes[e].grads[a].transpose();
+                }
+                let eps = (grad_u + grad_u.transpose()) * 0.5;
+                Mat3::identity() * (lambda * eps.trace()) + eps * (2.0 * mu)
             }
             ElementModel::Corotational => self.corotated().stresses[e],
         };

@@ -182,25 +182,12 @@ fn at_most_max_cracks_per_step_crack_and_the_most_overstressed_go_first() {
     }
 }
 
-#[test]
-fn the_candidates_are_those_of_blending_every_element_with_its_neighbours() {
-    // The criterion skips the eigen-decomposition of elements whose stress norm is
-    // below their strength (|λ| ≤ ‖σ‖_F): it must find exactly what blending every
-    // element with the volume-weighted mean of its face neighbours and comparing
-    // τ_max finds. A notched bar with spread strengths puts many elements near their
-    // strength, on either side.
-    let body = bar_in_tension(1e4, true, 1.5e6);
-    let criterion = CrackCriterion {
-        spread: StrengthSpread::Weibull { modulus: 4.0, seed: 3 },
-        max_cracks_per_step: usize::MAX,
-        ..Default::default()
-    };
-    let mut field = StressField::new(&body, criterion);
-    let found = field.update(&body);
+/// The elements whose blend of own stress and face neighbours' volume-weighted mean
+/// has τ_max above their strength, most overstressed first, found the long way.
+fn blending_every_element(body: &Body, field: &StressField, w: f64) -> Vec<usize> {
     let mesh = body.mesh();
     let neighbours = element_neighbours(mesh);
     let volume = |e: usize| mesh.tet_volume(e) * mesh.material_fraction(e);
-    let w = criterion.spatial_smoothing;
     let raw: Vec<Mat3> = (0..mesh.tet_count()).map(|e| body.element_stress(e)).collect();
     let mut every: Vec<(usize, f64)> = (0..mesh.tet_count())
         .filter_map(|e| {
@@ -213,13 +200,42 @@ fn the_candidates_are_those_of_blending_every_element_with_its_neighbours() {
         })
         .collect();
     every.sort_by(|x, y| y.1.total_cmp(&x.1).then(x.0.cmp(&y.0)));
+    every.into_iter().map(|c| c.0).collect()
+}
+
+#[test]
+fn the_candidates_are_those_of_blending_every_element_with_its_neighbours() {
+    // The criterion blends only elements whose norm bound could pass their strength
+    // and skips the eigen-decomposition where a norm bound or Sylvester's criterion
+    // shows every eigenvalue below it: it must find exactly what blending every
+    // element and comparing τ_max finds. A notched bar with spread strengths puts
+    // many elements near their strength, on either side; pushed instead of pulled,
+    // its stress norms are as large but nothing is in tension.
+    let criterion = CrackCriterion {
+        spread: StrengthSpread::Weibull { modulus: 4.0, seed: 3 },
+        max_cracks_per_step: usize::MAX,
+        ..Default::default()
+    };
+    let pulled = bar_in_tension(1e4, true, 1.5e6);
+    let mut field = StressField::new(&pulled, criterion);
+    let found: Vec<usize> = field.update(&pulled).iter().map(|c| c.element).collect();
+    let every = blending_every_element(&pulled, &field, criterion.spatial_smoothing);
+    let n = pulled.mesh().tet_count();
     assert!(
-        every.len() > 20 && every.len() < mesh.tet_count() / 2,
-        "a band of elements is near their strength: {} of {}",
-        every.len(),
-        mesh.tet_count()
+        every.len() > 20 && every.len() < n / 2,
+        "a band of elements is near their strength: {} of {n}",
+        every.len()
     );
-    let found: Vec<usize> = found.iter().map(|c| c.element).collect();
-    let every: Vec<usize> = every.iter().map(|c| c.0).collect();
     assert_eq!(found, every);
+    let pushed = bar_in_tension(-1e4, true, 1.5e6);
+    let mut field = StressField::new(&pushed, criterion);
+    let over = (0..n)
+        .filter(|&e| pushed.element_stress(e).norm() > field.strength(e))
+        .count();
+    assert!(over > 20, "{over} elements' stress norms pass their strength");
+    let found: Vec<usize> = field.update(&pushed).iter().map(|c| c.element).collect();
+    assert_eq!(
+        found,
+        blending_every_element(&pushed, &field, criterion.spatial_smoothing)
+    );
 }

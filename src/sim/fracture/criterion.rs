@@ -115,7 +115,12 @@ pub struct StressField {
     strength: Vec<Real>,
     /// The least of `strength`, Pa.
     weakest: Real,
+    /// Per element, the summed `volumes` of its face neighbours, m³.
+    neighbour_volume: Vec<Real>,
     smoothed: Option<Vec<Mat3>>,
+    /// Each step's raw stresses and their norms (kept to reuse the memory).
+    raw: Vec<Mat3>,
+    norms: Vec<Real>,
 }
 
 impl StressField {
@@ -136,15 +141,23 @@ impl StressField {
                 StrengthSpread::Weibull { modulus, seed } => d_max * weibull_unit_mean(modulus, seed, key(e)),
             })
             .collect();
+        let neighbours = element_neighbours(mesh);
+        let volumes: Vec<Real> = (0..mesh.tet_count())
+            .map(|e| mesh.tet_volume(e) * mesh.material_fraction(e))
+            .collect();
         Self {
             weakest: strength.iter().copied().fold(Real::INFINITY, Real::min),
             criterion,
-            neighbours: element_neighbours(mesh),
-            volumes: (0..mesh.tet_count())
-                .map(|e| mesh.tet_volume(e) * mesh.material_fraction(e))
+            neighbour_volume: neighbours
+                .iter()
+                .map(|nb| nb.iter().map(|&n| volumes[n as usize]).sum())
                 .collect(),
+            neighbours,
+            volumes,
             strength,
             smoothed: None,
+            raw: Vec::new(),
+            norms: Vec::new(),
         }
     }
 
@@ -170,71 +183,139 @@ impl StressField {
         body: &Body,
         compared: impl Fn(usize, &Mat3) -> Option<Mat3>,
     ) -> Vec<CrackCandidate> {
-        let raw: Vec<Mat3> = (0..body.mesh().tet_count()).map(|e| body.element_stress(e)).collect();
+        let n = body.mesh().tet_count();
+        let mut raw = std::mem::take(&mut self.raw);
+        raw.clear();
+        raw.extend((0..n).map(|e| body.element_stress(e)));
+        let mut norms = std::mem::take(&mut self.norms);
+        norms.clear();
+        norms.extend(raw.iter().map(|s| s.norm()));
         let a = self.criterion.temporal_smoothing.clamp(0.0, 0.999);
         // The spatial blend is a convex combination of elements' stresses, so no
         // element's is above the largest raw one (|λ| ≤ ‖σ‖_F): when that is below
         // every strength and no earlier stress is blended in, nothing cracks, and
         // the smoothing is skipped.
-        let largest = raw.iter().map(|s| s.norm()).fold(0.0, Real::max);
-        if a == 0.0 && largest <= self.weakest {
+        let largest = norms.iter().copied().fold(0.0, Real::max);
+        let out = if a == 0.0 && largest <= self.weakest {
             self.smoothed = None;
-            return Vec::new();
-        }
-        let w = self.criterion.spatial_smoothing.clamp(0.0, 1.0);
-        let spatial: Vec<Mat3> = raw
-            .iter()
-            .enumerate()
-            .map(|(e, own)| {
-                let nb = &self.neighbours[e];
-                let vol: Real = nb.iter().map(|&n| self.volumes[n as usize]).sum();
-                if nb.is_empty() || vol <= 0.0 || w == 0.0 {
-                    return *own;
-                }
-                let mean = nb
-                    .iter()
-                    .map(|&n| raw[n as usize] * self.volumes[n as usize])
-                    .sum::<Mat3>()
-                    / vol;
-                own * (1.0 - w) + mean * w
-            })
-            .collect();
-        let smoothed = match self.smoothed.take() {
-            Some(prev) if a > 0.0 => spatial.iter().zip(&prev).map(|(s, p)| s * (1.0 - a) + p * a).collect(),
-            _ => spatial,
+            Vec::new()
+        } else {
+            ranked(
+                self.candidates(&raw, &norms, a, compared),
+                self.criterion.max_cracks_per_step,
+            )
         };
-        let mut out: Vec<CrackCandidate> = smoothed
-            .iter()
-            .enumerate()
-            .filter_map(|(e, s)| {
-                // |λ| ≤ ‖σ‖_F: most elements are far below their strength, and the
-                // eigen-decomposition is skipped for them (and `compared`, which
-                // only shrinks the stress).
-                if s.norm() <= self.strength[e] {
-                    return None;
-                }
-                let s = compared(e, s)?;
-                if s.norm() <= self.strength[e] {
-                    return None;
-                }
-                let (tau, normal) = principal_stress(&s);
-                (tau > self.strength[e]).then_some(CrackCandidate {
-                    element: e,
-                    tau_max: tau,
-                    strength: self.strength[e],
-                    normal,
-                })
-            })
-            .collect();
-        out.sort_by(|x, y| {
-            (y.tau_max / y.strength)
-                .total_cmp(&(x.tau_max / x.strength))
-                .then(x.element.cmp(&y.element))
-        });
-        out.truncate(self.criterion.max_cracks_per_step);
-        self.smoothed = Some(smoothed);
+        self.raw = raw;
+        self.norms = norms;
         out
     }
+
+    /// The elements whose smoothed stress passes their strength, in element order.
+    fn candidates(
+        &mut self,
+        raw: &[Mat3],
+        norms: &[Real],
+        a: Real,
+        compared: impl Fn(usize, &Mat3) -> Option<Mat3>,
+    ) -> Vec<CrackCandidate> {
+        let w = self.criterion.spatial_smoothing.clamp(0.0, 1.0);
+        let (neighbours, volumes, around, strength) =
+            (&self.neighbours, &self.volumes, &self.neighbour_volume, &self.strength);
+        // Own stress blended with the face neighbours' volume-weighted mean.
+        let blended = |e: usize| -> Mat3 {
+            let nb = &neighbours[e];
+            if nb.is_empty() || around[e] <= 0.0 || w == 0.0 {
+                return raw[e];
+            }
+            let mean = nb.iter().map(|&n| raw[n as usize] * volumes[n as usize]).sum::<Mat3>() / around[e];
+            raw[e] * (1.0 - w) + mean * w
+        };
+        let candidate = |e: usize, s: &Mat3| -> Option<CrackCandidate> {
+            // Most elements are far below their strength, or compressed, and the
+            // eigen-decomposition is skipped for them (and `compared`: a
+            // projection's largest eigenvalue is at most the larger of σ's and 0,
+            // and strengths are positive); it runs for the elements that crack.
+            if below_strength(s, strength[e]) {
+                return None;
+            }
+            let s = compared(e, s)?;
+            if below_strength(&s, strength[e]) {
+                return None;
+            }
+            let (tau, normal) = principal_stress(&s);
+            (tau > strength[e]).then_some(CrackCandidate {
+                element: e,
+                tau_max: tau,
+                strength: strength[e],
+                normal,
+            })
+        };
+        if a > 0.0 {
+            // The time average needs every element's smoothed stress, kept for the
+            // next step.
+            let spatial = (0..raw.len()).map(blended);
+            let smoothed: Vec<Mat3> = match self.smoothed.take() {
+                Some(prev) => spatial.zip(&prev).map(|(s, p)| s * (1.0 - a) + p * a).collect(),
+                None => spatial.collect(),
+            };
+            let out = smoothed
+                .iter()
+                .enumerate()
+                .filter_map(|(e, s)| candidate(e, s))
+                .collect();
+            self.smoothed = Some(smoothed);
+            return out;
+        }
+        // Without it only the elements whose blend could pass their strength are
+        // blended: ‖(1 − w) σ_e + w Σ V_n σ_n / V‖ ≤ (1 − w) ‖σ_e‖ + w Σ V_n ‖σ_n‖ / V
+        // (with a margin for rounding), one number per neighbour where the blend
+        // reads nine.
+        (0..raw.len())
+            .filter(|&e| {
+                let nb = &neighbours[e];
+                let bound = if nb.is_empty() || around[e] <= 0.0 || w == 0.0 {
+                    norms[e]
+                } else {
+                    let mean = nb
+                        .iter()
+                        .map(|&n| norms[n as usize] * volumes[n as usize])
+                        .sum::<Real>()
+                        / around[e];
+                    norms[e] * (1.0 - w) + mean * w
+                };
+                bound * (1.0 + 1e-9) > strength[e]
+            })
+            .filter_map(|e| candidate(e, &blended(e)))
+            .collect()
+    }
+}
+
+/// Sorts candidates most overstressed first and keeps the per-step bound.
+fn ranked(mut out: Vec<CrackCandidate>, bound: usize) -> Vec<CrackCandidate> {
+    out.sort_by(|x, y| {
+        (y.tau_max / y.strength)
+            .total_cmp(&(x.tau_max / x.strength))
+            .then(x.element.cmp(&y.element))
+    });
+    out.truncate(bound);
+    out
+}
+
+/// Whether every eigenvalue of the symmetric `s` is below `strength` (> 0), found
+/// without its eigen-decomposition: the norm bound `|λ| ≤ ‖s‖_F` first (most
+/// elements), then Sylvester's criterion on `t I − s` (positive definite exactly
+/// when every eigenvalue is below `t`: its leading minors are positive), which
+/// also settles compressed elements, whose norm may be far above their strength.
+/// `t` sits a relative 1e-9 below the strength, so rounding never skips an element
+/// the eigen-decomposition would find above it.
+fn below_strength(s: &Mat3, strength: Real) -> bool {
+    let norm = s.norm();
+    if norm <= strength {
+        return true;
+    }
+    let t = strength - 1e-9 * (strength + norm);
+    let m = Mat3::identity() * t - s;
+    m[(0, 0)] > 0.0 && m[(0, 0)] * m[(1, 1)] - m[(0, 1)] * m[(1, 0)] > 0.0 && m.determinant() > 0.0
 }
 
 /// A Weibull draw with unit mean: `(−ln U)^{1/m} / Γ(1 + 1/m)`, U from SplitMix64 of
@@ -281,6 +362,35 @@ fn gamma(x: Real) -> Real {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn below_strength_agrees_with_the_largest_eigenvalue() {
+        // Symmetric stresses of every kind (tension along any axis, compression,
+        // shear), from a fixed sequence; near the strength only a 1e-9 band may
+        // differ, and there below_strength must say "no" (never skip a candidate).
+        let mut z = 0x2545_F491_4F6C_DD1Du64;
+        let mut next = || {
+            z ^= z << 13;
+            z ^= z >> 7;
+            z ^= z << 17;
+            (z >> 11) as Real / (1u64 << 53) as Real * 4.0 - 2.0
+        };
+        let (mut above, mut below) = (0, 0);
+        for _ in 0..20_000 {
+            let a = Mat3::from_fn(|_, _| next());
+            let s = (a + a.transpose()) * 0.5;
+            let largest = s.symmetric_eigenvalues().max();
+            let skip = below_strength(&s, 1.0);
+            if largest >= 1.0 {
+                assert!(!skip, "{s} has an eigenvalue {largest} ≥ 1");
+                above += 1;
+            } else if largest < 1.0 - 1e-8 {
+                assert!(skip, "{s}: every eigenvalue below 1 (largest {largest})");
+                below += 1;
+            }
+        }
+        assert!(above > 1000 && below > 1000, "{above} above, {below} below");
+    }
 
     #[test]
     fn gamma_matches_factorials_and_root_pi() {

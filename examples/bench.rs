@@ -874,6 +874,7 @@ fn scatter(a: &Args) -> Value {
             settings.sleep_speed = v;
         }
         settings.contact.max_iterations = num(a, "sweeps", settings.contact.max_iterations);
+        settings.rigidify.overlap_allowance = num(a, "overlap", settings.rigidify.overlap_allowance);
         if a.contains_key("max-cracks") || a.contains_key("weibull") {
             settings.crack = criterion_of(a, None);
         }
@@ -955,6 +956,7 @@ fn scatter(a: &Args) -> Value {
         "blast_dt_s": 1.0 / blast_hz, "rigidify": rigidify, "warm_start": warm,
         "sleep_speed_m_s": app.world().resource::<FractureSettings>().sleep_speed,
         "sweeps": app.world().resource::<FractureSettings>().contact.max_iterations,
+        "overlap_allowance_m": app.world().resource::<FractureSettings>().rigidify.overlap_allowance,
         "fragments": end.fragments, "rigid_fragments": end.rigid, "asleep": end.asleep,
         "ms_per_step": median(total), "settled_ms_per_step": median(settled),
         "peak_rss_mb": peak_rss_mb(),

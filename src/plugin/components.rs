@@ -83,6 +83,17 @@ pub struct RigidifySettings {
     /// this in one step goes back to FEM (so a hard impact can break it further),
     /// m/s. Default 1.
     pub wake_speed_change: f32,
+    /// How deep a relaxed piece's own surface (the triangle-mesh collider it goes over
+    /// with when its hull would reach into a neighbour) may reach into a rapier
+    /// collider and still be handed over, m; the larger of this, the contact margin
+    /// and 1 % of the piece's size is used. Default 0.01. Deeper overlaps keep the piece
+    /// in FEM (rapier would push the two apart, and a hard enough push wakes the piece
+    /// again); a piece resting in a heap overlaps its rigid neighbours by the few
+    /// millimetres FEM contact lets it sink, and is held back retrying every
+    /// `relax_time`. Rapier pushes a 1 cm overlap apart at about 0.15 m/s (at 60 Hz),
+    /// well under `wake_speed_change`; see the README's contact settings for the
+    /// measured effect on a blasted heap.
+    pub overlap_allowance: f32,
 }
 
 impl Default for RigidifySettings {
@@ -93,6 +104,7 @@ impl Default for RigidifySettings {
             max_strain_energy: 1e-3,
             relax_time: 0.5,
             wake_speed_change: 1.0,
+            overlap_allowance: 0.01,
         }
     }
 }

@@ -1269,7 +1269,11 @@ pub(crate) fn rigidify_relaxed_fragments(
                 continue;
             };
             rigid.collider = mesh;
-            if into_collider(&rigid) {
+            let allowed = reach.max(rules.overlap_allowance as Real);
+            if context
+                .as_ref()
+                .is_some_and(|c| collider_overlaps(c, entity, &rigid, allowed))
+            {
                 relaxed.0 = 0.0;
                 continue;
             }

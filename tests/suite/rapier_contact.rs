@@ -671,3 +671,31 @@ fn a_pile_of_stiff_cubes_settles_without_launching_cracking_or_overlapping() {
         .fold((0.0, 0.0), |(k, m), (a, b)| (k + a, m + b));
     assert!(ke < 1e-4 * mass, "still moving after 4 s: {ke} J");
 }
+
+#[test]
+fn a_relaxed_piece_a_few_millimetres_into_a_collider_goes_over_within_the_overlap_allowance() {
+    // A fixed 4 mm plate pokes 5 mm into the side of a resting fragment between its
+    // vertices and edge midpoints, as a heap's rigid neighbour holds a piece that
+    // sank into it: FEM contact does not push the piece away, and its surface reaches
+    // 5 mm into the plate. Within a 1 cm allowance it goes over; with none (past 1 %
+    // of its size) it stays in FEM, retrying.
+    let went_over = |allowance: f32| {
+        let mut app = app(Vec3::ZERO, true);
+        app.world_mut()
+            .resource_mut::<FractureSettings>()
+            .rigidify
+            .overlap_allowance = allowance;
+        let e = app.world_mut().spawn(fragment(Vec3::ZERO, Vec3::ZERO)).id();
+        app.world_mut().spawn((
+            RigidBody::Fixed,
+            Collider::cuboid(0.1, 0.002, 0.02),
+            Transform::from_xyz(0.195, 0.025, 0.025),
+        ));
+        (0..60).any(|_| {
+            app.update();
+            app.world().get::<RigidFragment>(e).is_some()
+        })
+    };
+    assert!(went_over(0.01), "within the allowance the piece goes to rapier");
+    assert!(!went_over(0.0), "past it the piece stays in FEM");
+}

@@ -90,9 +90,9 @@ pub struct RigidifySettings {
     /// in FEM (rapier would push the two apart, and a hard enough push wakes the piece
     /// again); a piece resting in a heap overlaps its rigid neighbours by the few
     /// millimetres FEM contact lets it sink, and is held back retrying every
-    /// `relax_time`. Rapier pushes such an overlap apart softly, below
-    /// `wake_speed_change`; see the README's contact settings for the measured effect
-    /// on a blasted heap.
+    /// `relax_time`. On a blasted heap the pieces handed over so fell back to FEM no
+    /// more often than before (see the README's contact settings for the measured
+    /// effect).
     pub overlap_allowance: f32,
 }
 

@@ -1243,7 +1243,8 @@ pub(crate) fn rigidify_relaxed_fragments(
         // neighbour so, and keeping them in FEM instead doubled its settled cost).
         // Such a piece goes over with its own closed surface as a triangle mesh
         // (crack faces through elements make jagged pieces, their hulls 1.3–5× their
-        // volume), and stays in FEM while even that reaches into a collider.
+        // volume), and stays in FEM while even that reaches into a collider deeper than
+        // the overlap allowance.
         let reach = settings.contact.margin.max(0.01 * rigid.reach as Real);
         let into_collider = |rigid: &RigidState| {
             context

@@ -137,6 +137,9 @@ impl SceneContact<'_, '_> {
         self.bodies.wake_overlapped(2.0 * settings.margin);
         let active = self.bridge.as_ref().is_some_and(|b| b.active);
         let context = active.then(|| self.context.single().ok()).flatten();
+        if let Some(context) = context.as_ref() {
+            self.bodies.wake_approached(context, dt, settings.margin);
+        }
         let mut gathered = Gathered::default();
         let mut reports = vec![ContactReport::default(); bodies.len()];
         let mut node_impulses: Vec<Vec<(usize, SimVec3)>> = vec![Vec::new(); solving.len()];
@@ -160,8 +163,13 @@ impl SceneContact<'_, '_> {
                 .1
                 .gather_contacts(k, dt, &p.v, &mut query, settings, &mut gathered);
         }
-        let sleepers = self.bodies.sleeper_contacts(dt, settings, &mut gathered);
-        for c in sleepers {
+        let mut held = HeldOff::default();
+        self.bodies.sleeper_contacts(dt, settings, &mut gathered, &mut held);
+        if let Some(context) = context.as_ref() {
+            self.bodies
+                .collider_corner_contacts(context, dt, settings, &mut gathered, &mut held);
+        }
+        for c in held.constraints {
             if !bodies[solving[c.body]].1.is_pinned(c.node) {
                 gathered.constraints.push(c);
             }
@@ -218,7 +226,12 @@ impl SceneContact<'_, '_> {
                 reports[i].impulses = gathered.impulses(
                     &solved.impulses,
                     |c| c.body == k,
-                    |c| body.node_position(c.node) + SimVec3::from_column_slice(&p.v[3 * c.node..3 * c.node + 3]) * dt,
+                    |c| {
+                        c.at.unwrap_or_else(|| {
+                            body.node_position(c.node)
+                                + SimVec3::from_column_slice(&p.v[3 * c.node..3 * c.node + 3]) * dt
+                        })
+                    },
                 );
             }
             // Dynamic rigid bodies take the reactions; sleeping bodies pushed harder
@@ -471,6 +484,30 @@ fn touch(
     Some((gap, normal, proj.point))
 }
 
+/// How a dynamic rapier body answers an impulse (`None` for fixed, kinematic and
+/// massless ones).
+fn rigid_response(rb: &bevy_rapier3d::rapier::dynamics::RigidBody) -> Option<RigidResponse> {
+    if !rb.is_dynamic() || rb.mass() <= 0.0 {
+        return None;
+    }
+    let i = rb.mass_properties().effective_world_inv_inertia;
+    Some(RigidResponse {
+        inv_mass: 1.0 / rb.mass() as Real,
+        inv_inertia: Mat3::new(
+            i.m11 as Real,
+            i.m12 as Real,
+            i.m13 as Real,
+            i.m12 as Real,
+            i.m22 as Real,
+            i.m23 as Real,
+            i.m13 as Real,
+            i.m23 as Real,
+            i.m33 as Real,
+        ),
+        center: sim(rb.center_of_mass()),
+    })
+}
+
 impl ContactQuery for RapierQuery<'_, '_> {
     fn begin(&mut self, min: &SimVec3, max: &SimVec3) -> bool {
         let aabb = Aabb3d {
@@ -535,25 +572,7 @@ impl ContactQuery for RapierQuery<'_, '_> {
             };
             let parent = collider.parent().and_then(|h| bodies.get(h));
             let velocity = parent.map_or(Vec3::ZERO, |rb| rb.velocity_at_point(at));
-            let rigid = parent.filter(|rb| rb.is_dynamic() && rb.mass() > 0.0).map(|rb| {
-                let props = rb.mass_properties();
-                let i = props.effective_world_inv_inertia;
-                RigidResponse {
-                    inv_mass: 1.0 / rb.mass() as Real,
-                    inv_inertia: Mat3::new(
-                        i.m11 as Real,
-                        i.m12 as Real,
-                        i.m13 as Real,
-                        i.m12 as Real,
-                        i.m22 as Real,
-                        i.m23 as Real,
-                        i.m13 as Real,
-                        i.m23 as Real,
-                        i.m33 as Real,
-                    ),
-                    center: sim(rb.center_of_mass()),
-                }
-            });
+            let rigid = parent.and_then(rigid_response);
             let entity = self.context.colliders.collider_entity(handle);
             let Some(entity) = entity else { continue };
             out.push(ContactPoint {
@@ -796,6 +815,93 @@ pub(crate) struct BodyContacts {
     warm: rustc_hash::FxHashMap<(Entity, u32, u32, u64), SimVec3>,
 }
 
+/// Constraints holding the surface points of solved bodies off vertices of other
+/// objects (sleepers' and colliders' corners): one per node and other object, the
+/// tightest, as a body's own samples are.
+#[derive(Default)]
+struct HeldOff {
+    constraints: Vec<crate::sim::contact::NodeConstraint>,
+    slot: rustc_hash::FxHashMap<(usize, usize, usize), usize>,
+}
+
+impl HeldOff {
+    /// Holds the surface points `found` of body `k` (its `snapshot`) off the vertices
+    /// of other object `o` touching them (each with its position and velocity), with
+    /// friction coefficient `mu`; a `rigid` other takes its impulses at its vertices.
+    #[allow(clippy::too_many_arguments)]
+    fn hold(
+        &mut self,
+        snapshot: &Snapshot,
+        k: usize,
+        found: &[(Touching, SimVec3, SimVec3)],
+        o: usize,
+        rigid: bool,
+        mu: Real,
+        dt: Real,
+        settings: &crate::sim::contact::ContactSettings,
+    ) {
+        for &((gap, normal, vertices), vertex, velocity) in found {
+            let at = rigid.then_some(vertex);
+            let point = snapshot.point(k, &vertices);
+            let target = if gap >= 0.0 {
+                -gap / dt
+            } else {
+                (-gap / dt).min(settings.max_push_speed)
+            };
+            for n in 0..point.len {
+                if point.weights[n] <= 1e-9 {
+                    continue;
+                }
+                let c = crate::sim::contact::NodeConstraint {
+                    body: k,
+                    node: point.nodes[n] as usize,
+                    // The surface keeps from moving into the vertex.
+                    normal: -normal,
+                    target,
+                    velocity,
+                    at,
+                    other: o,
+                    partner: None,
+                    mu_static: mu,
+                    mu_kinetic: mu * settings.kinetic_ratio,
+                };
+                match self.slot.entry((k, c.node, o)) {
+                    std::collections::hash_map::Entry::Occupied(s) => {
+                        let old = &mut self.constraints[*s.get()];
+                        if target > old.target {
+                            *old = c;
+                        }
+                    }
+                    std::collections::hash_map::Entry::Vacant(s) => {
+                        s.insert(self.constraints.len());
+                        self.constraints.push(c);
+                    }
+                }
+            }
+        }
+    }
+}
+
+/// The corners of `shape` at `pose` (a box's eight, a hull's or a triangle mesh's
+/// vertices, a compound's parts'), m; none for round shapes and half-spaces.
+fn shape_corners(shape: &dyn Shape, pose: &Pose, out: &mut Vec<Vec3>) {
+    if let Some(b) = shape.as_cuboid() {
+        let h = b.half_extents;
+        for k in 0..8 {
+            let sign = |bit: usize| if k & bit != 0 { 1.0 } else { -1.0 };
+            out.push(*pose * Vec3::new(sign(1) * h.x, sign(2) * h.y, sign(4) * h.z));
+        }
+    } else if let Some(h) = shape.as_convex_polyhedron() {
+        out.extend(h.points().iter().map(|p| *pose * *p));
+    } else if let Some(m) = shape.as_trimesh() {
+        out.extend(m.vertices().iter().map(|p| *pose * *p));
+    } else if let Some(c) = shape.as_compound() {
+        for (local, part) in c.shapes() {
+            shape_corners(part.as_ref(), &(*pose * *local), out);
+        }
+    }
+}
+
 /// A vertex touching a surface: its gap, m, the normal out of the surface, and the
 /// triangle's vertices with the barycentric weights of the touched point.
 type Touching = (Real, SimVec3, [(usize, Real); 3]);
@@ -813,11 +919,8 @@ impl BodyContacts {
         dt: Real,
         settings: &crate::sim::contact::ContactSettings,
         gathered: &mut crate::sim::contact::Gathered,
-    ) -> Vec<crate::sim::contact::NodeConstraint> {
-        let mut out: Vec<crate::sim::contact::NodeConstraint> = Vec::new();
-        // One constraint per node and sleeper, the tightest (as a body's own samples).
-        let mut slot = rustc_hash::FxHashMap::<(usize, usize, usize), usize>::default();
-        let margin = settings.margin;
+        out: &mut HeldOff,
+    ) {
         for i in 0..self.snapshots.len() {
             let sleeper = self.entities[i];
             if self.solving.contains_key(&sleeper) {
@@ -829,51 +932,14 @@ impl BodyContacts {
                 if self.opening.contains(&pair(sleeper, awake)) {
                     continue;
                 }
-                let shift = self.snapshots[j].shift;
-                let reach = shift.norm() + margin;
-                let (lo, hi) = (
-                    self.snapshots[j].min - SimVec3::repeat(reach),
-                    self.snapshots[j].max + SimVec3::repeat(reach),
-                );
-                let near: Vec<SimVec3> = self.snapshots[i]
+                let (lo, hi) = self.reach_box(j, settings.margin);
+                let near: Vec<(SimVec3, SimVec3)> = self.snapshots[i]
                     .positions
                     .iter()
                     .filter(|p| (0..3).all(|d| p[d] >= lo[d] && p[d] <= hi[d]))
-                    .copied()
+                    .map(|p| (*p, SimVec3::zeros()))
                     .collect();
-                if near.is_empty() {
-                    continue;
-                }
-                let snapshot = &mut self.snapshots[j];
-                let thinnest = (0..3)
-                    .map(|d| snapshot.max[d] - snapshot.min[d])
-                    .fold(Real::INFINITY, Real::min);
-                let Some((mesh, pose)) = snapshot.mesh() else { continue };
-                let oriented = mesh.pseudo_normals_if_oriented().is_some();
-                let mut found = Vec::new();
-                for p in near {
-                    // Swept against where the awake surface is heading.
-                    let (from, to) = (glam(&p), glam(&(p - shift)));
-                    let Some((gap, normal, at)) = touch(mesh, &pose, from, to, margin, oriented, 0.1 * thinnest) else {
-                        continue;
-                    };
-                    if -gap > 0.1 * thinnest {
-                        continue;
-                    }
-                    let (_, feature) = mesh.project_local_point_and_get_feature(pose.inverse_transform_point(at));
-                    if let FeatureId::Face(t) = feature {
-                        found.push((gap, sim(normal).normalize(), sim(at), t as usize));
-                    }
-                }
-                let found: Vec<Touching> = found
-                    .into_iter()
-                    .filter_map(|(gap, normal, at, t)| {
-                        let tri = snapshot.triangles.get(t)?.map(|v| v as usize);
-                        let [a, b, c] = tri.map(|v| snapshot.positions[v]);
-                        let w = barycentric(&at, &a, &b, &c);
-                        Some((gap, normal, [(tri[0], w[0]), (tri[1], w[1]), (tri[2], w[2])]))
-                    })
-                    .collect();
+                let found = self.touching(j, &near, dt, settings.margin);
                 if found.is_empty() {
                     continue;
                 }
@@ -887,46 +953,213 @@ impl BodyContacts {
                     rigid: None,
                     partner: None,
                 });
-                for (gap, normal, vertices) in found {
-                    let point = snapshot.point(k, &vertices);
-                    let target = if gap >= 0.0 {
-                        -gap / dt
-                    } else {
-                        (-gap / dt).min(settings.max_push_speed)
-                    };
-                    for n in 0..point.len {
-                        if point.weights[n] <= 1e-9 {
-                            continue;
-                        }
-                        let c = crate::sim::contact::NodeConstraint {
-                            body: k,
-                            node: point.nodes[n] as usize,
-                            // The awake surface keeps from moving into the vertex.
-                            normal: -normal,
-                            target,
-                            velocity: SimVec3::zeros(),
-                            other: o,
-                            partner: None,
-                            mu_static: settings.friction,
-                            mu_kinetic: settings.friction * settings.kinetic_ratio,
-                        };
-                        match slot.entry((k, c.node, o)) {
-                            std::collections::hash_map::Entry::Occupied(s) => {
-                                let old = &mut out[*s.get()];
-                                if target > old.target {
-                                    *old = c;
-                                }
-                            }
-                            std::collections::hash_map::Entry::Vacant(s) => {
-                                s.insert(out.len());
-                                out.push(c);
-                            }
-                        }
-                    }
-                }
+                out.hold(&self.snapshots[j], k, &found, o, false, settings.friction, dt, settings);
             }
         }
-        out
+    }
+
+    /// Contacts of rapier colliders' corners (a box's, a hull's, a rigid fragment's
+    /// surface vertices) with the surfaces of the bodies being solved. A body's own
+    /// samples keep it out of a collider, but a collider's corner pressing into the
+    /// body's face between them sinks in unseen, as a sleeper's would: in a blasted
+    /// heap, the rigid fragments whose surfaces reached 1–3 cm into a relaxed FEM
+    /// piece (holding it in FEM) had every corner of that piece outside them, and
+    /// their own corners 1–6 cm inside it. Each corner holds the nodes of the surface
+    /// point it touches to the bound against the collider, pushing a dynamic rigid body
+    /// back as the body's own contacts with it do. Corners are found within the box
+    /// the body's surface sweeps this step; one arriving faster is found the next.
+    fn collider_corner_contacts(
+        &mut self,
+        context: &bevy_rapier3d::plugin::RapierContext<'_>,
+        dt: Real,
+        settings: &crate::sim::contact::ContactSettings,
+        gathered: &mut crate::sim::contact::Gathered,
+        out: &mut HeldOff,
+    ) {
+        let map = context.colliders.entity2collider();
+        let colliders = &context.colliders.colliders;
+        let rigid_bodies = &context.rigidbody_set.bodies;
+        let mut corners: Vec<Vec3> = Vec::new();
+        for j in 0..self.snapshots.len() {
+            let awake = self.entities[j];
+            let Some(&k) = self.solving.get(&awake) else { continue };
+            let (lo, hi) = self.reach_box(j, settings.margin);
+            let aabb = Aabb3d {
+                min: glam(&lo).into(),
+                max: glam(&hi).into(),
+            };
+            let near: Vec<Entity> = context.with_query_pipeline(QueryFilter::default().exclude_sensors(), |qp| {
+                qp.intersect_aabb_conservative(aabb).collect()
+            });
+            for entity in near {
+                // Not itself (a rigid fragment just woken is in rapier's sets until its
+                // next step), nor a relative whose crack has not opened.
+                if entity == awake || self.opening.contains(&pair(awake, entity)) {
+                    continue;
+                }
+                let Some(collider) = map.get(&entity).and_then(|&h| colliders.get(h)) else {
+                    continue;
+                };
+                corners.clear();
+                shape_corners(collider.shape(), collider.position(), &mut corners);
+                let parent = collider.parent().and_then(|h| rigid_bodies.get(h));
+                let near: Vec<(SimVec3, SimVec3)> = corners
+                    .iter()
+                    .map(|&c| sim(c))
+                    .filter(|p| (0..3).all(|d| p[d] >= lo[d] && p[d] <= hi[d]))
+                    .map(|p| {
+                        (
+                            p,
+                            parent.map_or(SimVec3::zeros(), |rb| sim(rb.velocity_at_point(glam(&p)))),
+                        )
+                    })
+                    .collect();
+                if near.is_empty() {
+                    continue;
+                }
+                let found = self.touching(j, &near, dt, settings.margin);
+                if found.is_empty() {
+                    continue;
+                }
+                let o = gathered.other(&crate::sim::contact::ContactPoint {
+                    normal: SimVec3::y(),
+                    gap: 0.0,
+                    velocity: SimVec3::zeros(),
+                    friction: collider.friction() as Real,
+                    restitution: collider.restitution() as Real,
+                    other: entity.to_bits(),
+                    rigid: parent.and_then(rigid_response),
+                    partner: None,
+                });
+                let mu = 0.5 * (settings.friction + collider.friction() as Real);
+                let rigid = parent.is_some_and(|rb| rb.is_dynamic());
+                out.hold(&self.snapshots[j], k, &found, o, rigid, mu, dt, settings);
+            }
+        }
+    }
+
+    /// Marks for waking every sleeping body that a moving dynamic rapier body's corner
+    /// is inside or would reach within two steps of `dt` (plus `margin`, m). Rapier
+    /// does not see our bodies and a sleeper is not solved, so a rigid fragment
+    /// landing on a sleeping piece would sink into it unheld; woken a step ahead, the
+    /// piece's corner contacts catch it ([`Self::collider_corner_contacts`]; woken
+    /// only once inside, a box falling at 0.8 m/s was past their reach by then and
+    /// fell through). Rigid bodies rapier has put to sleep do not move and are
+    /// skipped.
+    fn wake_approached(&mut self, context: &bevy_rapier3d::plugin::RapierContext<'_>, dt: Real, margin: Real) {
+        let map = context.colliders.entity2collider();
+        let colliders = &context.colliders.colliders;
+        let rigid_bodies = &context.rigidbody_set.bodies;
+        // Corners with how far each may come, m.
+        let mut corners: Vec<(Vec3, Real)> = Vec::new();
+        let mut shape: Vec<Vec3> = Vec::new();
+        for i in 0..self.snapshots.len() {
+            let sleeper = self.entities[i];
+            if self.solving.contains_key(&sleeper) || self.woken.contains(&sleeper) {
+                continue;
+            }
+            let (lo, hi) = (self.snapshots[i].min, self.snapshots[i].max);
+            let aabb = Aabb3d {
+                min: glam(&lo).into(),
+                max: glam(&hi).into(),
+            };
+            let near: Vec<Entity> = context.with_query_pipeline(QueryFilter::default().exclude_sensors(), |qp| {
+                qp.intersect_aabb_conservative(aabb).collect()
+            });
+            corners.clear();
+            for entity in near {
+                if entity == sleeper || self.opening.contains(&pair(sleeper, entity)) {
+                    continue;
+                }
+                let Some(collider) = map.get(&entity).and_then(|&h| colliders.get(h)) else {
+                    continue;
+                };
+                let Some(rb) = collider
+                    .parent()
+                    .and_then(|h| rigid_bodies.get(h))
+                    .filter(|rb| rb.is_dynamic() && !rb.is_sleeping())
+                else {
+                    continue;
+                };
+                shape.clear();
+                shape_corners(collider.shape(), collider.position(), &mut shape);
+                corners.extend(shape.iter().map(|&p| {
+                    let reach = margin + 2.0 * dt * rb.velocity_at_point(p).length() as Real;
+                    (p, reach)
+                }));
+            }
+            corners.retain(|(p, reach)| (0..3).all(|d| p[d] as Real >= lo[d] - reach && p[d] as Real <= hi[d] + reach));
+            if corners.is_empty() {
+                continue;
+            }
+            let Some((mesh, pose)) = self.snapshots[i].mesh() else {
+                continue;
+            };
+            if mesh.pseudo_normals_if_oriented().is_none() {
+                continue;
+            }
+            let near = corners.iter().any(|&(p, reach)| {
+                project_oriented_within(mesh, &pose, p, reach)
+                    .is_some_and(|(proj, inside)| inside || (p - proj.point).length() as Real <= reach)
+            });
+            if near {
+                self.woken.insert(sleeper);
+            }
+        }
+    }
+
+    /// The box body `j`'s surface sweeps this step, widened by `margin`, m.
+    fn reach_box(&self, j: usize, margin: Real) -> (SimVec3, SimVec3) {
+        let s = &self.snapshots[j];
+        let reach = SimVec3::repeat(s.shift.norm() + margin);
+        (s.min - reach, s.max + reach)
+    }
+
+    /// Where `points` (world positions, m, each moving at its velocity, m/s) touch
+    /// the surface of body `j` this step, swept against where that surface is heading:
+    /// with the velocity of each point.
+    fn touching(
+        &mut self,
+        j: usize,
+        points: &[(SimVec3, SimVec3)],
+        dt: Real,
+        margin: Real,
+    ) -> Vec<(Touching, SimVec3, SimVec3)> {
+        if points.is_empty() {
+            return Vec::new();
+        }
+        let snapshot = &mut self.snapshots[j];
+        let shift = snapshot.shift;
+        let thinnest = (0..3)
+            .map(|d| snapshot.max[d] - snapshot.min[d])
+            .fold(Real::INFINITY, Real::min);
+        let Some((mesh, pose)) = snapshot.mesh() else {
+            return Vec::new();
+        };
+        let oriented = mesh.pseudo_normals_if_oriented().is_some();
+        let mut found = Vec::new();
+        for &(p, v) in points {
+            let (from, to) = (glam(&p), glam(&(p + v * dt - shift)));
+            let Some((gap, normal, at)) = touch(mesh, &pose, from, to, margin, oriented, 0.1 * thinnest) else {
+                continue;
+            };
+            if -gap > 0.1 * thinnest {
+                continue;
+            }
+            let (_, feature) = mesh.project_local_point_and_get_feature(pose.inverse_transform_point(at));
+            if let FeatureId::Face(t) = feature {
+                found.push((gap, sim(normal).normalize(), sim(at), t as usize, p, v));
+            }
+        }
+        found
+            .into_iter()
+            .filter_map(|(gap, normal, at, t, p, v)| {
+                let tri = snapshot.triangles.get(t)?.map(|v| v as usize);
+                let [a, b, c] = tri.map(|v| snapshot.positions[v]);
+                let w = barycentric(&at, &a, &b, &c);
+                Some(((gap, normal, [(tri[0], w[0]), (tri[1], w[1]), (tri[2], w[2])]), p, v))
+            })
+            .collect()
     }
 
     /// Marks for waking every sleeping body with a surface vertex deeper than `depth`
@@ -984,6 +1217,7 @@ pub(crate) fn snapshot_bodies(
     bodies: Query<(Entity, &super::SimBody), Without<super::Frozen>>,
     born: Query<(Entity, &super::Fragment), Added<super::Fragment>>,
     rigid: Query<(Entity, &Transform, &super::RigidFragment)>,
+    bridge: Option<Res<RapierBridge>>,
     mut contacts: ResMut<BodyContacts>,
 ) {
     let contacts = &mut *contacts;
@@ -1022,8 +1256,9 @@ pub(crate) fn snapshot_bodies(
         .filter_map(|(e, s)| s.cache.map(|c| (e, c)))
         .collect();
     contacts.index.clear();
-    // A lone body with no rigid relatives touches nothing of ours.
-    if bodies.iter().len() < 2 && rigid_boxes.is_empty() {
+    // A lone body touches nothing of ours, and without rapier no collider's corner.
+    let rapier = bridge.is_some_and(|b| b.active);
+    if bodies.iter().len() < 2 && rigid_boxes.is_empty() && !rapier {
         return;
     }
     for (entity, body) in &bodies {

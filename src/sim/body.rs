@@ -1457,6 +1457,7 @@ impl Body {
                         normal: cp.normal,
                         target,
                         velocity: cp.velocity,
+                        at: None,
                         other: o,
                         partner,
                         mu_static: mu,

@@ -296,6 +296,139 @@ fn a_body_meeting_a_sleeping_bodys_corner_with_its_face_does_not_sink_into_it() 
     assert!(deepest < margin, "the corner went {deepest} m into the face");
 }
 
+/// How deep `point` is inside the closed surface of `b`, m (0 when outside).
+fn depth_inside(point: Vec3, b: &bevy_fracture::sim::Body) -> f64 {
+    use bevy_rapier3d::rapier::parry::math::Pose;
+    use bevy_rapier3d::rapier::parry::query::PointQuery;
+    use bevy_rapier3d::rapier::parry::shape::{TriMesh, TriMeshFlags};
+    let glam = |p: &SimVec3| Vec3::new(p.x as f32, p.y as f32, p.z as f32);
+    let vertices = b.surface_positions().iter().map(glam).collect();
+    let mesh = TriMesh::with_flags(vertices, b.mesh().surface().triangles.clone(), TriMeshFlags::ORIENTED).unwrap();
+    if mesh.contains_point(&Pose::IDENTITY, point) {
+        mesh.distance_to_point(&Pose::IDENTITY, point, false) as f64
+    } else {
+        0.0
+    }
+}
+
+#[test]
+fn a_rapier_boxs_corner_meeting_a_bodys_face_does_not_sink_into_it_and_pushes_the_box() {
+    // No gravity: a rapier box (8 kg when dynamic) turned to point a corner at an 8 kg
+    // cube drifting onto it face first, the corner striking between the face's
+    // contact samples (vertices and edge midpoints), where no vertex of the cube
+    // meets the box. The corner holds the face instead of sinking in until the box's
+    // faces meet the cube's edges; a dynamic box is pushed away, momentum kept.
+    // Returns the deepest the corner went into the cube, m, the box's final velocity
+    // and the total momentum before and after, kg·m/s.
+    let run = |dynamic: bool| {
+        let mut app = app(Vec3::ZERO, true);
+        let turn = Quat::from_rotation_arc(Vec3::ONE.normalize(), Vec3::X);
+        let rigid = app
+            .world_mut()
+            .spawn((
+                if dynamic { RigidBody::Dynamic } else { RigidBody::Fixed },
+                Collider::cuboid(0.1, 0.1, 0.1),
+                ColliderMassProperties::Mass(8.0),
+                Friction::coefficient(0.0),
+                Velocity::zero(),
+                Transform::from_rotation(turn),
+            ))
+            .id();
+        let material = ElasticMaterial::new(1e7, 0.3, 1000.0);
+        let mover = app
+            .world_mut()
+            .spawn((
+                cube(0.2, 2, material).with_velocity(Vec3::new(-0.5, 0.0, 0.0)),
+                Transform::from_xyz(0.3, 0.011, 0.017),
+            ))
+            .id();
+        app.update();
+        let p0 = momentum(body(&app, mover)).x;
+        let mut deepest: f64 = 0.0;
+        for _ in 0..30 {
+            app.update();
+            // The corner pointing at the cube: (0.1, 0.1, 0.1) turned onto +x.
+            let corner = app
+                .world()
+                .get::<Transform>(rigid)
+                .unwrap()
+                .transform_point(Vec3::splat(0.1));
+            deepest = deepest.max(depth_inside(corner, body(&app, mover)));
+        }
+        let v = app.world().get::<Velocity>(rigid).unwrap().linear;
+        let p = momentum(body(&app, mover)).x + if dynamic { 8.0 * v.x as f64 } else { 0.0 };
+        (deepest, v, p0, p)
+    };
+    let margin = bevy_fracture::sim::contact::ContactSettings::default().margin;
+    // The corner (0.173 m out) meets the face (0.2 m out) after 0.05 s.
+    let (deepest, _, p0, p) = run(false);
+    assert!(p > 0.5 * p0, "the face never met the fixed corner: {p} kg·m/s");
+    assert!(deepest < margin, "the corner went {deepest} m into the face");
+    let (deepest, v, p0, p) = run(true);
+    assert!(v.x < -0.1, "the box was not pushed: {v}");
+    assert!(
+        (p - p0).abs() < 0.02 * p0.abs(),
+        "momentum {p0} kg·m/s before, {p} after"
+    );
+    // Rapier moves the box before the fracture step and takes the step's impulses in
+    // its next one, so a pushed box lags the face by a step of its motion.
+    let lag = v.length() as f64 / 60.0;
+    assert!(
+        deepest < margin + lag,
+        "the corner went {deepest} m into the face ({lag} m of lag)"
+    );
+}
+
+#[test]
+fn a_rapier_box_dropped_on_a_sleeping_body_wakes_it_and_rests_on_it() {
+    // A 0.2 m cube asleep on rapier ground (a fixed obstacle, and rapier does not see
+    // it) and a 1 kg rapier box dropped 3 cm onto its top face: the box's corners
+    // sinking into the sleeper wake it, and its corner contacts then hold the box up
+    // instead of letting it fall through to the ground.
+    let mut app = app(Vec3::new(0.0, -9.81, 0.0), true);
+    app.world_mut().spawn((
+        RigidBody::Fixed,
+        Collider::cuboid(5.0, 0.1, 5.0),
+        Transform::from_xyz(0.0, -0.1, 0.0),
+    ));
+    let material = ElasticMaterial::new(1e8, 0.3, 1000.0);
+    let sleeper = app
+        .world_mut()
+        .spawn((cube(0.2, 2, material), Transform::from_xyz(0.0, 0.1, 0.0)))
+        .id();
+    app.update();
+    app.world_mut()
+        .entity_mut(sleeper)
+        .insert(bevy_fracture::prelude::Sleeping);
+    let rigid = app
+        .world_mut()
+        .spawn((
+            RigidBody::Dynamic,
+            Collider::cuboid(0.05, 0.05, 0.05),
+            ColliderMassProperties::Mass(1.0),
+            Velocity::zero(),
+            Transform::from_xyz(0.02, 0.2 + 0.05 + 0.03, 0.01),
+        ))
+        .id();
+    let mut woke = false;
+    for _ in 0..90 {
+        app.update();
+        woke |= app.world().get::<bevy_fracture::prelude::Sleeping>(sleeper).is_none();
+    }
+    assert!(woke, "the box sank into the sleeper without waking it");
+    let top = body(&app, sleeper)
+        .surface_positions()
+        .iter()
+        .map(|p| p.y)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let bottom = app.world().get::<Transform>(rigid).unwrap().translation.y as f64 - 0.05;
+    assert!(
+        bottom > top - 0.005,
+        "the box rests {} m into the body (its bottom at {bottom} m, the top at {top} m)",
+        top - bottom
+    );
+}
+
 #[test]
 fn a_body_stacked_on_another_rests_on_it() {
     let mut app = app(Vec3::new(0.0, -9.81, 0.0), true);
@@ -674,10 +807,11 @@ fn a_pile_of_stiff_cubes_settles_without_launching_cracking_or_overlapping() {
 
 #[test]
 fn a_relaxed_piece_a_few_millimetres_into_a_collider_goes_over_within_the_overlap_allowance() {
-    // A fixed 4 mm plate pokes 5 mm into the side of a resting fragment between its
-    // vertices and edge midpoints, as a heap's rigid neighbour holds a piece that
-    // sank into it: FEM contact does not push the piece away, and its surface reaches
-    // 5 mm into the plate. Within a 1 cm allowance it goes over; with none (past 1 %
+    // The edge of a fixed 4 mm plate, wider than the piece (so its corners are
+    // outside), pokes 5 mm into the side of a resting fragment between its vertices
+    // and edge midpoints, as a heap's rigid neighbour holds a piece that sank into
+    // it: FEM contact does not push the piece away, and its surface reaches 5 mm into
+    // the plate. Within a 1 cm allowance it goes over; with none (past 1 %
     // of its size) it stays in FEM, retrying.
     let went_over = |allowance: f32| {
         let mut app = app(Vec3::ZERO, true);
@@ -688,7 +822,7 @@ fn a_relaxed_piece_a_few_millimetres_into_a_collider_goes_over_within_the_overla
         let e = app.world_mut().spawn(fragment(Vec3::ZERO, Vec3::ZERO)).id();
         app.world_mut().spawn((
             RigidBody::Fixed,
-            Collider::cuboid(0.1, 0.002, 0.02),
+            Collider::cuboid(0.1, 0.002, 0.2),
             Transform::from_xyz(0.195, 0.025, 0.025),
         ));
         (0..60).any(|_| {

@@ -45,6 +45,9 @@ pub(crate) struct NodeConstraint {
     pub target: Real,
     /// The other surface's velocity at the contact, m/s (besides a partner's nodes).
     pub velocity: Vec3,
+    /// Where the other object is touched when that is not at the node (a collider's
+    /// corner pressing on the body's face), m: a rigid other takes its impulse there.
+    pub at: Option<Vec3>,
     /// Index of the other object in the solve's list.
     pub other: usize,
     /// When the other object is a body of the same solve: where it is touched.
@@ -411,9 +414,9 @@ fn solve_set(problem: &Problem, v: &mut [&mut [Real]], settings: &ContactSetting
     let arms: Vec<Vec3> = constraints
         .iter()
         .map(|c| {
-            others[c.other]
-                .rigid
-                .map_or(Vec3::zeros(), |r| bodies[c.body].node_position(c.node) - r.center)
+            others[c.other].rigid.map_or(Vec3::zeros(), |r| {
+                c.at.unwrap_or_else(|| bodies[c.body].node_position(c.node)) - r.center
+            })
         })
         .collect();
     // Per constraint, its response in each body it touches.

@@ -895,6 +895,10 @@ fn scatter(a: &Args) -> Value {
         body.0.apply_explosion(c, impulse, 1.5 * half);
     }
     let mut total = vec![];
+    // Per step: the tetrahedra of the bodies stepped in FEM (awake) and the contacts
+    // found. They are what the step's cost follows, and unlike its time they do not
+    // move with the machine's load: a run is deterministic.
+    let mut work: Vec<(usize, usize)> = vec![];
     for step in 0..steps {
         if blast_steps > 0 && step == blast_steps {
             app.insert_resource(Time::<Fixed>::from_hz(hz))
@@ -906,6 +910,16 @@ fn scatter(a: &Args) -> Value {
         let t = Instant::now();
         app.update();
         total.push(t.elapsed().as_secs_f64() * 1e3);
+        {
+            use bevy_fracture::prelude::{SimBody, Sleeping};
+            let world = app.world_mut();
+            let awake: usize = world
+                .query_filtered::<&SimBody, bevy::prelude::Without<Sleeping>>()
+                .iter(world)
+                .map(|b| b.0.mesh().tet_count())
+                .sum();
+            work.push((awake, world.resource::<FractureTimings>().contacts));
+        }
         if trace {
             let c = census(app.world_mut());
             let world = app.world_mut();
@@ -950,6 +964,8 @@ fn scatter(a: &Args) -> Value {
         }
     }
     let settled = total[total.len().saturating_sub(hz as usize)..].to_vec();
+    let last = &work[work.len().saturating_sub(hz as usize)..];
+    let mean = |f: fn(&(usize, usize)) -> usize| last.iter().map(f).sum::<usize>() as f64 / last.len().max(1) as f64;
     json!({
         "scenario": "scatter", "shape": shape, "tets": tets, "young_pa": young, "dmax_pa": d_max,
         "impulse_per_kg": kick, "steps": steps, "dt_s": 1.0 / hz, "blast_steps": blast_steps,
@@ -959,6 +975,7 @@ fn scatter(a: &Args) -> Value {
         "overlap_allowance_m": app.world().resource::<FractureSettings>().rigidify.overlap_allowance,
         "fragments": end.fragments, "rigid_fragments": end.rigid, "asleep": end.asleep,
         "ms_per_step": median(total), "settled_ms_per_step": median(settled),
+        "settled_awake_fem_tets": mean(|w| w.0), "settled_contacts": mean(|w| w.1),
         "peak_rss_mb": peak_rss_mb(),
     })
 }

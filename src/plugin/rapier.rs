@@ -510,15 +510,7 @@ fn rigid_response(rb: &bevy_rapier3d::rapier::dynamics::RigidBody) -> Option<Rig
 
 impl ContactQuery for RapierQuery<'_, '_> {
     fn begin(&mut self, min: &SimVec3, max: &SimVec3) -> bool {
-        let aabb = Aabb3d {
-            min: glam(min).into(),
-            max: glam(max).into(),
-        };
-        let entities: Vec<Entity> = self
-            .context
-            .with_query_pipeline(QueryFilter::default().exclude_sensors(), |qp| {
-                qp.intersect_aabb_conservative(aabb).collect()
-            });
+        let entities = colliders_in(self.context, min, max);
         let map = self.context.colliders.entity2collider();
         let colliders = &self.context.colliders.colliders;
         self.candidates = entities
@@ -882,6 +874,18 @@ impl HeldOff {
     }
 }
 
+/// The entities of the (non-sensor) rapier colliders whose boxes may meet the box
+/// `min`–`max`, m (rapier's broad phase, conservative).
+fn colliders_in(context: &bevy_rapier3d::plugin::RapierContext<'_>, min: &SimVec3, max: &SimVec3) -> Vec<Entity> {
+    let aabb = Aabb3d {
+        min: glam(min).into(),
+        max: glam(max).into(),
+    };
+    context.with_query_pipeline(QueryFilter::default().exclude_sensors(), |qp| {
+        qp.intersect_aabb_conservative(aabb).collect()
+    })
+}
+
 /// The corners of `shape` at `pose` (a box's eight, a hull's or a triangle mesh's
 /// vertices, a compound's parts'), m; none for round shapes and half-spaces.
 fn shape_corners(shape: &dyn Shape, pose: &Pose, out: &mut Vec<Vec3>) {
@@ -962,12 +966,13 @@ impl BodyContacts {
     /// surface vertices) with the surfaces of the bodies being solved. A body's own
     /// samples keep it out of a collider, but a collider's corner pressing into the
     /// body's face between them sinks in unseen, as a sleeper's would: in a blasted
-    /// heap, the rigid fragments whose surfaces reached 1–3 cm into a relaxed FEM
+    /// heap, the rigid fragments whose surfaces reached 1–5 cm into a relaxed FEM
     /// piece (holding it in FEM) had every corner of that piece outside them, and
-    /// their own corners 1–6 cm inside it. Each corner holds the nodes of the surface
-    /// point it touches to the bound against the collider, pushing a dynamic rigid body
-    /// back as the body's own contacts with it do. Corners are found within the box
-    /// the body's surface sweeps this step; one arriving faster is found the next.
+    /// most had their own corners up to 5.7 cm inside it. Each corner holds the nodes
+    /// of the surface point it touches to the bound against the collider, pushing a
+    /// dynamic rigid body back as the body's own contacts with it do. Corners are
+    /// found within the box the body's surface sweeps this step; one arriving faster
+    /// is found the next.
     fn collider_corner_contacts(
         &mut self,
         context: &bevy_rapier3d::plugin::RapierContext<'_>,
@@ -984,14 +989,7 @@ impl BodyContacts {
             let awake = self.entities[j];
             let Some(&k) = self.solving.get(&awake) else { continue };
             let (lo, hi) = self.reach_box(j, settings.margin);
-            let aabb = Aabb3d {
-                min: glam(&lo).into(),
-                max: glam(&hi).into(),
-            };
-            let near: Vec<Entity> = context.with_query_pipeline(QueryFilter::default().exclude_sensors(), |qp| {
-                qp.intersect_aabb_conservative(aabb).collect()
-            });
-            for entity in near {
+            for entity in colliders_in(context, &lo, &hi) {
                 // Not itself (a rigid fragment just woken is in rapier's sets until its
                 // next step), nor a relative whose crack has not opened.
                 if entity == awake || self.opening.contains(&pair(awake, entity)) {
@@ -1059,15 +1057,8 @@ impl BodyContacts {
                 continue;
             }
             let (lo, hi) = (self.snapshots[i].min, self.snapshots[i].max);
-            let aabb = Aabb3d {
-                min: glam(&lo).into(),
-                max: glam(&hi).into(),
-            };
-            let near: Vec<Entity> = context.with_query_pipeline(QueryFilter::default().exclude_sensors(), |qp| {
-                qp.intersect_aabb_conservative(aabb).collect()
-            });
             corners.clear();
-            for entity in near {
+            for entity in colliders_in(context, &lo, &hi) {
                 if entity == sleeper || self.opening.contains(&pair(sleeper, entity)) {
                     continue;
                 }

@@ -5,9 +5,9 @@
 //! ([`SceneContact::step_all`]): each surface's motion is swept against the colliders
 //! that rapier's broad phase finds in the body's swept box and against the other
 //! bodies' surfaces, one contact solve takes every body at once (a pile is solved as
-//! one), and the impulses the contacts apply come back to dynamic rigid bodies as
-//! rapier `ExternalImpulse`s (two-way coupling; fixed and kinematic colliders are
-//! walls).
+//! one), and the impulses the contacts apply come back to dynamic rigid bodies'
+//! velocities before rapier's next step (two-way coupling; fixed and kinematic
+//! colliders are walls).
 //!
 //! Ordering: in the schedule the fracture step runs in, [`FractureSystems::Sync`]
 //! runs after rapier's `PhysicsSet::Writeback`, so a fixed step sees the rigid bodies
@@ -20,8 +20,8 @@ use bevy::math::bounding::Aabb3d;
 use bevy::prelude::*;
 use bevy_rapier3d::plugin::{PhysicsSet, RapierContextInitialization};
 use bevy_rapier3d::prelude::{
-    Collider, ColliderMassProperties, ExternalImpulse, MassProperties, QueryFilter, ReadRapierContext, RigidBody,
-    Velocity,
+    Collider, ColliderMassProperties, MassProperties, QueryFilter, ReadRapierContext, RigidBody, Velocity,
+    WriteRapierContext,
 };
 use bevy_rapier3d::rapier::geometry::ColliderHandle;
 use bevy_rapier3d::rapier::parry::math::Pose;
@@ -323,43 +323,65 @@ fn mean_velocity(body: &crate::sim::Body, v: &[Real]) -> SimVec3 {
         / mass
 }
 
-/// Hands the impulses of this step's contacts to rapier (as `ExternalImpulse`s, which
-/// rapier applies at the start of its next step).
+/// Hands the impulses of this step's contacts to rapier's bodies, on their velocities
+/// before rapier's next step. Rapier's sleep is kept: a body rapier has put to sleep
+/// that this step's contacts push no harder than holding it up takes
+/// ([`WAKE_SUPPORT`] times its weight over the step) is left asleep and untouched
+/// (it rests on our body, and rapier does not move a sleeping body); one pushed
+/// harder is woken; an awake body's sleep timer runs on, so a rigid piece resting on
+/// one of our bodies falls asleep as one resting on a collider does. (bevy_rapier's
+/// `ExternalImpulse` wakes the body it is applied to, so such a piece never slept and
+/// kept the body under it awake through [`BodyContacts::wake_approached`].) The
+/// body's `Velocity` is set to what rapier now has, so bevy_rapier's sync of changed
+/// velocities writes back the same value instead of undoing the impulse. The contact
+/// solve still counts on a sleeping rigid body answering its push, so a push at or
+/// below its support meets a fixed body for that step (treating it as fixed in the
+/// solve instead kept the resting box of `tests/suite/rapier_contact.rs` from ever
+/// sleeping: the body's spring-back under it woke it).
 pub(crate) fn apply_rigid_impulses(
+    time: Res<Time>,
+    settings: Res<super::FractureSettings>,
     mut pending: ResMut<PendingRigidImpulses>,
-    context: ReadRapierContext,
-    mut impulses: Query<&mut ExternalImpulse>,
-    mut commands: Commands,
+    mut context: WriteRapierContext,
+    mut velocities: Query<&mut Velocity>,
 ) {
     if pending.0.is_empty() {
         return;
     }
-    let Ok(context) = context.single() else {
+    let Ok(mut context) = context.single_mut() else {
         pending.0.clear();
         return;
     };
-    let mut total: Vec<(Entity, ExternalImpulse)> = Vec::new();
+    let set = &mut *context.rigidbody_set;
+    // Per body: each impulse (N·s) with its point, m.
+    let mut per_body: Vec<(Entity, Vec<(SimVec3, SimVec3)>)> = Vec::new();
     for (entity, impulse, point) in pending.0.drain(..) {
-        let Some(rb) = context
-            .rigidbody_set
+        match per_body.iter_mut().find(|(e, _)| *e == entity) {
+            Some((_, parts)) => parts.push((impulse, point)),
+            None => per_body.push((entity, vec![(impulse, point)])),
+        }
+    }
+    let weight_step = settings.gravity.length() as Real * time.delta_secs_f64();
+    for (entity, parts) in per_body {
+        let Some(rb) = set
             .entity2body()
             .get(&entity)
-            .and_then(|h| context.rigidbody_set.bodies.get(*h))
+            .copied()
+            .and_then(|h| set.bodies.get_mut(h))
         else {
             continue;
         };
-        let add = ExternalImpulse::at_point(glam(&impulse), glam(&point), rb.center_of_mass());
-        match total.iter_mut().find(|(e, _)| *e == entity) {
-            Some((_, sum)) => *sum += add,
-            None => total.push((entity, add)),
+        let asleep = rb.is_sleeping();
+        let sum: SimVec3 = parts.iter().map(|(j, _)| j).sum();
+        if asleep && sum.norm() <= WAKE_SUPPORT * rb.mass() as Real * weight_step {
+            continue;
         }
-    }
-    for (entity, add) in total {
-        match impulses.get_mut(entity) {
-            Ok(mut existing) => *existing += add,
-            Err(_) => {
-                commands.entity(entity).insert(add);
-            }
+        for (impulse, point) in parts {
+            rb.apply_impulse_at_point(glam(&impulse), glam(&point), asleep);
+        }
+        if let Ok(mut velocity) = velocities.get_mut(entity) {
+            velocity.linear = rb.linvel();
+            velocity.angular = rb.angvel();
         }
     }
 }

@@ -430,6 +430,61 @@ fn a_rapier_box_dropped_on_a_sleeping_body_wakes_it_and_rests_on_it() {
 }
 
 #[test]
+fn a_rapier_box_resting_on_a_body_falls_asleep_with_it() {
+    // A 1 kg rapier box set on a 0.2 m cube that rests on rapier ground: the cube's
+    // contacts hold the box up with an impulse every step. Held so, the box comes to
+    // rest and rapier puts it to sleep, as on a collider, and the cube under it
+    // sleeps too; neither is kept awake by the other.
+    let mut app = app(Vec3::new(0.0, -9.81, 0.0), true);
+    app.world_mut().spawn((
+        RigidBody::Fixed,
+        Collider::cuboid(5.0, 0.1, 5.0),
+        Transform::from_xyz(0.0, -0.1, 0.0),
+    ));
+    let material = ElasticMaterial::new(1e8, 0.3, 1000.0);
+    let cube_e = app
+        .world_mut()
+        .spawn((cube(0.2, 2, material), Transform::from_xyz(0.0, 0.1, 0.0)))
+        .id();
+    let rigid = app
+        .world_mut()
+        .spawn((
+            RigidBody::Dynamic,
+            Collider::cuboid(0.05, 0.05, 0.05),
+            ColliderMassProperties::Mass(1.0),
+            Velocity::zero(),
+            Transform::from_xyz(0.02, 0.2 + 0.05 + 0.001, 0.01),
+        ))
+        .id();
+    for _ in 0..360 {
+        app.update();
+    }
+    let asleep = app
+        .world_mut()
+        .run_system_cached_with(
+            |In(e): In<Entity>, c: ReadRapierContext| {
+                let c = c.single().unwrap();
+                let handle = c.rigidbody_set.entity2body()[&e];
+                c.rigidbody_set.bodies[handle].is_sleeping()
+            },
+            rigid,
+        )
+        .unwrap();
+    assert!(asleep, "rapier never put the box resting on the cube to sleep");
+    assert!(
+        app.world().get::<bevy_fracture::prelude::Sleeping>(cube_e).is_some(),
+        "the cube under the box is awake after 6 s"
+    );
+    let top = body(&app, cube_e)
+        .surface_positions()
+        .iter()
+        .map(|p| p.y)
+        .fold(f64::NEG_INFINITY, f64::max);
+    let bottom = app.world().get::<Transform>(rigid).unwrap().translation.y as f64 - 0.05;
+    assert!(bottom > top - 0.005, "the box rests {} m into the cube", top - bottom);
+}
+
+#[test]
 fn a_body_stacked_on_another_rests_on_it() {
     let mut app = app(Vec3::new(0.0, -9.81, 0.0), true);
     app.world_mut().spawn((

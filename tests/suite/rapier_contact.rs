@@ -379,62 +379,10 @@ fn a_rapier_boxs_corner_meeting_a_bodys_face_does_not_sink_into_it_and_pushes_th
     );
 }
 
-#[test]
-fn a_rapier_box_dropped_on_a_sleeping_body_wakes_it_and_rests_on_it() {
-    // A 0.2 m cube asleep on rapier ground (a fixed obstacle, and rapier does not see
-    // it) and a 1 kg rapier box dropped 3 cm onto its top face: the box's corners
-    // sinking into the sleeper wake it, and its corner contacts then hold the box up
-    // instead of letting it fall through to the ground.
-    let mut app = app(Vec3::new(0.0, -9.81, 0.0), true);
-    app.world_mut().spawn((
-        RigidBody::Fixed,
-        Collider::cuboid(5.0, 0.1, 5.0),
-        Transform::from_xyz(0.0, -0.1, 0.0),
-    ));
-    let material = ElasticMaterial::new(1e8, 0.3, 1000.0);
-    let sleeper = app
-        .world_mut()
-        .spawn((cube(0.2, 2, material), Transform::from_xyz(0.0, 0.1, 0.0)))
-        .id();
-    app.update();
-    app.world_mut()
-        .entity_mut(sleeper)
-        .insert(bevy_fracture::prelude::Sleeping);
-    let rigid = app
-        .world_mut()
-        .spawn((
-            RigidBody::Dynamic,
-            Collider::cuboid(0.05, 0.05, 0.05),
-            ColliderMassProperties::Mass(1.0),
-            Velocity::zero(),
-            Transform::from_xyz(0.02, 0.2 + 0.05 + 0.03, 0.01),
-        ))
-        .id();
-    let mut woke = false;
-    for _ in 0..90 {
-        app.update();
-        woke |= app.world().get::<bevy_fracture::prelude::Sleeping>(sleeper).is_none();
-    }
-    assert!(woke, "the box sank into the sleeper without waking it");
-    let top = body(&app, sleeper)
-        .surface_positions()
-        .iter()
-        .map(|p| p.y)
-        .fold(f64::NEG_INFINITY, f64::max);
-    let bottom = app.world().get::<Transform>(rigid).unwrap().translation.y as f64 - 0.05;
-    assert!(
-        bottom > top - 0.005,
-        "the box rests {} m into the body (its bottom at {bottom} m, the top at {top} m)",
-        top - bottom
-    );
-}
-
-#[test]
-fn a_rapier_box_resting_on_a_body_falls_asleep_with_it() {
-    // A 1 kg rapier box set on a 0.2 m cube that rests on rapier ground: the cube's
-    // contacts hold the box up with an impulse every step. Held so, the box comes to
-    // rest and rapier puts it to sleep, as on a collider, and the cube under it
-    // sleeps too; neither is kept awake by the other.
+/// Under gravity: a stiff 0.2 m cube on rapier ground (its top at 0.2 m), asleep
+/// when `asleep`, and a 1 kg rapier box of 0.1 m whose bottom is `gap` m above the
+/// cube's top. Returns the app, the cube and the box.
+fn box_over_cube(asleep: bool, gap: f32) -> (App, Entity, Entity) {
     let mut app = app(Vec3::new(0.0, -9.81, 0.0), true);
     app.world_mut().spawn((
         RigidBody::Fixed,
@@ -446,6 +394,12 @@ fn a_rapier_box_resting_on_a_body_falls_asleep_with_it() {
         .world_mut()
         .spawn((cube(0.2, 2, material), Transform::from_xyz(0.0, 0.1, 0.0)))
         .id();
+    if asleep {
+        app.update();
+        app.world_mut()
+            .entity_mut(cube_e)
+            .insert(bevy_fracture::prelude::Sleeping);
+    }
     let rigid = app
         .world_mut()
         .spawn((
@@ -453,9 +407,45 @@ fn a_rapier_box_resting_on_a_body_falls_asleep_with_it() {
             Collider::cuboid(0.05, 0.05, 0.05),
             ColliderMassProperties::Mass(1.0),
             Velocity::zero(),
-            Transform::from_xyz(0.02, 0.2 + 0.05 + 0.001, 0.01),
+            Transform::from_xyz(0.02, 0.2 + 0.05 + gap, 0.01),
         ))
         .id();
+    (app, cube_e, rigid)
+}
+
+/// How far the box of [`box_over_cube`] is below the cube's top, m (negative above).
+fn box_sunk(app: &App, cube_e: Entity, rigid: Entity) -> f64 {
+    let top = body(app, cube_e)
+        .surface_positions()
+        .iter()
+        .map(|p| p.y)
+        .fold(f64::NEG_INFINITY, f64::max);
+    top - (app.world().get::<Transform>(rigid).unwrap().translation.y as f64 - 0.05)
+}
+
+#[test]
+fn a_rapier_box_dropped_on_a_sleeping_body_wakes_it_and_rests_on_it() {
+    // The cube asleep (a fixed obstacle, and rapier does not see it), the box dropped
+    // 3 cm onto its top face: the box's corners nearing the sleeper wake it, and its
+    // corner contacts then hold the box up instead of letting it fall through to the
+    // ground.
+    let (mut app, sleeper, rigid) = box_over_cube(true, 0.03);
+    let mut woke = false;
+    for _ in 0..90 {
+        app.update();
+        woke |= app.world().get::<bevy_fracture::prelude::Sleeping>(sleeper).is_none();
+    }
+    assert!(woke, "the box sank into the sleeper without waking it");
+    let sunk = box_sunk(&app, sleeper, rigid);
+    assert!(sunk < 0.005, "the box rests {sunk} m into the body");
+}
+
+#[test]
+fn a_rapier_box_resting_on_a_body_falls_asleep_with_it() {
+    // The box set on the awake cube: the cube's contacts hold it up with an impulse
+    // every step. Held so, the box comes to rest and rapier puts it to sleep, as on a
+    // collider, and the cube under it sleeps too; neither is kept awake by the other.
+    let (mut app, cube_e, rigid) = box_over_cube(false, 0.001);
     for _ in 0..360 {
         app.update();
     }
@@ -475,13 +465,8 @@ fn a_rapier_box_resting_on_a_body_falls_asleep_with_it() {
         app.world().get::<bevy_fracture::prelude::Sleeping>(cube_e).is_some(),
         "the cube under the box is awake after 6 s"
     );
-    let top = body(&app, cube_e)
-        .surface_positions()
-        .iter()
-        .map(|p| p.y)
-        .fold(f64::NEG_INFINITY, f64::max);
-    let bottom = app.world().get::<Transform>(rigid).unwrap().translation.y as f64 - 0.05;
-    assert!(bottom > top - 0.005, "the box rests {} m into the cube", top - bottom);
+    let sunk = box_sunk(&app, cube_e, rigid);
+    assert!(sunk < 0.005, "the box rests {sunk} m into the cube");
 }
 
 #[test]

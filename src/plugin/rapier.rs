@@ -857,11 +857,7 @@ impl HeldOff {
         for &((gap, normal, vertices), vertex, velocity) in found {
             let at = rigid.then_some(vertex);
             let point = snapshot.point(k, &vertices);
-            let target = if gap >= 0.0 {
-                -gap / dt
-            } else {
-                (-gap / dt).min(settings.max_push_speed)
-            };
+            let target = crate::sim::contact::closing_target(gap, dt, settings.max_push_speed);
             for n in 0..point.len {
                 if point.weights[n] <= 1e-9 {
                     continue;
@@ -879,18 +875,7 @@ impl HeldOff {
                     mu_static: mu,
                     mu_kinetic: mu * settings.kinetic_ratio,
                 };
-                match self.slot.entry((k, c.node, o)) {
-                    std::collections::hash_map::Entry::Occupied(s) => {
-                        let old = &mut self.constraints[*s.get()];
-                        if target > old.target {
-                            *old = c;
-                        }
-                    }
-                    std::collections::hash_map::Entry::Vacant(s) => {
-                        s.insert(self.constraints.len());
-                        self.constraints.push(c);
-                    }
-                }
+                crate::sim::contact::keep_tightest(&mut self.slot, &mut self.constraints, (k, c.node, o), c);
             }
         }
     }

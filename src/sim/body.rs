@@ -1427,11 +1427,7 @@ impl Body {
                 let mu = 0.5 * (cs.friction + cp.friction);
                 let e = 0.5 * (cs.restitution + cp.restitution);
                 let approach = cp.normal.dot(&(v0 - cp.velocity));
-                let closing = if cp.gap >= 0.0 {
-                    -cp.gap / dt
-                } else {
-                    (-cp.gap / dt).min(cs.max_push_speed)
-                };
+                let closing = contact::closing_target(cp.gap, dt, cs.max_push_speed);
                 let bounce = if e > 0.0 && approach < -cs.bounce_threshold && cp.gap + dt * approach <= cs.margin {
                     -e * approach
                 } else {
@@ -1463,18 +1459,7 @@ impl Body {
                         mu_static: mu,
                         mu_kinetic: mu * cs.kinetic_ratio,
                     };
-                    match slot.entry((node, o)) {
-                        std::collections::hash_map::Entry::Occupied(s) => {
-                            let old = &mut out.constraints[*s.get()];
-                            if target > old.target {
-                                *old = c;
-                            }
-                        }
-                        std::collections::hash_map::Entry::Vacant(s) => {
-                            s.insert(out.constraints.len());
-                            out.constraints.push(c);
-                        }
-                    }
+                    contact::keep_tightest(&mut slot, &mut out.constraints, (node, o), c);
                 }
             }
         }

@@ -83,6 +83,41 @@ pub(crate) struct Gathered {
     index: rustc_hash::FxHashMap<u64, usize>,
 }
 
+/// The lowest relative normal speed a contact `gap` m away at the step's start allows,
+/// m/s: closing the gap in the step, or pushing a vertex found inside (negative gap)
+/// back out no faster than `max_push_speed`.
+pub(crate) fn closing_target(gap: Real, dt: Real, max_push_speed: Real) -> Real {
+    if gap >= 0.0 {
+        -gap / dt
+    } else {
+        (-gap / dt).min(max_push_speed)
+    }
+}
+
+/// Adds `c` to `constraints` as the one constraint of its `key` (a node and the other
+/// object it touches), or, where that key has one, keeps the tighter of the two (the
+/// higher target): a node touched by several points of one object holds to the
+/// strictest bound.
+pub(crate) fn keep_tightest<K: std::hash::Hash + Eq>(
+    slot: &mut rustc_hash::FxHashMap<K, usize>,
+    constraints: &mut Vec<NodeConstraint>,
+    key: K,
+    c: NodeConstraint,
+) {
+    match slot.entry(key) {
+        std::collections::hash_map::Entry::Occupied(s) => {
+            let old = &mut constraints[*s.get()];
+            if c.target > old.target {
+                *old = c;
+            }
+        }
+        std::collections::hash_map::Entry::Vacant(s) => {
+            s.insert(constraints.len());
+            constraints.push(c);
+        }
+    }
+}
+
 impl Gathered {
     /// The index of the other object `cp` touches (added when new).
     pub fn other(&mut self, cp: &ContactPoint) -> usize {

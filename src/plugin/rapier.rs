@@ -1058,6 +1058,15 @@ impl BodyContacts {
         // Corners with how far each may come, m.
         let mut corners: Vec<(Vec3, Real)> = Vec::new();
         let mut shape: Vec<Vec3> = Vec::new();
+        // The broad phase is asked for colliders within reach of the fastest moving
+        // body's translation (a spinning body's corners may come faster, and are then
+        // found a step later).
+        let fastest = rigid_bodies
+            .iter()
+            .filter(|(_, rb)| rb.is_dynamic() && !rb.is_sleeping())
+            .map(|(_, rb)| rb.linvel().length() as Real)
+            .fold(0.0, Real::max);
+        let ahead = SimVec3::repeat(margin + 2.0 * dt * fastest);
         for i in 0..self.snapshots.len() {
             let sleeper = self.entities[i];
             if self.solving.contains_key(&sleeper) || self.woken.contains(&sleeper) {
@@ -1065,7 +1074,7 @@ impl BodyContacts {
             }
             let (lo, hi) = (self.snapshots[i].min, self.snapshots[i].max);
             corners.clear();
-            for entity in colliders_in(context, &lo, &hi) {
+            for entity in colliders_in(context, &(lo - ahead), &(hi + ahead)) {
                 if entity == sleeper || self.opening.contains(&pair(sleeper, entity)) {
                     continue;
                 }

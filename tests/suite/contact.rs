@@ -181,6 +181,60 @@ fn a_block_slides_down_a_steeper_slope_with_the_analytic_acceleration() {
     );
 }
 
+/// Block on a slope with static friction `mu` and kinetic `ratio · mu`, started
+/// sliding down it at `v0`: how far it moves in 1 s and its acceleration over the
+/// last half.
+fn slide_kinetic(mu: f64, ratio: f64, theta: f64, v0: f64) -> (f64, f64) {
+    let g = 9.81;
+    let gravity = Vec3::new(g * theta.sin(), -g * theta.cos(), 0.0);
+    let material = ElasticMaterial::new(1e7, 0.3, 1000.0);
+    let mut body = cube(0.1, 0.0, 2, material, gravity);
+    body.set_velocities(|_, _| Vec3::new(v0, 0.0, 0.0));
+    let mut scene = ground(mu);
+    let settings = ContactSettings {
+        friction: mu,
+        kinetic_ratio: ratio,
+        ..Default::default()
+    };
+    let x0 = body.center_of_mass().x;
+    let mut v_half = 0.0;
+    for step in 1..=60 {
+        body.step_with_contacts(DT, &mut scene, &settings).unwrap();
+        if step == 30 {
+            v_half = com_velocity(&body).x;
+        }
+    }
+    let accel = (com_velocity(&body).x - v_half) / 0.5;
+    (body.center_of_mass().x - x0, accel)
+}
+
+#[test]
+fn static_friction_holds_a_block_at_rest_that_kinetic_friction_alone_would_let_slide() {
+    // tan 20° = 0.36 lies between the kinetic 0.2 and the static 0.6: at rest the
+    // block stays, the kinetic coefficient only rubs a block already sliding.
+    let theta = 20f64.to_radians();
+    let (moved, _) = slide_kinetic(0.6, 1.0 / 3.0, theta, 0.0);
+    assert!(
+        moved.abs() < 1e-3,
+        "slid {moved} m in 1 s from rest with static mu 0.6 > tan 20°"
+    );
+}
+
+#[test]
+fn a_sliding_block_is_rubbed_by_the_kinetic_coefficient() {
+    // Started sliding at 1 m/s on the same slope: with kinetic 0.2 < tan 20° it keeps
+    // speeding up at g (sin θ − μ_k cos θ), though the static 0.6 would have held it.
+    let theta = 20f64.to_radians();
+    let (mu, ratio) = (0.6, 1.0 / 3.0);
+    let (moved, accel) = slide_kinetic(mu, ratio, theta, 1.0);
+    let expected = 9.81 * (theta.sin() - mu * ratio * theta.cos());
+    assert!(moved > 1.0, "slid only {moved} m in 1 s from 1 m/s");
+    assert!(
+        (accel - expected).abs() < 0.1 * expected,
+        "acceleration {accel} m/s², analytic g (sin θ − μ_k cos θ) = {expected}"
+    );
+}
+
 #[test]
 fn a_body_at_50_m_per_s_does_not_pass_through_a_thin_plate() {
     let half = 0.005;

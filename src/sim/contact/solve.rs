@@ -633,7 +633,15 @@ fn solve_set(problem: &Problem, v: &mut [&mut [Real]], settings: &ContactSetting
         }
         active[c.body].insert(c.node);
         let t = lambda[a].yz();
-        let slide = velocity(a, &du, &rigid_dv, v).yz();
+        // The bodies' velocities `v` now hold the impulses' effect (`du` is that
+        // effect again, at the contact slots: not added twice); a rigid other's is
+        // still apart.
+        let mut u = relative(c, v);
+        if others[c.other].rigid.is_some() {
+            let (dv, dw) = rigid_dv[c.other];
+            u -= dv + dw.cross(&arms[a]);
+        }
+        let slide = (bases[a] * u).yz();
         if slide.norm() > SLIP_SPEED && t.norm() > 0.0 {
             let dir = bases[a].transpose() * Vec3::new(0.0, t.x, t.y);
             out_sliding[c.body].push((c.node, dir.normalize()));

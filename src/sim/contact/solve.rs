@@ -462,10 +462,12 @@ fn solve_set(problem: &Problem, v: &mut [&mut [Real]], settings: &ContactSetting
     // Velocity changes so far: per body at its contact slots, per rigid other.
     let mut du: Vec<Vec<Real>> = blocks.iter().map(|b| vec![0.0; 3 * b.k]).collect();
     let mut rigid_dv = vec![(Vec3::zeros(), Vec3::zeros()); others.len()];
-    // A constraint's relative velocity in its basis.
-    let velocity = |a: usize, du: &[Vec<Real>], rigid_dv: &[(Vec3, Vec3)], v: &[&mut [Real]]| -> Vec3 {
+    // A constraint's relative velocity in its basis: the free motion's (`v` stays
+    // that through the sweeps) plus the changes so far.
+    let free: Vec<Vec3> = constraints.iter().map(|c| relative(c, v)).collect();
+    let velocity = |a: usize, du: &[Vec<Real>], rigid_dv: &[(Vec3, Vec3)]| -> Vec3 {
         let c = &constraints[a];
-        let mut u = relative(c, v);
+        let mut u = free[a];
         for r in &responses[a] {
             for &(slot, s) in &r.taps {
                 u += v3(&du[r.body], slot) * s;
@@ -512,7 +514,7 @@ fn solve_set(problem: &Problem, v: &mut [&mut [Real]], settings: &ContactSetting
     let mut lambda = vec![Vec3::zeros(); m];
     // Velocities the sweeps are measured against: the bounds and the free approach.
     let scale = (0..m)
-        .map(|a| constraints[a].target.abs().max(velocity(a, &du, &rigid_dv, v).norm()))
+        .map(|a| constraints[a].target.abs().max(velocity(a, &du, &rigid_dv).norm()))
         .fold(1e-3, Real::max);
     // Warm start: a resting contact's impulse is nearly last step's, so the sweeps
     // start from it (inside this step's cone) and only correct it. From zero, a block
@@ -540,6 +542,11 @@ fn solve_set(problem: &Problem, v: &mut [&mut [Real]], settings: &ContactSetting
             &arms,
         );
     }
+    // The tangential blocks' inverses, for the sweeps' friction updates.
+    let tangential_inverse: Vec<Option<nalgebra::Matrix2<Real>>> = diagonal
+        .iter()
+        .map(|w| w.fixed_view::<2, 2>(1, 1).into_owned().try_inverse())
+        .collect();
     let mut converged = false;
     let mut sweeps = 0;
     for _ in 0..settings.max_iterations.max(1) {
@@ -547,7 +554,7 @@ fn solve_set(problem: &Problem, v: &mut [&mut [Real]], settings: &ContactSetting
         let mut largest: Real = 0.0;
         for a in 0..m {
             let waa = &diagonal[a];
-            let u = velocity(a, &du, &rigid_dv, v);
+            let u = velocity(a, &du, &rigid_dv);
             let old = lambda[a];
             let target = constraints[a].target;
             // Normal first: hold n · u at the target without pulling.
@@ -557,10 +564,7 @@ fn solve_set(problem: &Problem, v: &mut [&mut [Real]], settings: &ContactSetting
             }
             // Then stop the slide, inside the cone.
             let tangential = u.yz() + (waa.fixed_view::<2, 1>(1, 0) * (new.x - old.x));
-            let wtt = waa.fixed_view::<2, 2>(1, 1).into_owned();
-            let step = wtt
-                .try_inverse()
-                .map_or(nalgebra::Vector2::zeros(), |i| -(i * tangential));
+            let step = tangential_inverse[a].map_or(nalgebra::Vector2::zeros(), |i| -(i * tangential));
             let t = into_cone(old.yz() + step, mu[a] * new.x);
             new.y = t.x;
             new.z = t.y;
@@ -678,11 +682,23 @@ fn apply(
 ) {
     for r in responses {
         let k3 = du[r.body].len();
-        for j in 0..3 {
+        let (c0, rest) = r.columns.split_at(k3);
+        let (c1, c2) = rest.split_at(k3);
+        if delta.iter().all(|&d| d != 0.0) {
+            // One pass, each entry taking the three columns in the order the
+            // separate passes below would (the same sums).
+            for (((x, a), b), c) in du[r.body].iter_mut().zip(c0).zip(c1).zip(c2) {
+                *x += delta[0] * a;
+                *x += delta[1] * b;
+                *x += delta[2] * c;
+            }
+            continue;
+        }
+        for (j, column) in [c0, c1, c2].into_iter().enumerate() {
             if delta[j] == 0.0 {
                 continue;
             }
-            for (x, c) in du[r.body].iter_mut().zip(&r.columns[j * k3..(j + 1) * k3]) {
+            for (x, c) in du[r.body].iter_mut().zip(column) {
                 *x += delta[j] * c;
             }
         }

@@ -181,6 +181,55 @@ fn a_block_slides_down_a_steeper_slope_with_the_analytic_acceleration() {
     );
 }
 
+/// A stiff block falling at `v` onto ground of restitution `e` (the block's own too,
+/// so the combined one is `e`): its highest upward speed after touching, m/s.
+fn rebound(e: f64, v: f64) -> f64 {
+    let material = ElasticMaterial::new(1e7, 0.3, 1000.0);
+    let mut body = cube(0.1, 0.01, 2, material, Vec3::zeros());
+    body.set_velocities(|_, _| Vec3::new(0.0, -v, 0.0));
+    let mut scene = StaticScene::default().with(
+        Obstacle::HalfSpace {
+            point: Vec3::zeros(),
+            normal: Vec3::y(),
+        },
+        0.5,
+        e,
+    );
+    let settings = ContactSettings {
+        restitution: e,
+        ..Default::default()
+    };
+    let mut up: f64 = 0.0;
+    for _ in 0..30 {
+        body.step_with_contacts(DT, &mut scene, &settings).unwrap();
+        up = up.max(com_velocity(&body).y);
+    }
+    up
+}
+
+#[test]
+fn restitution_returns_its_share_of_the_approach_speed_and_slow_contacts_do_not_bounce() {
+    // Newton's law of restitution for a body stiff enough to move as one: it leaves
+    // at e times the speed it came in with (its own elastic rebound is negligible,
+    // the wave crossing it in 1 ms of the 17 ms step).
+    let v = 2.0;
+    for e in [0.0, 0.5, 0.9] {
+        let up = rebound(e, v);
+        assert!(
+            (up - e * v).abs() < 0.05 * v,
+            "restitution {e}: left at {up} m/s after coming in at {v} (expected {})",
+            e * v
+        );
+    }
+    // Slower than `bounce_threshold` (0.5 m/s), a contact only stops: no jitter at rest.
+    let slow = 0.3;
+    let up = rebound(0.9, slow);
+    assert!(
+        up < 0.01 * slow,
+        "came in at {slow} m/s, left at {up} with restitution 0.9"
+    );
+}
+
 /// Block on a slope with static friction `mu` and kinetic `ratio · mu`, started
 /// sliding down it at `v0`: how far it moves in 1 s and its acceleration over the
 /// last half.
@@ -347,6 +396,39 @@ fn a_stiff_block_started_inside_the_ground_is_pushed_out_and_stays_on_it() {
     assert!(lowest_seen > -0.01 * size, "lowest point {lowest_seen} m after 0.5 s");
     assert!(lowest(&body) < 0.01 * size, "floats at {} m", lowest(&body));
     assert!(body.kinetic_energy() < 1e-6 * body.total_mass(), "still moving");
+}
+
+#[test]
+fn a_block_found_inside_the_ground_comes_out_no_faster_than_the_push_out_speed() {
+    // The same block 6 cm deep, with the push-out limited to 0.5 m/s: it rises at
+    // that speed (0.12 s, 7 steps, to come out), not in one violent kick.
+    let size = 0.2;
+    let mut body = cube(
+        size,
+        -0.3 * size,
+        2,
+        ElasticMaterial::glass(),
+        Vec3::new(0.0, -9.81, 0.0),
+    );
+    let mut scene = ground(0.5);
+    let settings = ContactSettings {
+        max_push_speed: 0.5,
+        ..Default::default()
+    };
+    let mut fastest: f64 = 0.0;
+    for _ in 0..30 {
+        body.step_with_contacts(DT, &mut scene, &settings).unwrap();
+        fastest = fastest.max(com_velocity(&body).y);
+    }
+    assert!(
+        fastest <= 0.5 * 1.02 && fastest > 0.4,
+        "rose at up to {fastest} m/s with the push-out limited to 0.5"
+    );
+    assert!(
+        lowest(&body) > -0.01 * size,
+        "lowest point {} m after 0.5 s",
+        lowest(&body)
+    );
 }
 
 #[test]

@@ -132,7 +132,6 @@ fn cantilever(a: &Args) -> Value {
         gravity: Vec3::zeros(),
         ordering: ordering(a),
         corotated: corotated(a),
-        free_flight: num(a, "free_flight", 1usize) != 0,
     };
     let mut body = Body::new(mesh, material, settings).expect("valid body");
     body.pin_where(|p| p.x < 1e-9);
@@ -722,7 +721,6 @@ fn torus_drop(a: &Args) -> Value {
     settings.contact.warm_start = num(a, "warm", 0usize) != 0;
     // Before the torus is spawned: a body takes the settings it is made with.
     settings.corotated = corotated(a);
-    settings.free_flight = num(a, "free_flight", 1usize) != 0;
     app.world_mut().spawn(common::torus_drop::body(
         tets,
         height,
@@ -755,7 +753,7 @@ fn torus_drop(a: &Args) -> Value {
     json!({
         "scenario": "torus_drop", "tets": tets, "height_m": height, "material": name, "steps": steps,
         "dt_s": 1.0 / hz,
-        "rigidify": rigidify, "corotated": format!("{:?}", corotated(a)), "free_flight": num(a, "free_flight", 1usize) != 0, "warm_start": num(a, "warm", 0usize) != 0,
+        "rigidify": rigidify, "corotated": format!("{:?}", corotated(a)), "warm_start": num(a, "warm", 0usize) != 0,
         "fragments": end.fragments,
         "rigid_fragments": end.rigid,
         "settled_ms_per_step": median(settled),

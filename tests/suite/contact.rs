@@ -132,26 +132,9 @@ fn a_warm_started_contact_solve_converges_at_rest_and_rests_where_a_cold_one_doe
 }
 
 /// Block on a slope: gravity tilted by θ against a level ground is the same problem.
+/// Friction `mu`, starting at rest.
 fn slide(mu: f64, theta: f64) -> (f64, f64) {
-    let g = 9.81;
-    let gravity = Vec3::new(g * theta.sin(), -g * theta.cos(), 0.0);
-    let material = ElasticMaterial::new(1e7, 0.3, 1000.0);
-    let mut body = cube(0.1, 0.0, 2, material, gravity);
-    let mut scene = ground(mu);
-    let settings = ContactSettings {
-        friction: mu,
-        ..Default::default()
-    };
-    let x0 = body.center_of_mass().x;
-    let mut v_half = 0.0;
-    for step in 1..=60 {
-        body.step_with_contacts(DT, &mut scene, &settings).unwrap();
-        if step == 30 {
-            v_half = com_velocity(&body).x;
-        }
-    }
-    let accel = (com_velocity(&body).x - v_half) / 0.5;
-    (body.center_of_mass().x - x0, accel)
+    slide_kinetic(mu, 1.0, theta, 0.0)
 }
 
 #[test]
@@ -230,9 +213,9 @@ fn restitution_returns_its_share_of_the_approach_speed_and_slow_contacts_do_not_
     );
 }
 
-/// Block on a slope with static friction `mu` and kinetic `ratio · mu`, started
-/// sliding down it at `v0`: how far it moves in 1 s and its acceleration over the
-/// last half.
+/// Block on a slope (gravity tilted by θ against a level ground) with static
+/// friction `mu` and kinetic `ratio · mu`, started sliding down it at `v0`: how far it
+/// moves in 1 s and its acceleration over the last half.
 fn slide_kinetic(mu: f64, ratio: f64, theta: f64, v0: f64) -> (f64, f64) {
     let g = 9.81;
     let gravity = Vec3::new(g * theta.sin(), -g * theta.cos(), 0.0);
@@ -372,17 +355,22 @@ fn contact_adds_no_energy_to_small_stiff_shards_landing_on_corners_and_edges() {
     assert!(worst.0 <= allowed, "energy grew by {} J ({})", worst.0, worst.1);
 }
 
-#[test]
-fn a_stiff_block_started_inside_the_ground_is_pushed_out_and_stays_on_it() {
-    // A fragment can be born overlapping the ground; it must come out on top.
-    let size = 0.2;
-    let mut body = cube(
+/// A glass cube of side `size` started 30 % of it (6 cm for 0.2 m) inside the ground.
+fn sunk_block(size: f64) -> Body {
+    cube(
         size,
         -0.3 * size,
         2,
         ElasticMaterial::glass(),
         Vec3::new(0.0, -9.81, 0.0),
-    );
+    )
+}
+
+#[test]
+fn a_stiff_block_started_inside_the_ground_is_pushed_out_and_stays_on_it() {
+    // A fragment can be born overlapping the ground; it must come out on top.
+    let size = 0.2;
+    let mut body = sunk_block(size);
     let (mut scene, settings) = (ground(0.5), ContactSettings::default());
     let mut lowest_seen = f64::INFINITY;
     for step in 0..120 {
@@ -403,13 +391,7 @@ fn a_block_found_inside_the_ground_comes_out_no_faster_than_the_push_out_speed()
     // The same block 6 cm deep, with the push-out limited to 0.5 m/s: it rises at
     // that speed (0.12 s, 7 steps, to come out), not in one violent kick.
     let size = 0.2;
-    let mut body = cube(
-        size,
-        -0.3 * size,
-        2,
-        ElasticMaterial::glass(),
-        Vec3::new(0.0, -9.81, 0.0),
-    );
+    let mut body = sunk_block(size);
     let mut scene = ground(0.5);
     let settings = ContactSettings {
         max_push_speed: 0.5,

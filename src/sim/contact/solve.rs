@@ -465,18 +465,22 @@ fn solve_set(problem: &Problem, v: &mut [&mut [Real]], settings: &ContactSetting
     // A constraint's relative velocity in its basis: the free motion's (`v` stays
     // that through the sweeps) plus the changes so far.
     let free: Vec<Vec3> = constraints.iter().map(|c| relative(c, v)).collect();
-    let velocity = |a: usize, du: &[Vec<Real>], rigid_dv: &[(Vec3, Vec3)]| -> Vec3 {
+    // The velocity change so far of constraint `a`'s rigid other at the contact.
+    let other_change = |a: usize, rigid_dv: &[(Vec3, Vec3)]| -> Vec3 {
         let c = &constraints[a];
+        match others[c.other].rigid {
+            Some(_) => rigid_dv[c.other].0 + rigid_dv[c.other].1.cross(&arms[a]),
+            None => Vec3::zeros(),
+        }
+    };
+    let velocity = |a: usize, du: &[Vec<Real>], rigid_dv: &[(Vec3, Vec3)]| -> Vec3 {
         let mut u = free[a];
         for r in &responses[a] {
             for &(slot, s) in &r.taps {
                 u += v3(&du[r.body], slot) * s;
             }
         }
-        if others[c.other].rigid.is_some() {
-            let (dv, dw) = rigid_dv[c.other];
-            u -= dv + dw.cross(&arms[a]);
-        }
+        u -= other_change(a, rigid_dv);
         bases[a] * u
     };
     // Diagonal blocks of W in each constraint's basis.
@@ -640,12 +644,7 @@ fn solve_set(problem: &Problem, v: &mut [&mut [Real]], settings: &ContactSetting
         // The bodies' velocities `v` now hold the impulses' effect (`du` is that
         // effect again, at the contact slots: not added twice); a rigid other's is
         // still apart.
-        let mut u = relative(c, v);
-        if others[c.other].rigid.is_some() {
-            let (dv, dw) = rigid_dv[c.other];
-            u -= dv + dw.cross(&arms[a]);
-        }
-        let slide = (bases[a] * u).yz();
+        let slide = (bases[a] * (relative(c, v) - other_change(a, &rigid_dv))).yz();
         if slide.norm() > SLIP_SPEED && t.norm() > 0.0 {
             let dir = bases[a].transpose() * Vec3::new(0.0, t.x, t.y);
             out_sliding[c.body].push((c.node, dir.normalize()));

@@ -1,7 +1,8 @@
 //! The maximum principal stress criterion (§1.4): nothing cracks below the fracture
 //! stress or without stress; a notched bar in tension cracks at the notch, normal to
 //! the load; Weibull strengths have the stated mean and spread; the per-step bound
-//! holds; the candidates are those of the stated blend, shortcuts and all.
+//! holds; the candidates are those of the stated blend, shortcuts and all; temporal
+//! smoothing is the moving average it says.
 
 use bevy_fracture::sim::fem::principal_stress;
 use bevy_fracture::sim::fracture::{CrackCriterion, StrengthSpread, StressField, element_neighbours};
@@ -238,4 +239,57 @@ fn the_candidates_are_those_of_blending_every_element_with_its_neighbours() {
         found,
         blending_every_element(&pushed, &field, criterion.spatial_smoothing)
     );
+}
+
+/// Temporal smoothing is an exponential moving average: with weight `a` on the last
+/// smoothed stress, a stress `σ` held from some update on reads `σ (1 − aⁿ)` at its
+/// n-th update, so an element held at 1.5 × its strength cracks at the second update
+/// with `a = 0.5` (0.75, then 1.125 × the strength) and at 1.2 × at the third (0.6,
+/// 0.9, 1.05), where without smoothing it cracks at the first.
+#[test]
+fn temporal_smoothing_delays_a_crack_by_the_moving_average_it_is() {
+    let d_max = 1e5;
+    let material = ElasticMaterial::new(1e6, 0.0, 1000.0).with_fracture_stress(d_max);
+    let settings = BodySettings {
+        gravity: Vec3::zeros(),
+        ..Default::default()
+    };
+    for (over, a, first) in [(1.5, 0.0, 1), (1.5, 0.5, 2), (1.2, 0.5, 3)] {
+        let mut body = Body::new(boxed([1.0, 0.5, 0.5], [4, 2, 2]), material, settings).unwrap();
+        let criterion = CrackCriterion {
+            temporal_smoothing: a,
+            max_cracks_per_step: usize::MAX,
+            ..Default::default()
+        };
+        let mut field = StressField::new(&body, criterion);
+        assert!(field.update(&body).is_empty(), "unstressed, nothing cracks");
+        // A uniaxial stretch ε along x: σ_xx = E ε with ν = 0, the only stress.
+        let strain = over * d_max / 1e6;
+        body.set_positions(|_, x| Vec3::new(x.x * (1.0 + strain), x.y, x.z));
+        let mut n = 0;
+        let cracks = loop {
+            n += 1;
+            let cracks = field.update(&body);
+            if !cracks.is_empty() || n > 10 {
+                break cracks;
+            }
+        };
+        assert_eq!(
+            n, first,
+            "{over} × the strength with smoothing {a}: cracks at update {n}"
+        );
+        let expected = over * d_max * (1.0 - a.powi(n));
+        assert_eq!(
+            cracks.len(),
+            body.mesh().tet_count(),
+            "a uniform stress cracks everywhere"
+        );
+        for c in &cracks {
+            assert!(
+                (c.tau_max - expected).abs() < 1e-9 * expected,
+                "smoothed τ_max {} against σ (1 − aⁿ) = {expected}",
+                c.tau_max
+            );
+        }
+    }
 }

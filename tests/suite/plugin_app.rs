@@ -465,3 +465,44 @@ fn a_body_made_from_a_surface_keeps_its_material_fractions_when_placed() {
         "placed at the Transform: {c:?}"
     );
 }
+
+/// `FractureSettings::substeps` splits each fixed step into that many implicit Euler
+/// steps: a body falling from rest for K steps of h falls `g h² K (K + 1) / 2`, so over
+/// the same time four substeps (h = Δt / 4) fall `g Δt² N (N + 1/4) / 2` after N fixed
+/// steps, against `g Δt² N (N + 1) / 2` with one (1 cm apart after N = 10).
+#[test]
+fn substeps_split_each_fixed_step_into_that_many_implicit_euler_steps() {
+    // The settings' gravity is an f32.
+    let g = 9.81f32 as f64;
+    for substeps in [1u32, 4] {
+        let mut app = app();
+        app.insert_resource(FractureSettings { substeps, ..default() });
+        let mesh = box_lattice(SimVec3::zeros(), SimVec3::new(0.2, 0.2, 0.2), [2, 2, 2]).unwrap();
+        let e = app
+            .world_mut()
+            .spawn(FracturableBody::new(mesh, ElasticMaterial::new(1e6, 0.3, 1000.0)))
+            .id();
+        let start = app.world().get::<SimBody>(e).unwrap().0.center_of_mass();
+        for _ in 0..12 {
+            app.update();
+        }
+        let body = &app.world().get::<SimBody>(e).unwrap().0;
+        // The fixed step as Bevy keeps it (whole nanoseconds).
+        let dt = Duration::from_secs_f64(1.0 / 60.0).as_secs_f64();
+        let h = dt / substeps as f64;
+        // The fixed steps that ran (the first updates may run none), in substeps.
+        let k = (body.time() / h).round();
+        assert!(k >= 10.0 * substeps as f64, "only {k} substeps ran");
+        assert_eq!(
+            k % substeps as f64,
+            0.0,
+            "{k} substeps is not whole fixed steps of {substeps}"
+        );
+        let fell = start.y - body.center_of_mass().y;
+        let expected = g * h * h * k * (k + 1.0) / 2.0;
+        assert!(
+            (fell - expected).abs() < 1e-9,
+            "{substeps} substeps: fell {fell} m in {k} steps of {h} s, implicit Euler {expected}"
+        );
+    }
+}

@@ -873,3 +873,47 @@ fn a_relaxed_piece_a_few_millimetres_into_a_collider_goes_over_within_the_overla
     assert!(went_over(0.01), "within the allowance the piece goes to rapier");
     assert!(!went_over(0.0), "past it the piece stays in FEM");
 }
+
+/// How deep a narrow fixed rapier beam (along x, 2 cm wide, top at y = 0) gets into a
+/// one-cell 0.2 m cube dropped on it turned 45° about z, its lowest edge across the
+/// beam with both ends 9 cm beyond it, with `ContactSettings::edge_points` as given.
+fn edge_across_beam(edge_points: bool) -> f64 {
+    let mut app = app(Vec3::new(0.0, -9.81, 0.0), true);
+    app.world_mut().resource_mut::<FractureSettings>().contact.edge_points = edge_points;
+    app.world_mut().spawn((
+        RigidBody::Fixed,
+        Collider::cuboid(1.0, 0.05, 0.01),
+        Transform::from_xyz(0.0, -0.05, 0.0),
+    ));
+    let material = ElasticMaterial::new(1e7, 0.3, 1000.0);
+    let e = app
+        .world_mut()
+        .spawn((
+            cube(0.2, 1, material),
+            Transform::from_xyz(0.0, 0.2, 0.0).with_rotation(Quat::from_rotation_z(std::f32::consts::FRAC_PI_4)),
+        ))
+        .id();
+    let mut deepest: f64 = 0.0;
+    for _ in 0..60 {
+        app.update();
+        deepest = deepest.max(depth_inside(Vec3::ZERO, body(&app, e)));
+    }
+    deepest
+}
+
+#[test]
+fn an_edge_across_a_narrow_collider_is_held_by_its_midpoint() {
+    // A coarse body's edge whose ends miss a collider meets it between them: with the
+    // edges' midpoints sampled the edge rests on the beam (within the 1 mm contact
+    // margin); with its vertices alone nothing holds it and the beam cuts through.
+    let held = edge_across_beam(true);
+    assert!(
+        held < 2e-3,
+        "the beam reached {held} m into the cube with edge points on"
+    );
+    let unheld = edge_across_beam(false);
+    assert!(
+        unheld > 0.02,
+        "the beam reached only {unheld} m into the cube with edge points off"
+    );
+}

@@ -988,23 +988,13 @@ impl BodyContacts {
         gathered: &mut crate::sim::contact::Gathered,
         out: &mut HeldOff,
     ) {
-        let map = context.colliders.entity2collider();
-        let colliders = &context.colliders.colliders;
         let rigid_bodies = &context.rigidbody_set.bodies;
         let mut corners: Vec<Vec3> = Vec::new();
         for j in 0..self.snapshots.len() {
             let awake = self.entities[j];
             let Some(&k) = self.solving.get(&awake) else { continue };
             let (lo, hi) = self.reach_box(j, settings.margin);
-            for entity in colliders_in(context, &lo, &hi) {
-                // Not itself (a rigid fragment just woken is in rapier's sets until its
-                // next step), nor a relative whose crack has not opened.
-                if entity == awake || self.opening.contains(&pair(awake, entity)) {
-                    continue;
-                }
-                let Some(collider) = map.get(&entity).and_then(|&h| colliders.get(h)) else {
-                    continue;
-                };
+            for (entity, collider) in self.colliders_near(context, awake, &lo, &hi) {
                 corners.clear();
                 shape_corners(collider.shape(), collider.position(), &mut corners);
                 let parent = collider.parent().and_then(|h| rigid_bodies.get(h));
@@ -1052,8 +1042,10 @@ impl BodyContacts {
     /// fell through). Rigid bodies rapier has put to sleep do not move and are
     /// skipped.
     fn wake_approached(&mut self, context: &bevy_rapier3d::plugin::RapierContext<'_>, dt: Real, margin: Real) {
-        let map = context.colliders.entity2collider();
-        let colliders = &context.colliders.colliders;
+        let asleep = |e: &Entity| !self.solving.contains_key(e) && !self.woken.contains(e);
+        if !self.entities.iter().take(self.snapshots.len()).any(asleep) {
+            return;
+        }
         let rigid_bodies = &context.rigidbody_set.bodies;
         // Corners with how far each may come, m.
         let mut corners: Vec<(Vec3, Real)> = Vec::new();
@@ -1074,13 +1066,7 @@ impl BodyContacts {
             }
             let (lo, hi) = (self.snapshots[i].min, self.snapshots[i].max);
             corners.clear();
-            for entity in colliders_in(context, &(lo - ahead), &(hi + ahead)) {
-                if entity == sleeper || self.opening.contains(&pair(sleeper, entity)) {
-                    continue;
-                }
-                let Some(collider) = map.get(&entity).and_then(|&h| colliders.get(h)) else {
-                    continue;
-                };
+            for (_, collider) in self.colliders_near(context, sleeper, &(lo - ahead), &(hi + ahead)) {
                 let Some(rb) = collider
                     .parent()
                     .and_then(|h| rigid_bodies.get(h))
@@ -1113,6 +1099,25 @@ impl BodyContacts {
                 self.woken.insert(sleeper);
             }
         }
+    }
+
+    /// The rapier colliders whose boxes may meet `min`–`max` (m) that can touch body
+    /// `me`: not `me` itself (a rigid fragment just woken is in rapier's sets until its
+    /// next step), nor a relative whose crack has not opened.
+    fn colliders_near<'c>(
+        &self,
+        context: &'c bevy_rapier3d::plugin::RapierContext<'_>,
+        me: Entity,
+        min: &SimVec3,
+        max: &SimVec3,
+    ) -> Vec<(Entity, &'c bevy_rapier3d::rapier::geometry::Collider)> {
+        let map = context.colliders.entity2collider();
+        let colliders = &context.colliders.colliders;
+        colliders_in(context, min, max)
+            .into_iter()
+            .filter(|&entity| entity != me && !self.opening.contains(&pair(me, entity)))
+            .filter_map(|entity| Some((entity, map.get(&entity).and_then(|&h| colliders.get(h))?)))
+            .collect()
     }
 
     /// The box body `j`'s surface sweeps this step, widened by `margin`, m.

@@ -954,16 +954,7 @@ impl BodyContacts {
                 if found.is_empty() {
                     continue;
                 }
-                let o = gathered.other(&crate::sim::contact::ContactPoint {
-                    normal: SimVec3::y(),
-                    gap: 0.0,
-                    velocity: SimVec3::zeros(),
-                    friction: settings.friction,
-                    restitution: settings.restitution,
-                    other: sleeper.to_bits(),
-                    rigid: None,
-                    partner: None,
-                });
+                let o = gathered.other_keyed(sleeper.to_bits(), None);
                 out.hold(&self.snapshots[j], k, &found, o, false, settings.friction, dt, settings);
             }
         }
@@ -1016,16 +1007,7 @@ impl BodyContacts {
                 if found.is_empty() {
                     continue;
                 }
-                let o = gathered.other(&crate::sim::contact::ContactPoint {
-                    normal: SimVec3::y(),
-                    gap: 0.0,
-                    velocity: SimVec3::zeros(),
-                    friction: collider.friction() as Real,
-                    restitution: collider.restitution() as Real,
-                    other: entity.to_bits(),
-                    rigid: parent.and_then(rigid_response),
-                    partner: None,
-                });
+                let o = gathered.other_keyed(entity.to_bits(), parent.and_then(rigid_response));
                 let mu = 0.5 * (settings.friction + collider.friction() as Real);
                 let rigid = parent.is_some_and(|rb| rb.is_dynamic());
                 out.hold(&self.snapshots[j], k, &found, o, rigid, mu, dt, settings);

@@ -121,9 +121,15 @@ pub(crate) fn keep_tightest<K: std::hash::Hash + Eq>(
 impl Gathered {
     /// The index of the other object `cp` touches (added when new).
     pub fn other(&mut self, cp: &ContactPoint) -> usize {
-        *self.index.entry(cp.other).or_insert_with(|| {
-            self.others.push(Other { rigid: cp.rigid });
-            self.keys.push(cp.other);
+        self.other_keyed(cp.other, cp.rigid)
+    }
+
+    /// The index of the other object of key `key` ([`ContactPoint::other`]), which
+    /// answers as `rigid` (added when new).
+    pub(crate) fn other_keyed(&mut self, key: u64, rigid: Option<RigidResponse>) -> usize {
+        *self.index.entry(key).or_insert_with(|| {
+            self.others.push(Other { rigid });
+            self.keys.push(key);
             self.keys.len() - 1
         })
     }

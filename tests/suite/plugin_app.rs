@@ -95,18 +95,24 @@ fn mesh_positions(app: &App, handle: &Handle<Mesh>) -> Vec<[f32; 3]> {
         .to_vec()
 }
 
-#[test]
-fn impulse_messages_push_a_free_body() {
+/// An app with `settings` and a free 0.2 m cube (2 × 2 × 2 cells) in it.
+fn free_cube(settings: FractureSettings) -> (App, Entity) {
     let mut app = app();
-    app.insert_resource(FractureSettings {
-        gravity: Vec3::ZERO,
-        ..default()
-    });
+    app.insert_resource(settings);
     let mesh = box_lattice(SimVec3::zeros(), SimVec3::new(0.2, 0.2, 0.2), [2, 2, 2]).unwrap();
     let e = app
         .world_mut()
         .spawn(FracturableBody::new(mesh, ElasticMaterial::new(1e6, 0.3, 1000.0)))
         .id();
+    (app, e)
+}
+
+#[test]
+fn impulse_messages_push_a_free_body() {
+    let (mut app, e) = free_cube(FractureSettings {
+        gravity: Vec3::ZERO,
+        ..default()
+    });
     let mass = app.world().get::<SimBody>(e).unwrap().0.total_mass();
     app.world_mut().write_message(ApplyImpulse {
         body: e,
@@ -475,13 +481,7 @@ fn substeps_split_each_fixed_step_into_that_many_implicit_euler_steps() {
     // The settings' gravity is an f32.
     let g = 9.81f32 as f64;
     for substeps in [1u32, 4] {
-        let mut app = app();
-        app.insert_resource(FractureSettings { substeps, ..default() });
-        let mesh = box_lattice(SimVec3::zeros(), SimVec3::new(0.2, 0.2, 0.2), [2, 2, 2]).unwrap();
-        let e = app
-            .world_mut()
-            .spawn(FracturableBody::new(mesh, ElasticMaterial::new(1e6, 0.3, 1000.0)))
-            .id();
+        let (mut app, e) = free_cube(FractureSettings { substeps, ..default() });
         let start = app.world().get::<SimBody>(e).unwrap().0.center_of_mass();
         for _ in 0..12 {
             app.update();

@@ -1,13 +1,14 @@
 //! Fill-reducing orders of the direct solver, found on the node graph: its factor's
 //! fill predicts the scalar factor's exactly, minimum degree on nodes fills the
-//! factor as little as on the scalar matrix, and `Auto` keeps the smaller of the two
-//! orders.
+//! factor as little as on the scalar matrix, nested dissection numbers every node
+//! once and fills a 3D lattice's factor well below minimum degree, and `Auto` keeps
+//! the smaller of the two orders.
 
 use bevy_fracture::sim::fem::{
     BlockPattern, FillOrdering, analyse, block_fill, dof_permutation, minimum_degree, nested_dissection,
 };
-use bevy_fracture::sim::mesh::{Resolution, torus};
-use bevy_fracture::sim::{Body, BodySettings, ElasticMaterial, TetMesh};
+use bevy_fracture::sim::mesh::{Resolution, box_lattice, torus};
+use bevy_fracture::sim::{Body, BodySettings, ElasticMaterial, TetMesh, Vec3};
 use faer::perm::PermRef;
 use faer::sparse::SymbolicSparseColMatRef;
 use faer::sparse::linalg::SupernodalThreshold;
@@ -85,4 +86,29 @@ fn auto_keeps_the_order_whose_factor_is_smaller() {
     eprintln!("factor entries: nested dissection {nd}, minimum degree {amd}, auto {auto}");
     assert_ne!(nd, amd, "the test needs orders that differ");
     assert_eq!(auto, nd.min(amd));
+}
+
+#[test]
+fn nested_dissection_numbers_every_node_once_and_fills_a_lattice_well_below_minimum_degree() {
+    // A 2:1:1 box of 18 × 9 × 9 cells (the benchmark's 10K-element box): on 3D
+    // meshes, small separators numbered last bound the fill below what minimum degree
+    // reaches (measured: 139,906 blocks against 162,140, 0.86; cutting only the
+    // longest axis from one side, leaves numbered as they came: 164,078, 1.01).
+    let mesh = box_lattice(Vec3::zeros(), Vec3::new(2.0, 1.0, 1.0), [18, 9, 9]).unwrap();
+    let pattern = BlockPattern::from_elements(mesh.node_count(), mesh.tets());
+    let order = nested_dissection(mesh.nodes(), &pattern);
+    let mut seen = vec![false; mesh.node_count()];
+    for &i in &order {
+        assert!(!seen[i as usize], "node {i} numbered twice");
+        seen[i as usize] = true;
+    }
+    assert_eq!(order.len(), mesh.node_count(), "every node numbered");
+    let nd = block_fill(&pattern, &order, None).unwrap();
+    let amd = block_fill(&pattern, &minimum_degree(&pattern).unwrap(), None).unwrap();
+    let ratio = nd as f64 / amd as f64;
+    eprintln!("factor blocks: nested dissection {nd}, minimum degree {amd} ({ratio:.3})");
+    assert!(
+        ratio < 0.9,
+        "nested dissection fills {ratio:.3} of minimum degree's factor"
+    );
 }

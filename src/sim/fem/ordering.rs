@@ -4,12 +4,15 @@
 //! fill of a node order's factor to choose between them, each order expanded to three
 //! degrees of freedom per node.
 //!
-//! A mesh's nodes are split at the median of their longest extent; the nodes of one
-//! half that touch the other form the separator, numbered last, and each half is
-//! ordered the same way. For meshes (well-shaped, with coordinates) this bounds the
-//! fill like George's nested dissection (O(n^{4/3}) in 3D), well below what minimum
-//! degree reaches on large 3D meshes; `cargo run --release --example bench -- table`
-//! compares the two.
+//! A mesh's nodes are split at the median of one axis; the nodes of one half that
+//! touch the other form the separator, numbered last (less those touching nothing
+//! else of their own half), and each half is ordered the same way down to parts of
+//! [`LEAF`] nodes, which minimum degree orders; of the three axes and the two sides,
+//! the cut with the smallest separator is taken. For meshes (well-shaped, with
+//! coordinates) this bounds the fill like George's nested dissection (O(n^{4/3}) in
+//! 3D), well below what minimum degree reaches on large 3D meshes; `cargo run
+//! --release --example bench -- table` and `bench step --ordering nd|amd`
+//! compare the two.
 
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::sparse::SymbolicSparseColMatRef;
@@ -18,33 +21,44 @@ use faer::sparse::linalg::amd;
 use super::{BlockPattern, SolveError};
 use crate::sim::Vec3;
 
-/// Below this many nodes a part is numbered as it is.
-const LEAF: usize = 48;
+/// Parts of at most this many nodes are ordered by minimum degree. Measured on the
+/// node graphs of `bench step` meshes (2026-12-21): leaves of 64 / 128 / 256 / 512
+/// nodes gave a 100K-element box's factor 48.7M / 48.6M / 49.0M / 49.5M entries,
+/// numbering them as they came (leaves of 48) 55.8M.
+const LEAF: usize = 128;
 
 /// The nested-dissection order of the nodes: `order[k]` is the node numbered `k`.
 pub fn nested_dissection(coords: &[Vec3], pattern: &BlockPattern) -> Vec<u32> {
     let n = coords.len();
     let mut nodes: Vec<u32> = (0..n as u32).collect();
     let mut order = Vec::with_capacity(n);
-    let mut mark = vec![0u32; n];
-    let mut stamp = 0u32;
-    // An explicit stack: (range start, range end) of `nodes`, and whether the range's
-    // separator (stored after it) is pending.
-    dissect(&mut nodes, coords, pattern, &mut order, &mut mark, &mut stamp);
+    let mut scratch = Scratch {
+        mark: vec![0; n],
+        stamp: 0,
+        local: vec![u32::MAX; n],
+    };
+    dissect(&mut nodes, coords, pattern, &mut order, &mut scratch);
     debug_assert_eq!(order.len(), n);
     order
 }
 
-fn dissect(
-    nodes: &mut [u32],
-    coords: &[Vec3],
-    pattern: &BlockPattern,
-    order: &mut Vec<u32>,
-    mark: &mut [u32],
-    stamp: &mut u32,
-) {
+/// Per-node marks (a part's nodes carry the current stamp; stamps only grow) and
+/// each leaf node's index in its leaf.
+struct Scratch {
+    mark: Vec<u32>,
+    stamp: u32,
+    local: Vec<u32>,
+}
+
+/// Orders `nodes`: a leaf by minimum degree, a larger part as its two halves and
+/// then the separator between them. Of the cuts at the median of each axis, taking
+/// either side's nodes that touch the other as the separator, the one with the
+/// fewest separator nodes is kept (fill grows with the separators' sizes: against
+/// only the longest axis's cut from one side, the factors of `bench step` meshes have
+/// 13–20 % fewer entries).
+fn dissect(nodes: &mut [u32], coords: &[Vec3], pattern: &BlockPattern, order: &mut Vec<u32>, s: &mut Scratch) {
     if nodes.len() <= LEAF {
-        order.extend_from_slice(nodes);
+        order_leaf(nodes, pattern, order, &mut s.local);
         return;
     }
     let mut lo = Vec3::repeat(f64::INFINITY);
@@ -53,35 +67,130 @@ fn dissect(
         lo = lo.inf(&coords[i as usize]);
         hi = hi.sup(&coords[i as usize]);
     }
-    let axis = (hi - lo).imax();
-    let mid = nodes.len() / 2;
-    nodes.select_nth_unstable_by(mid, |a, b| {
-        coords[*a as usize][axis].total_cmp(&coords[*b as usize][axis])
-    });
-    *stamp += 1;
-    let left_stamp = *stamp;
-    for &i in &nodes[..mid] {
-        mark[i as usize] = left_stamp;
+    let mut best = ((hi - lo).imax(), false, usize::MAX);
+    for axis in (0..3).filter(|&a| hi[a] > lo[a]) {
+        for from_above in [false, true] {
+            let (_, separator) = bisect(nodes, coords, pattern, axis, from_above, s);
+            if nodes.len() - separator < best.2 {
+                best = (axis, from_above, nodes.len() - separator);
+            }
+        }
     }
-    // Separator: right-half nodes adjacent to the left half, moved to the end.
-    let (left, right) = nodes.split_at_mut(mid);
-    let mut end = right.len();
-    let mut k = 0;
-    while k < end {
-        let i = right[k];
-        if pattern.neighbours(i).iter().any(|&j| mark[j as usize] == left_stamp) {
-            end -= 1;
-            right.swap(k, end);
+    let (left_end, separator) = bisect(nodes, coords, pattern, best.0, best.1, s);
+    let (left, right) = nodes.split_at_mut(left_end);
+    let (inner, separator) = right.split_at_mut(separator - left_end);
+    let separator = separator.to_vec();
+    dissect(left, coords, pattern, order, s);
+    dissect(inner, coords, pattern, order, s);
+    order.extend_from_slice(&separator);
+}
+
+/// Splits `nodes` at the median along `axis` (the upper half first when
+/// `from_above`) and rearranges them as `[left | right | separator]`, returning the
+/// ends of the first two: the separator is the right half's nodes touching the left,
+/// less those with no neighbour in the rest of the right half (they join the left:
+/// what remains still separates).
+fn bisect(
+    nodes: &mut [u32],
+    coords: &[Vec3],
+    pattern: &BlockPattern,
+    axis: usize,
+    from_above: bool,
+    s: &mut Scratch,
+) -> (usize, usize) {
+    let mut left_end = nodes.len() / 2;
+    nodes.select_nth_unstable_by(left_end, |a, b| {
+        let o = coords[*a as usize][axis].total_cmp(&coords[*b as usize][axis]);
+        if from_above { o.reverse() } else { o }
+    });
+    s.stamp += 1;
+    let left = s.stamp;
+    for &i in &nodes[..left_end] {
+        s.mark[i as usize] = left;
+    }
+    // The right half's nodes touching the left, moved to the end.
+    let mut separator = nodes.len();
+    let mut k = left_end;
+    while k < separator {
+        if pattern.neighbours(nodes[k]).iter().any(|&j| s.mark[j as usize] == left) {
+            separator -= 1;
+            nodes.swap(k, separator);
         } else {
             k += 1;
         }
     }
-    // Leave the marks of this level behind before recursing (stamps only grow).
-    let (inner, separator) = right.split_at_mut(end);
-    let separator = separator.to_vec();
-    dissect(left, coords, pattern, order, mark, stamp);
-    dissect(inner, coords, pattern, order, mark, stamp);
-    order.extend_from_slice(&separator);
+    if left_end == separator {
+        // Nothing on the right but the separator: it stays as it is.
+        return (left_end, separator);
+    }
+    s.stamp += 1;
+    let inner = s.stamp;
+    for &i in &nodes[left_end..separator] {
+        s.mark[i as usize] = inner;
+    }
+    // Each separator node is looked at once, from the first as the split left it.
+    let first = separator;
+    for k in first..nodes.len() {
+        if !pattern
+            .neighbours(nodes[k])
+            .iter()
+            .any(|&j| s.mark[j as usize] == inner)
+        {
+            // [left | inner | separator]: the node takes the inner part's first
+            // place, whose node moves to the separator's first place.
+            nodes.swap(k, separator);
+            nodes.swap(separator, left_end);
+            left_end += 1;
+            separator += 1;
+        }
+    }
+    (left_end, separator)
+}
+
+/// Appends `nodes` to `order` in faer's approximate minimum degree order of the
+/// subgraph they induce (as they come, should it fail). `local` is `u32::MAX` for
+/// every node on entry and exit.
+fn order_leaf(nodes: &[u32], pattern: &BlockPattern, order: &mut Vec<u32>, local: &mut [u32]) {
+    let n = nodes.len();
+    for (k, &i) in nodes.iter().enumerate() {
+        local[i as usize] = k as u32;
+    }
+    let mut col_ptr = Vec::with_capacity(n + 1);
+    col_ptr.push(0usize);
+    let mut row_idx = Vec::new();
+    for &i in nodes {
+        let start = row_idx.len();
+        row_idx.extend(
+            pattern
+                .neighbours(i)
+                .iter()
+                .map(|&j| local[j as usize])
+                .filter(|&k| k != u32::MAX)
+                .map(|k| k as usize),
+        );
+        row_idx[start..].sort_unstable();
+        col_ptr.push(row_idx.len());
+    }
+    for &i in nodes {
+        local[i as usize] = u32::MAX;
+    }
+    let graph = SymbolicSparseColMatRef::new_checked(n, n, &col_ptr, None, &row_idx);
+    let (mut fwd, mut inv) = (vec![0usize; n], vec![0usize; n]);
+    let ordered = MemBuffer::try_new(amd::order_scratch::<usize>(n, row_idx.len())).is_ok_and(|mut mem| {
+        amd::order(
+            &mut fwd,
+            &mut inv,
+            graph,
+            amd::Control::default(),
+            MemStack::new(&mut mem),
+        )
+        .is_ok()
+    });
+    if ordered {
+        order.extend(fwd.iter().map(|&k| nodes[k]));
+    } else {
+        order.extend_from_slice(nodes);
+    }
 }
 
 /// Expands a node order to degrees of freedom: `(forward, inverse)` with

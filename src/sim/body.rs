@@ -270,6 +270,10 @@ pub struct Body {
     current: std::sync::OnceLock<Corotated>,
     system: Option<System>,
     symbolic: Option<SymbolicFactor>,
+    /// Whether [`FillOrdering::Auto`] found minimum degree filling the factor less
+    /// than nested dissection, on this body's mesh or the one it was cut from (see
+    /// [`Body::inherit_ordering`]): then it is taken without comparing.
+    minimum_degree_wins: bool,
     time: Real,
     /// Nodes that slid on a contact in the last step, with their kinetic impulse's
     /// direction (friction's warm start).
@@ -342,6 +346,7 @@ impl Body {
             settings,
             system: None,
             symbolic: None,
+            minimum_degree_wins: false,
             time: 0.0,
             sliding: Default::default(),
             contact_warm: Default::default(),
@@ -890,6 +895,7 @@ impl Body {
             let order = match self.settings.ordering {
                 FillOrdering::NestedDissection => nd(),
                 FillOrdering::MinimumDegree => minimum_degree(&self.pattern)?,
+                FillOrdering::Auto if self.minimum_degree_wins => minimum_degree(&self.pattern)?,
                 FillOrdering::Auto => {
                     // Nested dissection is counted only up to minimum degree's fill.
                     let amd = minimum_degree(&self.pattern)?;
@@ -897,13 +903,28 @@ impl Body {
                     let amd_fill = block_fill(&self.pattern, &amd, None);
                     match block_fill(&self.pattern, &nd, amd_fill) {
                         Some(_) => nd,
-                        None => amd,
+                        None => {
+                            self.minimum_degree_wins = true;
+                            amd
+                        }
                     }
                 }
             };
             self.symbolic = Some(analyse(&self.pattern, Some(&dof_permutation(&order)))?);
         }
         Ok(())
+    }
+
+    /// Takes `parent`'s finding that minimum degree fills its factor less than nested
+    /// dissection ([`FillOrdering::Auto`]), for a body on a mesh cut from `parent`'s:
+    /// cracks only take connections away (each node copy keeps a subset of its
+    /// node's neighbours), so a cracked mesh favours minimum degree still, and its
+    /// refactorisation orders the mesh once instead of twice with both fills counted.
+    /// (The 100K-element box blown apart by `bench explode`, after 30 steps: its four
+    /// largest remnants' factors fill 1/3–1/8 as much under minimum degree; the two
+    /// largest took 10–18 ms to order that way against nested dissection's 17–32.)
+    pub(crate) fn inherit_ordering(&mut self, parent: &Body) {
+        self.minimum_degree_wins |= parent.minimum_degree_wins;
     }
 
     /// Advances the body by `dt` seconds with one implicit Euler step. On error the

@@ -132,6 +132,7 @@ fn cantilever(a: &Args) -> Value {
         gravity: Vec3::zeros(),
         ordering: ordering(a),
         corotated: corotated(a),
+        free_flight: num(a, "free_flight", 1usize) != 0,
     };
     let mut body = Body::new(mesh, material, settings).expect("valid body");
     body.pin_where(|p| p.x < 1e-9);
@@ -721,6 +722,7 @@ fn torus_drop(a: &Args) -> Value {
     settings.contact.warm_start = num(a, "warm", 0usize) != 0;
     // Before the torus is spawned: a body takes the settings it is made with.
     settings.corotated = corotated(a);
+    settings.free_flight = num(a, "free_flight", 1usize) != 0;
     app.world_mut().spawn(common::torus_drop::body(
         tets,
         height,
@@ -753,7 +755,7 @@ fn torus_drop(a: &Args) -> Value {
     json!({
         "scenario": "torus_drop", "tets": tets, "height_m": height, "material": name, "steps": steps,
         "dt_s": 1.0 / hz,
-        "rigidify": rigidify, "corotated": format!("{:?}", corotated(a)), "warm_start": num(a, "warm", 0usize) != 0,
+        "rigidify": rigidify, "corotated": format!("{:?}", corotated(a)), "free_flight": num(a, "free_flight", 1usize) != 0, "warm_start": num(a, "warm", 0usize) != 0,
         "fragments": end.fragments,
         "rigid_fragments": end.rigid,
         "settled_ms_per_step": median(settled),
@@ -795,6 +797,7 @@ fn pile(a: &Args) -> Value {
         settings.contact.edge_points = edges;
         settings.contact.warm_start = warm;
         settings.contact.max_iterations = num(a, "sweeps", settings.contact.max_iterations);
+        settings.free_flight = num(a, "free_flight", 1usize) != 0;
         // `--whole 1`: intact cubes at rest are handed to rapier too.
         settings.rigidify.whole_bodies = num(a, "whole", 0usize) != 0;
         settings.rigidify.enabled = num(a, "rigidify", 1usize) != 0;
@@ -874,6 +877,7 @@ fn scatter(a: &Args) -> Value {
             settings.sleep_speed = v;
         }
         settings.contact.max_iterations = num(a, "sweeps", settings.contact.max_iterations);
+        settings.free_flight = num(a, "free_flight", 1usize) != 0;
         settings.rigidify.overlap_allowance = num(a, "overlap", settings.rigidify.overlap_allowance);
         if a.contains_key("max-cracks") || a.contains_key("weibull") {
             settings.crack = criterion_of(a, None);

@@ -39,6 +39,9 @@ pub struct FractureSettings {
     /// Default [`CorotatedSystem::lagged`] (lagged where that is stable, exact
     /// elsewhere).
     pub corotated: CorotatedSystem,
+    /// Whether a body falling or flying undeformed takes its steps without a solve
+    /// ([`BodySettings::free_flight`]). Default `true`.
+    pub free_flight: bool,
     /// A body whose every node moves slower than this, m/s, for [`Self::sleep_time`]
     /// falls asleep: it is no longer stepped (it is at rest, so stepping would not move
     /// it) until a force or an impulse arrives, gravity changes, or [`Sleeping`] is
@@ -161,6 +164,7 @@ impl Default for FractureSettings {
             gravity: Vec3::new(0.0, -9.81, 0.0),
             ordering: b.ordering,
             corotated: b.corotated,
+            free_flight: b.free_flight,
             sleep_speed: 1e-3,
             sleep_time: 0.5,
             crack: CrackCriterion::default(),
@@ -179,6 +183,7 @@ impl FractureSettings {
             gravity: SimVec3::new(self.gravity.x as f64, self.gravity.y as f64, self.gravity.z as f64),
             ordering: self.ordering,
             corotated: self.corotated,
+            free_flight: self.free_flight,
         }
     }
 }

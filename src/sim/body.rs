@@ -53,6 +53,13 @@ pub struct BodySettings {
     /// solver). Default [`CorotatedSystem::lagged`] (lagged where that is stable,
     /// exact elsewhere).
     pub corotated: CorotatedSystem,
+    /// Whether a step of a body moving as a rigid whole under gravity alone (falling
+    /// or flying undeformed) takes `v + Δt g` without a solve, once that is checked to
+    /// solve the step within 1e-7 of the body's speed (one product with the matrix
+    /// instead of a solve: the 10K tough torus drop's median step 2.1–2.4× cheaper,
+    /// see the README). Bodies on meshes fracture made (fragments) always solve.
+    /// Default `true`.
+    pub free_flight: bool,
 }
 
 /// How the implicit system of a corotational body with the direct solver follows its
@@ -111,6 +118,7 @@ impl Default for BodySettings {
             gravity: Vec3::new(0.0, -9.81, 0.0),
             ordering: FillOrdering::Auto,
             corotated: CorotatedSystem::lagged(),
+            free_flight: true,
         }
     }
 }
@@ -150,6 +158,10 @@ pub struct StepStats {
     /// Whether the step solved a lagged system ([`CorotatedSystem::Lagged`]): the
     /// kept factor's matrix, one solve.
     pub lagged: bool,
+    /// Whether the body was moving as a rigid whole under gravity alone (falling or
+    /// flying undeformed), so that `v + Δt g` solved the step's system to the reused
+    /// factor's tolerance and no solve was needed (one product with the matrix).
+    pub free_flight: bool,
 }
 
 /// Corotational elements with the direct solver: CG iterations allowed with a stale
@@ -159,6 +171,14 @@ const REUSE_ITERATIONS: usize = 8;
 /// linearly implicit step's own truncation error (measured: 4 iterations median on a
 /// swinging 10K-element torus, 3× faster than refactoring every step).
 const REUSE_TOLERANCE: Real = 1e-8;
+
+/// Largest error of a free-flight step ([`Body::free_flight`]) as a fraction of the
+/// body's speed (mass-weighted): a body thrown 16 m strays by at most 1.6 µm, about
+/// the lagged factor's own 0.44 µm there. What keeps `v + Δt g` from solving a free
+/// flight's step exactly is round-off in the elastic forces of a translated mesh
+/// (1e-8–1e-7 of the step's momentum for a falling 70 GPa torus), which the bound
+/// counts as if only the masses resisted it.
+const FREE_FLIGHT_TOLERANCE: Real = 1e-7;
 
 /// The fraction of a node's mass a lagged matrix may misplace of an element's
 /// implicit stiffness (see [`Body::lag_limits`]).
@@ -216,6 +236,21 @@ impl System {
         turn_nodes(x, &r.transpose());
         self.solver.inverse_columns(&self.a, x, columns);
         turn_nodes(x, &r);
+    }
+}
+
+impl System {
+    /// `y = G A Gᵀ x`: the matrix [`System::inverse_turned`] inverts.
+    fn apply_turned(&self, x: &[Real], y: &mut [Real]) {
+        if self.turned == UnitQuaternion::identity() {
+            self.a.mul_vec(x, y);
+            return;
+        }
+        let r = self.turned.to_rotation_matrix().into_inner();
+        let mut back = x.to_vec();
+        turn_nodes(&mut back, &r.transpose());
+        self.a.mul_vec(&back, y);
+        turn_nodes(y, &r);
     }
 }
 
@@ -1023,11 +1058,15 @@ impl Body {
             && self.within_drift(&c.rotations)
         {
             // The kept factor is the step's system: one solve, nothing assembled.
-            let mut v = self.step_rhs(dt, corotated.as_ref());
-            self.system
-                .as_ref()
-                .expect("same_dt implies a system")
-                .inverse_turned(&mut v, 1);
+            let (mut v, elastic) = self.step_rhs(dt, corotated.as_ref());
+            let system = self.system.as_ref().expect("same_dt implies a system");
+            match self.free_flight(dt, &v, elastic, |x, y| system.apply_turned(x, y)) {
+                Some(free) => {
+                    v = free;
+                    stats.free_flight = true;
+                }
+                None => system.inverse_turned(&mut v, 1),
+            }
             self.stiffness_stale = true;
             stats.lagged = true;
             return Ok(Predicted {
@@ -1061,10 +1100,15 @@ impl Body {
             self.build_system(dt, a)?;
             stats.refactored = true;
         }
-        let rhs = self.step_rhs(dt, corotated.as_ref());
+        let (rhs, elastic) = self.step_rhs(dt, corotated.as_ref());
         let mut v = self.velocities.clone();
         let system = self.system.as_ref().expect("built above");
-        let nearby = if reuse_factor {
+        let flight = self.free_flight(dt, &rhs, elastic, |x, y| system.a.mul_vec(x, y));
+        let nearby = if let Some(free) = flight {
+            v = free;
+            stats.free_flight = true;
+            Some(0)
+        } else if reuse_factor {
             let precondition = |r: &[Real], z: &mut [Real]| {
                 z.copy_from_slice(r);
                 system.inverse_turned(z, 1);
@@ -1105,21 +1149,86 @@ impl Body {
 
     /// The implicit step's right-hand side `M v + J − Δt (g − f_ext)` with the elastic
     /// term `g` (of `corotated`, for corotational elements), zero on pinned components.
-    fn step_rhs(&self, dt: Real, corotated: Option<&Corotated>) -> Vec<Real> {
+    /// The implicit step's right-hand side, and the norm of its elastic part
+    /// (`Δt` times the elastic forces, N·s).
+    fn step_rhs(&self, dt: Real, corotated: Option<&Corotated>) -> (Vec<Real>, Real) {
         let n = self.dof_count();
         let mut elastic = vec![0.0; n];
         self.elastic_term(corotated, &mut elastic);
         let mut rhs = vec![0.0; n];
         self.mass_times(&self.velocities, &mut rhs);
         let g = self.settings.gravity;
+        let mut elastic_sq = 0.0;
         for i in 0..n {
             let f_ext = self.forces[i] + self.node_mass[i / 3] * g[i % 3];
             rhs[i] += self.impulses[i] - dt * (elastic[i] - f_ext);
             if self.pinned[i] {
                 rhs[i] = 0.0;
+            } else {
+                elastic_sq += elastic[i] * elastic[i];
             }
         }
-        rhs
+        (rhs, dt * elastic_sq.sqrt())
+    }
+
+    /// The step's solution when the body moves as a rigid whole under gravity alone
+    /// (falling or flying undeformed): `v + Δt g` on every free degree of freedom,
+    /// taken when its error is at most [`FREE_FLIGHT_TOLERANCE`] of its speed. With
+    /// `r = b − A v` its residual (`apply(x, y)` sets `y = A x`), the error `A⁻¹ r`
+    /// has `‖A⁻¹ r‖_M ≤ ‖r‖_{M⁻¹}` since `A ≥ M` (the mass matrix; lumped masses
+    /// bound a consistent one's inverse within a factor 5), which is what is held to
+    /// the tolerance of `‖v‖_M`. Tried only while the elastic forces (`elastic`,
+    /// `Δt` times their norm) are within the tolerance of the right-hand side: a
+    /// deforming body pays nothing for it.
+    ///
+    /// Never on a mesh fracture made ([`TetMesh::is_fractured`]): the bound
+    /// is mass-weighted, and a virtual node copy holding a sliver of material has
+    /// next to no mass, so its velocity could stray far from the solve's (a node of
+    /// the mesher's scaffolding, whose elements keep 1/70 of their volume's material
+    /// at least, sees about √70 ≈ 8 times the mass-weighted error). Taken on the
+    /// blasted heap's shards (`bench scatter`), the shortcut left more pieces strained
+    /// and awake in FEM on five seeds out of five.
+    fn free_flight(
+        &self,
+        dt: Real,
+        rhs: &[Real],
+        elastic: Real,
+        apply: impl Fn(&[Real], &mut [Real]),
+    ) -> Option<Vec<Real>> {
+        let b_norm = rhs.iter().map(|b| b * b).sum::<Real>().sqrt();
+        if !self.settings.free_flight
+            || self.mesh.is_fractured()
+            || b_norm.is_nan()
+            || b_norm <= 0.0
+            || elastic > FREE_FLIGHT_TOLERANCE * b_norm
+        {
+            return None;
+        }
+        let g = self.settings.gravity;
+        let guess: Vec<Real> = (0..rhs.len())
+            .map(|i| {
+                if self.pinned[i] {
+                    0.0
+                } else {
+                    self.velocities[i] + dt * g[i % 3]
+                }
+            })
+            .collect();
+        let mut r = vec![0.0; rhs.len()];
+        apply(&guess, &mut r);
+        let (mut error, mut speed) = (0.0, 0.0);
+        for i in 0..rhs.len() {
+            let m = self.node_mass[i / 3];
+            if m > 0.0 {
+                error += (rhs[i] - r[i]).powi(2) / m;
+                speed += m * guess[i] * guess[i];
+            }
+        }
+        let bound = match self.settings.mass {
+            MassModel::Lumped => 1.0,
+            MassModel::Consistent => 5.0,
+        };
+        (error * bound <= FREE_FLIGHT_TOLERANCE.powi(2) * speed).then_some(guess)
     }
 
     /// Per element, the cosine of half the largest rotation away from the factor's a

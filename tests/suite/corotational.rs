@@ -270,11 +270,12 @@ fn count_steps(body: &mut Body, steps: usize, dt: f64) -> (usize, usize) {
 #[test]
 fn a_lagged_system_moves_a_thrown_body_as_converged_solves_do_with_one_solve_a_step() {
     use bevy_fracture::sim::{CorotatedSystem, LinearSolver};
-    let run = |solver, corotated| {
+    let run = |solver, corotated, free_flight| {
         let settings = BodySettings {
             model: ElementModel::Corotational,
             solver,
             corotated,
+            free_flight,
             ..Default::default()
         };
         let mesh = bevy_fracture::sim::mesh::box_lattice(Vec3::repeat(-0.1), Vec3::repeat(0.1), [3; 3]).unwrap();
@@ -287,13 +288,16 @@ fn a_lagged_system_moves_a_thrown_body_as_converged_solves_do_with_one_solve_a_s
         let travel = (body.position(0) - start).norm();
         (body.positions_flat().to_vec(), counts, travel)
     };
-    let (lagged, (refactors, single), travel) = run(LinearSolver::Direct, CorotatedSystem::lagged());
+    // The solvers themselves, without the free-flight shortcut (which takes every
+    // step of this throw: below).
+    let (lagged, (refactors, single), travel) = run(LinearSolver::Direct, CorotatedSystem::lagged(), false);
     let (cg, _, _) = run(
         LinearSolver::ConjugateGradient {
             tolerance: 1e-13,
             max_iterations: 20_000,
         },
         CorotatedSystem::Exact,
+        false,
     );
     let diff = lagged.iter().zip(&cg).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
     eprintln!(
@@ -309,6 +313,32 @@ fn a_lagged_system_moves_a_thrown_body_as_converged_solves_do_with_one_solve_a_s
     assert!(
         diff < 1e-7 * travel,
         "lagged steps agree with converged CG: {diff:e} m in {travel} m"
+    );
+    // The throw is a free flight (the cube moves as a rigid whole under gravity):
+    // every step after the first (which factors) takes `v + Δt g` without a solve,
+    // and lands where converged CG does within the shortcut's 1e-7 of the path.
+    let mut flights = 0;
+    let free = {
+        let settings = BodySettings {
+            model: ElementModel::Corotational,
+            ..Default::default()
+        };
+        let mesh = bevy_fracture::sim::mesh::box_lattice(Vec3::repeat(-0.1), Vec3::repeat(0.1), [3; 3]).unwrap();
+        let mut body = Body::new(mesh, ElasticMaterial::new(70e9, 0.22, 2500.0), settings).unwrap();
+        let tilt = nalgebra::UnitQuaternion::from_axis_angle(&Vec3::x_axis(), 0.7);
+        body.place_rigidly(&tilt, Vec3::zeros(), Vec3::new(0.0, 1.0, 0.0));
+        body.set_velocities(|_, _| Vec3::new(1.0, 2.0, 0.5));
+        for _ in 0..120 {
+            flights += body.step(1.0 / 60.0).unwrap().free_flight as usize;
+        }
+        body.positions_flat().to_vec()
+    };
+    let diff = free.iter().zip(&cg).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    eprintln!("thrown cube, free flight: {flights} of 120 steps, |free − CG| = {diff:.2e} m");
+    assert!(flights >= 119, "{flights} of 120 steps in free flight");
+    assert!(
+        diff < 1e-7 * travel,
+        "free-flight steps agree with converged CG: {diff:e} m in {travel} m"
     );
 }
 

@@ -1,7 +1,7 @@
 //! Implicit Euler: dissipative (never gains energy) and damps a mode of frequency ω by
 //! exactly 1/√(1 + (ωΔt)²) per step.
 
-use bevy_fracture::sim::{Body, BodySettings, ElasticMaterial, TetMesh, Vec3};
+use bevy_fracture::sim::{Body, BodySettings, ElasticMaterial, ElementModel, TetMesh, Vec3};
 use nalgebra::{Matrix3, SymmetricEigen};
 
 use crate::{Rng, boxed};
@@ -33,6 +33,86 @@ fn implicit_euler_never_gains_energy_without_external_work() {
             assert!(e2 <= e * (1.0 + 1e-10), "energy rose from {e} to {e2} at Δt = {dt}");
             e = e2;
         }
+    }
+}
+
+#[test]
+fn a_body_falling_undeformed_takes_the_exact_free_fall_without_a_solve() {
+    // Implicit Euler of an unstrained body under gravity alone is rigid free fall,
+    // v_{n+1} = v_n + Δt g, x_{n+1} = x_n + Δt v_{n+1} (elastic forces vanish for a
+    // translation): each step takes it without a solve, for both models, soft or as
+    // stiff as glass (whose translated mesh's elastic forces are round-off of 1e-8 of
+    // the momentum), and lands where that recurrence does, to the free flight's
+    // tolerance: 1e-7 of the speed, so 1e-7 of the path.
+    let (g, v0, dt, steps) = (Vec3::new(0.0, -9.81, 0.0), Vec3::new(1.0, 2.0, 0.0), 1.0 / 60.0, 30);
+    for (model, young) in [
+        (ElementModel::Linear, 1e7),
+        (ElementModel::Corotational, 1e7),
+        (ElementModel::Corotational, 7e10),
+    ] {
+        let settings = BodySettings {
+            gravity: g,
+            model,
+            ..Default::default()
+        };
+        let mut body = Body::new(
+            boxed([1.0, 0.3, 0.3], [6, 2, 2]),
+            ElasticMaterial::new(young, 0.22, 2500.0),
+            settings,
+        )
+        .unwrap();
+        body.set_velocities(|_, _| v0);
+        let x0 = body.center_of_mass();
+        let mut flights = 0;
+        for _ in 0..steps {
+            flights += body.step(dt).unwrap().free_flight as usize;
+        }
+        assert_eq!(
+            flights, steps,
+            "{model:?}, E = {young}: {flights} of {steps} steps in free flight"
+        );
+        let n = steps as f64;
+        let expected = x0 + v0 * (n * dt) + g * (dt * dt * n * (n + 1.0) / 2.0);
+        let (off, path) = ((body.center_of_mass() - expected).norm(), (expected - x0).norm());
+        assert!(
+            off <= 1e-7 * path,
+            "{model:?}, E = {young}: {off} m from implicit Euler's free fall after {path} m"
+        );
+        let v = v0 + g * (n * dt);
+        for i in 0..body.node_count() {
+            let dv = (body.velocity(i) - v).norm();
+            assert!(
+                dv <= 1e-7 * v.norm(),
+                "{model:?}, E = {young}: node {i} moves {dv} m/s off the fall"
+            );
+        }
+    }
+    // A body set vibrating deforms, and is solved while it does: implicit Euler damps
+    // its vibration away within a quarter second, and only then may it fly.
+    let settings = BodySettings {
+        gravity: g,
+        ..Default::default()
+    };
+    let mut body = Body::new(
+        boxed([1.0, 0.3, 0.3], [6, 2, 2]),
+        ElasticMaterial::new(1e7, 0.3, 1000.0),
+        settings,
+    )
+    .unwrap();
+    let mut rng = Rng(7);
+    let v: Vec<Vec3> = (0..body.node_count())
+        .map(|_| Vec3::new(rng.signed(), rng.signed(), rng.signed()))
+        .collect();
+    body.set_velocities(|i, _| v[i]);
+    body.step(dt).unwrap();
+    let start = body.elastic_energy();
+    for step in 1..steps {
+        let strain = body.elastic_energy();
+        let flew = body.step(dt).unwrap().free_flight;
+        assert!(
+            !flew || strain < 1e-11 * start,
+            "step {step} skipped its solve with {strain} J of strain (from {start} J)"
+        );
     }
 }
 

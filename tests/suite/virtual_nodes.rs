@@ -444,3 +444,41 @@ fn each_fragment_split_taken_from_its_parent_split_is_the_split_of_its_own_domai
         }
     }
 }
+
+#[test]
+fn a_fragment_flying_undeformed_is_solved_every_step_its_node_copies_may_be_nearly_massless() {
+    // A free-flight step (`BodySettings::free_flight`) bounds its error by mass, which
+    // says nothing of a node copy holding a sliver of material: the fragments of the
+    // block cut right through are on a mesh fracture made, and are solved every step
+    // though they fly undeformed, landing where implicit Euler's free fall does, to
+    // round-off; the block itself, uncut, takes every step without a solve.
+    let mesh = boxed([1.0, 1.0, 1.0], [4, 4, 4]);
+    let s = split(&mesh, &cut_through(&mesh, true)).unwrap();
+    assert_eq!(s.fragments.len(), 2);
+    assert!(s.mesh.is_fractured() && !mesh.is_fractured());
+    let (g, v0, dt, steps) = (Vec3::new(0.0, -9.81, 0.0), Vec3::new(1.0, 2.0, 0.0), 1.0 / 60.0, 20);
+    let fly = |mesh: TetMesh| {
+        let settings = BodySettings {
+            gravity: g,
+            ..Default::default()
+        };
+        let mut body = Body::new(mesh, ElasticMaterial::new(1e7, 0.3, 1000.0), settings).unwrap();
+        body.set_velocities(|_, _| v0);
+        let start = body.positions();
+        let flights: usize = (0..steps).map(|_| body.step(dt).unwrap().free_flight as usize).sum();
+        let n = steps as f64;
+        let fall = v0 * (n * dt) + g * (dt * dt * n * (n + 1.0) / 2.0);
+        let off = (0..body.node_count())
+            .map(|i| (body.position(i) - start[i] - fall).norm())
+            .fold(0.0, f64::max);
+        (flights, off / fall.norm())
+    };
+    for f in 0..2 {
+        let (flights, off) = fly(s.fragment_mesh(f).unwrap().0);
+        eprintln!("fragment {f}: {flights} of {steps} steps without a solve, {off:.1e} of the path off the fall");
+        assert_eq!(flights, 0, "fragment {f} is solved every step");
+        assert!(off < 1e-9, "fragment {f} falls freely: {off:e} of the path off");
+    }
+    let (flights, _) = fly(mesh);
+    assert_eq!(flights, steps, "the uncut block flies without a solve");
+}

@@ -74,6 +74,8 @@ pub struct TetMesh {
     /// Fraction of each element's volume that holds material, in (0, 1]; `None` for
     /// all ones.
     fraction: Option<Vec<Real>>,
+    /// Whether fracture made the mesh (see [`TetMesh::is_fractured`]).
+    fractured: bool,
 }
 
 impl TetMesh {
@@ -86,6 +88,7 @@ impl TetMesh {
             tets,
             surface,
             fraction: None,
+            fractured: false,
         })
     }
 
@@ -98,6 +101,7 @@ impl TetMesh {
             tets,
             surface,
             fraction: None,
+            fractured: false,
         })
     }
 
@@ -111,6 +115,7 @@ impl TetMesh {
             tets: self.tets.clone(),
             surface: self.surface.clone(),
             fraction: self.fraction.clone(),
+            fractured: self.fractured,
         })
     }
 
@@ -131,8 +136,16 @@ impl TetMesh {
             tets,
             surface,
             fraction: None,
+            fractured: true,
         }
         .with_material_fractions(fraction)
+    }
+
+    /// Whether fracture made the mesh ([`TetMesh::fractured`]): its elements are
+    /// replicas of cut ones, each holding a piece of the material, so node copies may
+    /// carry next to no mass.
+    pub fn is_fractured(&self) -> bool {
+        self.fractured
     }
 
     /// Whether the drawn surface is the elements' own boundary (one vertex per

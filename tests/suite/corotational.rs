@@ -270,19 +270,23 @@ fn count_steps(body: &mut Body, steps: usize, dt: f64) -> (usize, usize) {
 #[test]
 fn a_lagged_system_moves_a_thrown_body_as_converged_solves_do_with_one_solve_a_step() {
     use bevy_fracture::sim::{CorotatedSystem, LinearSolver};
-    let run = |solver, corotated, free_flight| {
-        let settings = BodySettings {
-            model: ElementModel::Corotational,
-            solver,
-            corotated,
-            free_flight,
-            ..Default::default()
-        };
+    // A 0.2 m glass cube, tilted, thrown up and sideways.
+    let thrown = |settings: BodySettings| {
         let mesh = bevy_fracture::sim::mesh::box_lattice(Vec3::repeat(-0.1), Vec3::repeat(0.1), [3; 3]).unwrap();
         let mut body = Body::new(mesh, ElasticMaterial::new(70e9, 0.22, 2500.0), settings).unwrap();
         let tilt = nalgebra::UnitQuaternion::from_axis_angle(&Vec3::x_axis(), 0.7);
         body.place_rigidly(&tilt, Vec3::zeros(), Vec3::new(0.0, 1.0, 0.0));
         body.set_velocities(|_, _| Vec3::new(1.0, 2.0, 0.5));
+        body
+    };
+    let run = |solver, corotated, free_flight| {
+        let mut body = thrown(BodySettings {
+            model: ElementModel::Corotational,
+            solver,
+            corotated,
+            free_flight,
+            ..Default::default()
+        });
         let start = body.position(0);
         let counts = count_steps(&mut body, 120, 1.0 / 60.0);
         let travel = (body.position(0) - start).norm();
@@ -319,15 +323,10 @@ fn a_lagged_system_moves_a_thrown_body_as_converged_solves_do_with_one_solve_a_s
     // and lands where converged CG does within the shortcut's 1e-7 of the path.
     let mut flights = 0;
     let free = {
-        let settings = BodySettings {
+        let mut body = thrown(BodySettings {
             model: ElementModel::Corotational,
             ..Default::default()
-        };
-        let mesh = bevy_fracture::sim::mesh::box_lattice(Vec3::repeat(-0.1), Vec3::repeat(0.1), [3; 3]).unwrap();
-        let mut body = Body::new(mesh, ElasticMaterial::new(70e9, 0.22, 2500.0), settings).unwrap();
-        let tilt = nalgebra::UnitQuaternion::from_axis_angle(&Vec3::x_axis(), 0.7);
-        body.place_rigidly(&tilt, Vec3::zeros(), Vec3::new(0.0, 1.0, 0.0));
-        body.set_velocities(|_, _| Vec3::new(1.0, 2.0, 0.5));
+        });
         for _ in 0..120 {
             flights += body.step(1.0 / 60.0).unwrap().free_flight as usize;
         }

@@ -22,9 +22,10 @@ use super::{BlockPattern, SolveError};
 use crate::sim::Vec3;
 
 /// Parts of at most this many nodes are ordered by minimum degree. Measured on the
-/// node graphs of `bench step` meshes (2026-12-21): leaves of 64 / 128 / 256 / 512
-/// nodes gave a 100K-element box's factor 48.7M / 48.6M / 49.0M / 49.5M entries,
-/// numbering them as they came (leaves of 48) 55.8M.
+/// node graphs of `bench step` meshes (2026-12-21, the separators taken from one side
+/// only): leaves of 64 / 128 / 256 / 512 nodes gave a 100K-element box's factor
+/// 48.7M / 48.6M / 49.0M / 49.5M entries (the earlier order — the longest axis's
+/// cut alone, separators kept whole, leaves of 48 numbered as they came — 55.8M).
 const LEAF: usize = 128;
 
 /// The nested-dissection order of the nodes: `order[k]` is the node numbered `k`.
@@ -174,22 +175,9 @@ fn order_leaf(nodes: &[u32], pattern: &BlockPattern, order: &mut Vec<u32>, local
     for &i in nodes {
         local[i as usize] = u32::MAX;
     }
-    let graph = SymbolicSparseColMatRef::new_checked(n, n, &col_ptr, None, &row_idx);
-    let (mut fwd, mut inv) = (vec![0usize; n], vec![0usize; n]);
-    let ordered = MemBuffer::try_new(amd::order_scratch::<usize>(n, row_idx.len())).is_ok_and(|mut mem| {
-        amd::order(
-            &mut fwd,
-            &mut inv,
-            graph,
-            amd::Control::default(),
-            MemStack::new(&mut mem),
-        )
-        .is_ok()
-    });
-    if ordered {
-        order.extend(fwd.iter().map(|&k| nodes[k]));
-    } else {
-        order.extend_from_slice(nodes);
+    match amd_order(n, &col_ptr, &row_idx) {
+        Ok(fwd) => order.extend(fwd.iter().map(|&k| nodes[k])),
+        Err(_) => order.extend_from_slice(nodes),
     }
 }
 
@@ -223,9 +211,15 @@ fn out_of_memory<E>(_: E) -> SolveError {
 /// orders the scalar matrix as well as minimum degree on it does (which finds them
 /// indistinguishable and numbers them together) on a ninth of the entries.
 pub fn minimum_degree(pattern: &BlockPattern) -> Result<Vec<u32>, SolveError> {
-    let n = pattern.nodes;
     let (col_ptr, row_idx) = node_graph(pattern);
-    let graph = SymbolicSparseColMatRef::new_checked(n, n, &col_ptr, None, &row_idx);
+    let fwd = amd_order(pattern.nodes, &col_ptr, &row_idx)?;
+    Ok(fwd.into_iter().map(|i| i as u32).collect())
+}
+
+/// faer's approximate minimum degree order of the `n`-node graph with CSC adjacency
+/// `col_ptr`, `row_idx` (sorted): `order[k]` is the node numbered `k`.
+fn amd_order(n: usize, col_ptr: &[usize], row_idx: &[usize]) -> Result<Vec<usize>, SolveError> {
+    let graph = SymbolicSparseColMatRef::new_checked(n, n, col_ptr, None, row_idx);
     let (mut fwd, mut inv) = (vec![0usize; n], vec![0usize; n]);
     let mut mem = MemBuffer::try_new(amd::order_scratch::<usize>(n, row_idx.len())).map_err(out_of_memory)?;
     amd::order(
@@ -236,7 +230,7 @@ pub fn minimum_degree(pattern: &BlockPattern) -> Result<Vec<u32>, SolveError> {
         MemStack::new(&mut mem),
     )
     .map_err(out_of_memory)?;
-    Ok(fwd.into_iter().map(|i| i as u32).collect())
+    Ok(fwd)
 }
 
 /// Node blocks of the Cholesky factor of `pattern`'s matrices in the node order

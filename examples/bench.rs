@@ -843,7 +843,8 @@ fn pile(a: &Args) -> Value {
 }
 
 /// A body blown apart on rapier ground (`--shape`, `--tets`, `--impulse` in units of
-/// its mass × m/s, `--young`, `--dmax`, `--max-cracks`, `--weibull`, `--sleep_speed`) at the game's
+/// its mass × m/s, `--young`, `--dmax`, `--max-cracks`, `--weibull`, `--sleep_speed`,
+/// `--overlap`, `--max_strain` (the hand-over's strain energy, J/kg), `--free_flight`) at the game's
 /// step, or its first `--blast_steps` steps at `--blast_hz`: how many pieces, how many
 /// handed to rapier, and the cost of the settled scene (`--rigidify 1|0`).
 #[cfg(feature = "rapier")]
@@ -879,6 +880,7 @@ fn scatter(a: &Args) -> Value {
         settings.contact.max_iterations = num(a, "sweeps", settings.contact.max_iterations);
         settings.free_flight = num(a, "free_flight", 1usize) != 0;
         settings.rigidify.overlap_allowance = num(a, "overlap", settings.rigidify.overlap_allowance);
+        settings.rigidify.max_strain_energy = num(a, "max_strain", settings.rigidify.max_strain_energy);
         if a.contains_key("max-cracks") || a.contains_key("weibull") {
             settings.crack = criterion_of(a, None);
         }

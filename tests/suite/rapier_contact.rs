@@ -917,3 +917,64 @@ fn an_edge_across_a_narrow_collider_is_held_by_its_midpoint() {
         "the beam reached only {unheld} m into the cube with edge points off"
     );
 }
+
+#[test]
+fn a_fragment_goes_to_rapier_only_once_its_strain_energy_stays_below_the_threshold() {
+    // A soft fragment (E = 100 kPa, 0.2 m) floating still, stretched 10 % along x:
+    // implicit Euler rings its strain energy down, and the hand-over waits until the
+    // energy per mass has stayed below `max_strain_energy` for `relax_time` (0.5 s,
+    // 30 steps), so a lower threshold hands it over later.
+    let handed = |threshold: f32| {
+        let mut app = app(Vec3::ZERO, true);
+        app.world_mut()
+            .resource_mut::<FractureSettings>()
+            .rigidify
+            .max_strain_energy = threshold;
+        let spec = cube(0.2, 2, ElasticMaterial::new(1e5, 0.3, 1000.0));
+        let root_mesh = spec.mesh.clone();
+        let fragment = Fragment {
+            parent: Entity::PLACEHOLDER,
+            root_mesh,
+        };
+        let e = app.world_mut().spawn((spec, fragment, Transform::default())).id();
+        app.update();
+        {
+            let mut sim = app.world_mut().get_mut::<SimBody>(e).unwrap();
+            let c = sim.0.center_of_mass();
+            sim.0
+                .set_positions(|_, p| c + (p - c).component_mul(&SimVec3::new(1.1, 1.0, 1.0)));
+        }
+        // Strain energy per mass after each update, while the body is in FEM.
+        let mut strain = vec![body(&app, e).elastic_energy() / body(&app, e).total_mass()];
+        for _ in 0..300 {
+            app.update();
+            match app.world().get::<SimBody>(e) {
+                Some(b) => strain.push(b.0.elastic_energy() / b.0.total_mass()),
+                None => {
+                    assert!(app.world().get::<RigidFragment>(e).is_some(), "handed to rapier");
+                    return strain;
+                }
+            }
+        }
+        panic!("never handed over");
+    };
+    let mut went = Vec::new();
+    for threshold in [1e-2f32, 1e-5] {
+        let strain = handed(threshold);
+        let t = threshold as f64;
+        eprintln!(
+            "threshold {threshold:e} J/kg: handed over after {} steps, strain {:.1e} J/kg at first",
+            strain.len(),
+            strain[0]
+        );
+        assert!(strain[0] > t, "the stretch strains it past the threshold");
+        // The 29 steps before the hand-over's own were all relaxed.
+        let relaxed = &strain[strain.len() - 29..];
+        assert!(
+            relaxed.iter().all(|&s| s <= t),
+            "handed over while strained: {relaxed:?}"
+        );
+        went.push(strain.len());
+    }
+    assert!(went[1] > went[0], "a lower threshold hands it over later: {went:?}");
+}

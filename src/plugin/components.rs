@@ -78,7 +78,11 @@ pub struct RigidifySettings {
     /// a game reading an intact body's [`SimBody`] keeps finding it.
     pub whole_bodies: bool,
     /// Strain energy per mass below which a fragment counts as relaxed, J/kg.
-    /// Default 1e-3.
+    /// Default 1e-2. A piece goes over with up to this much elastic energy, which the
+    /// rigid body does not have: 1e-2 J/kg is the potential energy of a 1 mm fall.
+    /// Pieces at rest in a heap, compressed by their neighbours (compression does not
+    /// crack them), hold 1e-3–5e-2 J/kg; with 1e-3 they stayed in FEM and cost the
+    /// settled heap 2–4 times more (the README's contact settings).
     pub max_strain_energy: f32,
     /// How long a fragment must stay relaxed to be handed over, s. Default 0.5.
     pub relax_time: f32,
@@ -104,7 +108,7 @@ impl Default for RigidifySettings {
         Self {
             enabled: true,
             whole_bodies: false,
-            max_strain_energy: 1e-3,
+            max_strain_energy: 1e-2,
             relax_time: 0.5,
             wake_speed_change: 1.0,
             overlap_allowance: 0.01,

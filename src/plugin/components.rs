@@ -82,7 +82,7 @@ pub struct RigidifySettings {
     /// rigid body does not have: 1e-2 J/kg is the potential energy of a 1 mm fall.
     /// Pieces at rest in a heap, compressed by their neighbours (compression does not
     /// crack them), hold 1e-3–5e-2 J/kg; with 1e-3 they stayed in FEM and cost the
-    /// settled heap 2–4 times more (the README's contact settings).
+    /// settled blasted heap 1.2–3.5 times more (the README's contact settings).
     pub max_strain_energy: f32,
     /// How long a fragment must stay relaxed to be handed over, s. Default 0.5.
     pub relax_time: f32,

@@ -237,9 +237,7 @@ impl System {
         self.solver.inverse_columns(&self.a, x, columns);
         turn_nodes(x, &r);
     }
-}
 
-impl System {
     /// `y = G A Gᵀ x`: the matrix [`System::inverse_turned`] inverts.
     fn apply_turned(&self, x: &[Real], y: &mut [Real]) {
         if self.turned == UnitQuaternion::identity() {
@@ -1148,9 +1146,8 @@ impl Body {
     }
 
     /// The implicit step's right-hand side `M v + J − Δt (g − f_ext)` with the elastic
-    /// term `g` (of `corotated`, for corotational elements), zero on pinned components.
-    /// The implicit step's right-hand side, and the norm of its elastic part
-    /// (`Δt` times the elastic forces, N·s).
+    /// term `g` (of `corotated`, for corotational elements), zero on pinned components,
+    /// and the norm of its elastic part `Δt g` on the free ones, N·s.
     fn step_rhs(&self, dt: Real, corotated: Option<&Corotated>) -> (Vec<Real>, Real) {
         let n = self.dof_count();
         let mut elastic = vec![0.0; n];

@@ -5,7 +5,9 @@
 //!
 //! `cargo run --release --features viewer --example torus_shatter` opens a window when
 //! there is a display; otherwise it runs headless and reports what happened.
-//! Options: `--tets N` (default 10000), `--height M` (default 1.5), `--material
+//! Options: `--tets N` (default 10000), `--height M` (default 1, as in the glass torus
+//! test; a ring cracked once stays one body, and from 1.5 m the crack pattern, which
+//! moves with round-off, has left one body or three), `--material
 //! glass|ceramic|tough|soft`.
 
 use bevy::prelude::*;
@@ -29,7 +31,7 @@ fn options() -> Options {
     };
     Options {
         tets: value("--tets").and_then(|v| v.parse().ok()).unwrap_or(10_000),
-        height: value("--height").and_then(|v| v.parse().ok()).unwrap_or(1.5),
+        height: value("--height").and_then(|v| v.parse().ok()).unwrap_or(1.0),
         material: value("--material").unwrap_or_else(|| "glass".into()),
     }
 }

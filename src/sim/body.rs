@@ -1192,13 +1192,11 @@ impl Body {
         elastic: Real,
         apply: impl Fn(&[Real], &mut [Real]),
     ) -> Option<Vec<Real>> {
+        if !self.settings.free_flight || self.mesh.is_fractured() {
+            return None;
+        }
         let b_norm = rhs.iter().map(|b| b * b).sum::<Real>().sqrt();
-        if !self.settings.free_flight
-            || self.mesh.is_fractured()
-            || b_norm.is_nan()
-            || b_norm <= 0.0
-            || elastic > FREE_FLIGHT_TOLERANCE * b_norm
-        {
+        if b_norm.is_nan() || b_norm <= 0.0 || elastic > FREE_FLIGHT_TOLERANCE * b_norm {
             return None;
         }
         let g = self.settings.gravity;

@@ -101,7 +101,7 @@ mod windowed {
                 RapierPhysicsPlugin::<NoUserData>::default().in_fixed_schedule(),
             ))
             .insert_resource(Time::<Fixed>::from_hz(60.0))
-            .insert_non_send_resource(o)
+            .insert_non_send(o)
             .add_systems(Startup, setup)
             .add_observer(|split: On<FragmentSplit>, look: Res<Look>, mut commands: Commands| {
                 commands.entity(split.entity).insert(MeshMaterial3d(look.0.clone()));

@@ -6,23 +6,30 @@ use nalgebra::{Matrix3, SymmetricEigen};
 
 use crate::{Rng, boxed};
 
-#[test]
-fn implicit_euler_never_gains_energy_without_external_work() {
+/// A 1 × 0.3 × 0.3 m bar (E = `young`, ν = 0.3, 1000 kg/m³) under `gravity`, every
+/// node given a random velocity (components in [−1, 1] m/s) from `seed`.
+fn shaken_bar(gravity: Vec3, young: f64, seed: u64) -> Body {
     let settings = BodySettings {
-        gravity: Vec3::zeros(),
+        gravity,
         ..Default::default()
     };
     let mut body = Body::new(
         boxed([1.0, 0.3, 0.3], [6, 2, 2]),
-        ElasticMaterial::new(1e6, 0.3, 1000.0),
+        ElasticMaterial::new(young, 0.3, 1000.0),
         settings,
     )
     .unwrap();
-    let mut rng = Rng(42);
+    let mut rng = Rng(seed);
     let v: Vec<Vec3> = (0..body.node_count())
         .map(|_| Vec3::new(rng.signed(), rng.signed(), rng.signed()))
         .collect();
     body.set_velocities(|i, _| v[i]);
+    body
+}
+
+#[test]
+fn implicit_euler_never_gains_energy_without_external_work() {
+    let mut body = shaken_bar(Vec3::zeros(), 1e6, 42);
     let mut e = body.total_energy();
     for dt in [1e-4, 1e-3, 1.0 / 60.0] {
         for _ in 0..50 {
@@ -89,21 +96,7 @@ fn a_body_falling_undeformed_takes_the_exact_free_fall_without_a_solve() {
     }
     // A body set vibrating deforms, and is solved while it does: implicit Euler damps
     // its vibration away within a quarter second, and only then may it fly.
-    let settings = BodySettings {
-        gravity: g,
-        ..Default::default()
-    };
-    let mut body = Body::new(
-        boxed([1.0, 0.3, 0.3], [6, 2, 2]),
-        ElasticMaterial::new(1e7, 0.3, 1000.0),
-        settings,
-    )
-    .unwrap();
-    let mut rng = Rng(7);
-    let v: Vec<Vec3> = (0..body.node_count())
-        .map(|_| Vec3::new(rng.signed(), rng.signed(), rng.signed()))
-        .collect();
-    body.set_velocities(|i, _| v[i]);
+    let mut body = shaken_bar(g, 1e7, 7);
     body.step(dt).unwrap();
     let start = body.elastic_energy();
     for step in 1..steps {

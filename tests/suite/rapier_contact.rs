@@ -515,7 +515,12 @@ fn a_body_stacked_on_another_rests_on_it() {
 
 /// A free fragment (as fracture leaves one) of a stiff 0.2 m cube, 8 kg.
 fn fragment(velocity: Vec3, at: Vec3) -> impl Bundle {
-    let body = cube(0.2, 2, ElasticMaterial::new(1e8, 0.3, 1000.0)).with_velocity(velocity);
+    fragment_of(ElasticMaterial::new(1e8, 0.3, 1000.0), velocity, at)
+}
+
+/// A free fragment of a 0.2 m cube of `material`.
+fn fragment_of(material: ElasticMaterial, velocity: Vec3, at: Vec3) -> impl Bundle {
+    let body = cube(0.2, 2, material).with_velocity(velocity);
     let root = body.mesh.clone();
     (
         body,
@@ -930,13 +935,8 @@ fn a_fragment_goes_to_rapier_only_once_its_strain_energy_stays_below_the_thresho
             .resource_mut::<FractureSettings>()
             .rigidify
             .max_strain_energy = threshold;
-        let spec = cube(0.2, 2, ElasticMaterial::new(1e5, 0.3, 1000.0));
-        let root_mesh = spec.mesh.clone();
-        let fragment = Fragment {
-            parent: Entity::PLACEHOLDER,
-            root_mesh,
-        };
-        let e = app.world_mut().spawn((spec, fragment, Transform::default())).id();
+        let soft = ElasticMaterial::new(1e5, 0.3, 1000.0);
+        let e = app.world_mut().spawn(fragment_of(soft, Vec3::ZERO, Vec3::ZERO)).id();
         app.update();
         {
             let mut sim = app.world_mut().get_mut::<SimBody>(e).unwrap();

@@ -482,3 +482,29 @@ fn a_fragment_flying_undeformed_is_solved_every_step_its_node_copies_may_be_near
     let (flights, _) = fly(mesh);
     assert_eq!(flights, steps, "the uncut block flies without a solve");
 }
+
+#[test]
+fn a_fragment_domain_reads_every_cut_parameter_its_parent_reads_to_the_bit() {
+    use bevy_fracture::sim::fracture::{Domain, split_domain};
+    // What a domain keeps for its cut elements (piece volumes, drawings) is looked up
+    // by the cut parameters on their edges: a fragment's domain must read the same
+    // numbers from either end of each edge, or nothing kept would match its cuts.
+    let mesh = boxed([1.0, 1.0, 1.0], [5, 5, 5]);
+    let cuts = two_cracks(&mesh, false);
+    let domain = Domain::new(mesh.clone());
+    let s = split_domain(&domain, &cuts).unwrap();
+    let mut compared = 0;
+    for (sub, sub_cuts, _) in domain.fragments(&s, &cuts) {
+        let root = sub.root_nodes();
+        for t in sub.mesh().tets() {
+            for &(i, j) in &TET_EDGES {
+                for (a, b) in [(t[i], t[j]), (t[j], t[i])] {
+                    let parent = cuts.get(root[a as usize], root[b as usize]).map(f64::to_bits);
+                    assert_eq!(sub_cuts.get(a, b).map(f64::to_bits), parent, "edge {a}–{b}");
+                    compared += parent.is_some() as usize;
+                }
+            }
+        }
+    }
+    assert!(compared > 100, "{compared} cut edge ends compared");
+}

@@ -454,20 +454,22 @@ impl Domain {
                 owned[l] |= split.element_piece[r as usize];
                 share[l] += split.mesh.material_fraction(r as usize) / self.mesh.material_fraction(e as usize);
             }
-            let mut nodes = Vec::new();
-            let mut root_node = Vec::new();
-            let mut tets = Vec::with_capacity(elements.len());
-            for &e in &elements {
-                tets.push(self.mesh.tets()[e as usize].map(|g| {
-                    let slot = &mut local_node[g as usize];
-                    if *slot == NONE {
-                        *slot = nodes.len() as u32;
-                        nodes.push(self.mesh.nodes()[g as usize]);
-                        root_node.push(self.root_node[g as usize]);
-                    }
-                    *slot
-                }));
+            // The fragment's nodes keep this domain's order, so each edge runs from the
+            // same end and its cut parameter is the same number (read from the other
+            // end, 1 − (1 − t) can round away from t): the piece volumes and drawings
+            // kept for its elements still match their cuts.
+            let mut used: Vec<u32> = elements.iter().flat_map(|&e| self.mesh.tets()[e as usize]).collect();
+            used.sort_unstable();
+            used.dedup();
+            let nodes: Vec<Vec3> = used.iter().map(|&g| self.mesh.nodes()[g as usize]).collect();
+            let root_node: Vec<u32> = used.iter().map(|&g| self.root_node[g as usize]).collect();
+            for (l, &g) in used.iter().enumerate() {
+                local_node[g as usize] = l as u32;
             }
+            let tets: Vec<[u32; 4]> = elements
+                .iter()
+                .map(|&e| self.mesh.tets()[e as usize].map(|g| local_node[g as usize]))
+                .collect();
             // The fine surface on the fragment's elements (all of it on elements it
             // shares: its split keeps only its pieces' parts).
             let fine_parts = self.fine.as_ref().map(|fine| {
@@ -542,7 +544,7 @@ impl Domain {
             let mut sub_cuts = EdgeCuts::default();
             for &e in &elements {
                 let t = self.mesh.tets()[e as usize];
-                for (a, b) in TET_EDGES.map(|(i, j)| (t[i], t[j])) {
+                for (a, b) in TET_EDGES.map(|(i, j)| (t[i].min(t[j]), t[i].max(t[j]))) {
                     if let Some(c) = cuts.get(a, b) {
                         sub_cuts.cut_edge(local_node[a as usize], local_node[b as usize], c);
                     }

@@ -483,6 +483,58 @@ fn a_fragment_flying_undeformed_is_solved_every_step_its_node_copies_may_be_near
     assert_eq!(flights, steps, "the uncut block flies without a solve");
 }
 
+/// Whether two splits drew the same surface, vertex for vertex, to the bit.
+fn same_surface(a: &bevy_fracture::sim::fracture::SplitMesh, b: &bevy_fracture::sim::fracture::SplitMesh) -> bool {
+    let (a, b) = (a.mesh.surface(), b.mesh.surface());
+    let bits = |s: &bevy_fracture::sim::EmbeddedSurface| -> Vec<[u64; 4]> {
+        s.vertex_bary.iter().map(|w| w.map(f64::to_bits)).collect()
+    };
+    a.triangles == b.triangles && a.crack == b.crack && a.vertex_tet == b.vertex_tet && bits(a) == bits(b)
+}
+
+#[test]
+fn a_split_drawn_from_the_drawings_kept_by_earlier_splits_is_the_split_drawn_afresh() {
+    use bevy_fracture::sim::fracture::{Domain, split_domain};
+    // A crack front stopping inside the block, the same crack right through, a second
+    // crossing it (elements cut again, into more pieces): a domain keeps what each cut
+    // element's pieces drew, and a copy of it starts with nothing kept.
+    let mesh = boxed([1.0, 1.0, 1.0], [5, 5, 5]);
+    let domain = Domain::new(mesh.clone());
+    let mut cuts = EdgeCuts::default();
+    let stages: [&dyn Fn(&mut EdgeCuts); 3] = [
+        &|c| cut_by(&mesh, c, plane, |p| p.y < 0.5),
+        &|c| cut_by(&mesh, c, plane, |_| true),
+        &|c| cut_by(&mesh, c, plane2, |_| true),
+    ];
+    let mut last = None;
+    for (k, stage) in stages.iter().enumerate() {
+        stage(&mut cuts);
+        let kept = split_domain(&domain, &cuts).unwrap();
+        let fresh = split_domain(&domain.clone(), &cuts).unwrap();
+        assert!(
+            same_surface(&kept, &fresh),
+            "stage {k}: the kept drawings draw what a fresh split does"
+        );
+        last = Some(kept);
+    }
+    let s = last.unwrap();
+    assert_eq!(s.fragments.len(), 4, "two crossing cracks");
+    // Each fragment's domain carries its elements' drawings: cracked again, it draws
+    // what its fresh copy does.
+    let plane3 = |p: &Vec3| p.z - 0.53 - 0.1 * p.x;
+    for (f, (sub, mut sub_cuts, _)) in domain.fragments(&s, &cuts).into_iter().enumerate() {
+        let before = sub_cuts.len();
+        cut_by(sub.mesh(), &mut sub_cuts, plane3, |_| true);
+        assert!(sub_cuts.len() > before, "fragment {f}: the third crack crosses it");
+        let kept = split_domain(&sub, &sub_cuts).unwrap();
+        let fresh = split_domain(&sub.clone(), &sub_cuts).unwrap();
+        assert!(
+            same_surface(&kept, &fresh),
+            "fragment {f}: the carried drawings draw what a fresh split does"
+        );
+    }
+}
+
 #[test]
 fn a_fragment_domain_reads_every_cut_parameter_its_parent_reads_to_the_bit() {
     use bevy_fracture::sim::fracture::{Domain, split_domain};

@@ -301,7 +301,14 @@ pub struct Domain {
     /// The piece volumes of cut elements from earlier splits, with the cuts on the
     /// element's edges they were found for ([`Domain::piece_volumes`]).
     volumes: Kept<PieceVolumes>,
+    /// What the pieces of cut elements drew in earlier splits, with the cuts on the
+    /// element's edges they were drawn for (see [`fractured_surface`]).
+    drawings: Kept<Drawings>,
 }
+
+/// Per cut element, the cut parameters on its six edges ([`cut_signature`]) and, per
+/// piece (its local nodes as bits) drawn under them, its [`Drawing`].
+type Drawings = HashMap<u32, ([u64; 6], Vec<(u8, Drawing)>)>;
 
 /// Per cut element, the cut parameters on its six edges (bits; `u64::MAX` uncut) and
 /// its pieces' volumes under them, m³.
@@ -363,6 +370,7 @@ impl Domain {
             root_element: (0..n as u32).collect(),
             clips: Kept::default(),
             volumes: Kept::default(),
+            drawings: Kept::default(),
             mesh,
         }
     }
@@ -399,7 +407,7 @@ impl Domain {
     /// split again every step, and most of its cut elements are unchanged).
     pub(super) fn piece_volumes(&self, cuts: &EdgeCuts, e: usize) -> Option<Vec<Real>> {
         let t = &self.mesh.tets()[e];
-        let signature = TET_EDGES.map(|(i, j)| cuts.get(t[i], t[j]).map_or(u64::MAX, Real::to_bits));
+        let signature = cut_signature(cuts, t);
         let mut kept = self.volumes.lock().unwrap_or_else(|e| e.into_inner());
         if let Some((s, v)) = kept.get(&(e as u32))
             && *s == signature
@@ -536,6 +544,15 @@ impl Domain {
                     .filter_map(|(l, e)| parent.get(e).map(|kept| (l as u32, kept.clone())))
                     .collect()
             };
+            // And its drawings: the fragment's elements keep their local node order.
+            let kept_drawings: Drawings = {
+                let parent = self.drawings.lock().unwrap_or_else(|e| e.into_inner());
+                elements
+                    .iter()
+                    .enumerate()
+                    .filter_map(|(l, e)| parent.get(e).map(|kept| (l as u32, kept.clone())))
+                    .collect()
+            };
             let surface = EmbeddedSurface::default();
             let fraction = elements
                 .iter()
@@ -568,6 +585,7 @@ impl Domain {
                 root_element: elements.iter().map(|&e| self.root_element[e as usize]).collect(),
                 clips: Kept(std::sync::Mutex::new(clips)),
                 volumes: Kept(std::sync::Mutex::new(kept_volumes)),
+                drawings: Kept(std::sync::Mutex::new(kept_drawings)),
                 mesh,
             };
             // Reset the scratch maps for the next fragment.
@@ -984,13 +1002,17 @@ fn fractured_surface(
         };
         *vertex_of.entry(key).or_insert_with(|| make(surface))
     };
-    let fan = |surface: &mut EmbeddedSurface, drawn_by: &mut Vec<u32>, r: usize, v: Vec<u32>, crack: bool| {
+    let fan = |surface: &mut EmbeddedSurface, drawn_by: &mut Vec<u32>, r: usize, v: &[u32], crack: bool| {
         for k in 1..v.len().saturating_sub(1) {
             surface.triangles.push([v[0], v[k], v[k + 1]]);
             surface.crack.push(crack);
             drawn_by.push(r as u32);
         }
     };
+    // What each cut element's pieces draw is kept from earlier splits while its cuts
+    // hold (`Domain::drawings`): a body cracking again redraws only where it cracked.
+    let mut kept = domain.drawings.lock().unwrap_or_else(|e| e.into_inner());
+    let mut ids: Vec<u32> = Vec::new();
     for (r, (&e, &mask)) in element_origin.iter().zip(element_piece).enumerate() {
         // The fine surface's clipping draws the cracks (below); a replica holding the
         // whole element (uncut, or a crack stopping inside it) draws only boundary
@@ -999,57 +1021,34 @@ fn fractured_surface(
             continue;
         }
         let orig = mesh.tets()[e as usize];
-        let piece: Vec<usize> = (0..4).filter(|&k| mask & (1 << k) != 0).collect();
-        let planar = cuts.is_planar(&orig);
-        for (f, face) in TET_FACES.iter().enumerate() {
-            if domain.boundary[e as usize] & (1 << f) == 0 {
-                continue;
+        let boundary = domain.boundary[e as usize];
+        let signature = cut_signature(cuts, &orig);
+        let fresh;
+        let drawing = if signature == [UNCUT; 6] {
+            fresh = draw_piece(cuts, x, &orig, mask, boundary);
+            &fresh
+        } else {
+            let (s, pieces) = kept.entry(e).or_default();
+            if *s != signature {
+                *s = signature;
+                pieces.clear();
             }
-            let polygons = if planar {
-                vec![cuts.face_corners(&orig, face, &piece)]
-            } else {
-                cuts.face_regions(&orig, face)
-                    .into_iter()
-                    .filter(|(m, _)| m & mask != 0)
-                    .map(|(_, p)| p)
-                    .collect()
-            };
-            for mut corners in polygons {
-                // Fan from a crack front's cut point on an edge inside the piece
-                // (it lies between two corners on one line), so no triangle is
-                // flat; else from a node.
-                let front =
-                    |c: &Corner| matches!(*c, Corner::Cut(u, v) if mask & (1 << u) != 0 && mask & (1 << v) != 0);
-                if let Some(k) = corners
-                    .iter()
-                    .position(front)
-                    .or_else(|| corners.iter().position(|c| matches!(c, Corner::Node(_))))
-                {
-                    corners.rotate_left(k);
+            let i = match pieces.iter().position(|(m, _)| *m == mask) {
+                Some(i) => i,
+                None => {
+                    pieces.push((mask, draw_piece(cuts, x, &orig, mask, boundary)));
+                    pieces.len() - 1
                 }
-                let v = corners.into_iter().map(|c| vertex(&mut surface, r, &orig, c)).collect();
-                fan(&mut surface, &mut drawn_by, r, v, false);
-            }
-        }
-        if planar {
-            if piece.len() < 4
-                && let Some(ring) = cuts.crack_ring(x, &orig, piece[0])
-            {
-                let v = ring
-                    .into_iter()
-                    .map(|(i, j)| vertex(&mut surface, r, &orig, Corner::Cut(i, j)))
-                    .collect();
-                fan(&mut surface, &mut drawn_by, r, v, true);
-            }
-        } else if mask != 0b1111 {
-            for wall in cuts.walls(&orig, mask) {
-                let v = wall.map(|c| vertex(&mut surface, r, &orig, c));
-                surface.triangles.push(v);
-                surface.crack.push(true);
-                drawn_by.push(r as u32);
-            }
+            };
+            &pieces[i].1
+        };
+        for (crack, corners) in drawing.polygons() {
+            ids.clear();
+            ids.extend(corners.iter().map(|&c| vertex(&mut surface, r, &orig, corner_of(c))));
+            fan(&mut surface, &mut drawn_by, r, &ids, crack);
         }
     }
+    drop(kept);
     if let Some(fine) = domain.fine.as_ref().filter(|_| !domain.boundary_drawn) {
         // The fine surface clipped at the cracks; its vertices are shared by what they
         // are and the copies of the nodes they lie on, as the crack corners are.
@@ -1116,6 +1115,119 @@ fn fractured_surface(
     let same_side = |a: u32, b: u32| tets[a as usize].iter().any(|&n| material(a, n) && material(b, n));
     make_manifold(&mut surface, tets, same_side, &drawn_by);
     surface
+}
+
+/// The polygons one piece of an element draws: its parts of the element's
+/// root-boundary faces, then its side of the crack through the element (walls are
+/// triangles). Packed, since a shattered body keeps tens of thousands: per polygon a
+/// byte of its corner count (bit 7 set for crack), then its corners ([`corner_code`]).
+#[derive(Debug, Clone, Default)]
+struct Drawing(Box<[u8]>);
+
+impl Drawing {
+    /// The polygons, each as whether it is crack and its corners' codes.
+    fn polygons(&self) -> impl Iterator<Item = (bool, &[u8])> {
+        let mut rest = &self.0[..];
+        std::iter::from_fn(move || {
+            let (&head, tail) = rest.split_first()?;
+            let (corners, next) = tail.split_at((head & 0x7f) as usize);
+            rest = next;
+            Some((head & 0x80 != 0, corners))
+        })
+    }
+}
+
+/// A corner of an element as a byte: nodes 0–3, cut points 4 + 4 i + j, face centres
+/// 20 + the node off the face, the centroid 24.
+fn corner_code(c: super::Corner) -> u8 {
+    use super::Corner;
+    match c {
+        Corner::Node(k) => k as u8,
+        Corner::Cut(i, j) => (4 + 4 * i + j) as u8,
+        Corner::FaceCenter([a, b, c]) => (20 + 6 - a - b - c) as u8,
+        Corner::Centroid => 24,
+    }
+}
+
+/// The corner of [`corner_code`] `code`.
+fn corner_of(code: u8) -> super::Corner {
+    use super::Corner;
+    match code {
+        0..=3 => Corner::Node(code as usize),
+        4..=19 => Corner::Cut((code as usize - 4) / 4, (code as usize - 4) % 4),
+        20..=23 => {
+            let off = code as usize - 20;
+            let mut face = [0; 3];
+            for (slot, k) in face.iter_mut().zip((0..4).filter(|&k| k != off)) {
+                *slot = k;
+            }
+            Corner::FaceCenter(face)
+        }
+        _ => Corner::Centroid,
+    }
+}
+
+/// What the piece holding local nodes `mask` of element `orig` (rest positions `x`)
+/// draws, its element's root-boundary faces `boundary` (bits), cut by `cuts`.
+fn draw_piece(cuts: &EdgeCuts, x: &[Vec3], orig: &[u32; 4], mask: u8, boundary: u8) -> Drawing {
+    use super::Corner;
+    let mut packed = Vec::new();
+    let mut polygon = |corners: &[Corner], crack: bool| {
+        packed.push(corners.len() as u8 | if crack { 0x80 } else { 0 });
+        packed.extend(corners.iter().map(|&c| corner_code(c)));
+    };
+    let piece: Vec<usize> = (0..4).filter(|&k| mask & (1 << k) != 0).collect();
+    let planar = cuts.is_planar(orig);
+    for (f, face) in TET_FACES.iter().enumerate() {
+        if boundary & (1 << f) == 0 {
+            continue;
+        }
+        let regions = if planar {
+            vec![cuts.face_corners(orig, face, &piece)]
+        } else {
+            cuts.face_regions(orig, face)
+                .into_iter()
+                .filter(|(m, _)| m & mask != 0)
+                .map(|(_, p)| p)
+                .collect()
+        };
+        for mut corners in regions {
+            // Fan from a crack front's cut point on an edge inside the piece (it lies
+            // between two corners on one line), so no triangle is flat; else from a
+            // node.
+            let front = |c: &Corner| matches!(*c, Corner::Cut(u, v) if mask & (1 << u) != 0 && mask & (1 << v) != 0);
+            if let Some(k) = corners
+                .iter()
+                .position(front)
+                .or_else(|| corners.iter().position(|c| matches!(c, Corner::Node(_))))
+            {
+                corners.rotate_left(k);
+            }
+            polygon(&corners, false);
+        }
+    }
+    if planar {
+        if piece.len() < 4
+            && let Some(ring) = cuts.crack_ring(x, orig, piece[0])
+        {
+            let ring: Vec<Corner> = ring.into_iter().map(|(i, j)| Corner::Cut(i, j)).collect();
+            polygon(&ring, true);
+        }
+    } else if mask != 0b1111 {
+        for wall in cuts.walls(orig, mask) {
+            polygon(&wall, true);
+        }
+    }
+    Drawing(packed.into_boxed_slice())
+}
+
+/// An edge without a cut in [`cut_signature`].
+const UNCUT: u64 = u64::MAX;
+
+/// The cut parameters on element `t`'s six edges ([`TET_EDGES`]) as bits, [`UNCUT`]
+/// where an edge has none: what the element's pieces, volumes and drawing depend on.
+fn cut_signature(cuts: &EdgeCuts, t: &[u32; 4]) -> [u64; 6] {
+    TET_EDGES.map(|(i, j)| cuts.get(t[i], t[j]).map_or(UNCUT, Real::to_bits))
 }
 
 /// The barycentric weights of rest position `p` in element `t` (nodes `x`), kept to

@@ -968,8 +968,8 @@ fn fractured_surface(
     let mut drawn_by: Vec<u32> = Vec::new();
     // Splits of blasted boxes and notched bars drew 0.4–2.1 vertices per replica: sized
     // so the map grows once at most, not step by step.
-    let mut vertex_of: HashMap<(u8, u32, u32, u32), u32> =
-        HashMap::with_capacity_and_hasher(tets.len(), Default::default());
+    let mut cut_vertex: HashMap<u64, u32> = HashMap::with_capacity_and_hasher(tets.len(), Default::default());
+    let mut centre_vertex: HashMap<[u32; 3], u32> = HashMap::default();
     // A node copy's vertex and a replica's centroid are looked up by index (most
     // corners are boundary faces' nodes), the others by key.
     let copies = tets.iter().flatten().max().map_or(0, |&n| n as usize + 1);
@@ -988,19 +988,21 @@ fn fractured_surface(
             }
             *slot
         };
-        let key = match c {
-            Corner::Node(k) => return by_index(&mut node_vertex[t[k] as usize], surface),
-            Corner::Centroid => return by_index(&mut centroid_vertex[r], surface),
+        match c {
+            Corner::Node(k) => by_index(&mut node_vertex[t[k] as usize], surface),
+            Corner::Centroid => by_index(&mut centroid_vertex[r], surface),
             // Unordered: where both sides of a crack have the same copies (its front,
             // where the material still holds together) they share the vertex.
-            Corner::Cut(u, v) => (1, t[u].min(t[v]), t[u].max(t[v]), 0),
+            Corner::Cut(u, v) => {
+                let (a, b) = (t[u].min(t[v]) as u64, t[u].max(t[v]) as u64);
+                *cut_vertex.entry(a << 32 | b).or_insert_with(|| make(surface))
+            }
             Corner::FaceCenter([a, b, c]) => {
                 let mut k = [t[a], t[b], t[c]];
                 k.sort_unstable();
-                (2, k[0], k[1], k[2])
+                *centre_vertex.entry(k).or_insert_with(|| make(surface))
             }
-        };
-        *vertex_of.entry(key).or_insert_with(|| make(surface))
+        }
     };
     let fan = |surface: &mut EmbeddedSurface, drawn_by: &mut Vec<u32>, r: usize, v: &[u32], crack: bool| {
         for k in 1..v.len().saturating_sub(1) {
@@ -1358,18 +1360,36 @@ fn make_manifold(
     // edges between the same vertices (a flattened sphere's top and bottom chord):
     // every such pair but the first gets a midpoint vertex of its own, so each edge is
     // in exactly two triangles.
-    let mut seen: HashMap<(u32, u32), u32> = HashMap::with_capacity_and_hasher(matched.len(), Default::default());
+    // The pairs by their edge's lower vertex, in order (a counting sort, not a map of
+    // every edge): a pair is a repeat if one before it in its vertex's run has the
+    // same higher vertex.
+    let ends = |&(h, _): &(u32, u32)| {
+        let (t, k) = ((h / 3) as usize, (h % 3) as usize);
+        let (a, b) = (triangles[t][k], triangles[t][(k + 1) % 3]);
+        (a.min(b), a.max(b))
+    };
+    let (by_low, low_start) = crate::sim::bucket_by(
+        surface.vertex_tet.len(),
+        || matched.iter().enumerate().map(|(i, m)| (ends(m).0, i as u32)),
+        |&(low, _)| low as usize,
+    );
+    let mut repeats: Vec<u32> = Vec::new();
+    for run in low_start.windows(2) {
+        let run = &by_low[run[0]..run[1]];
+        for (n, &(_, i)) in run.iter().enumerate() {
+            let high = ends(&matched[i as usize]).1;
+            if run[..n].iter().any(|&(_, j)| ends(&matched[j as usize]).1 == high) {
+                repeats.push(i);
+            }
+        }
+    }
+    repeats.sort_unstable();
     // Midpoints per (triangle, local edge); a triangle with several split edges is
     // re-fanned once, below.
     let mut mid: HashMap<(u32, u8), u32> = HashMap::default();
-    for (h, g) in matched {
+    for (h, g) in repeats.into_iter().map(|i| matched[i as usize]) {
         let (t, k) = ((h / 3) as usize, (h % 3) as usize);
         let (a, b) = (triangles[t][k], triangles[t][(k + 1) % 3]);
-        let count = seen.entry((a.min(b), a.max(b))).or_insert(0);
-        *count += 1;
-        if *count == 1 {
-            continue;
-        }
         let r = drawn_by[t] as usize;
         let (Some(wa), Some(wb)) = (
             weights_in(surface, tets, a as usize, r),

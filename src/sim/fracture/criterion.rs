@@ -135,12 +135,15 @@ impl StressField {
     pub fn with_keys(body: &Body, criterion: CrackCriterion, key: impl Fn(usize) -> u64) -> Self {
         let mesh = body.mesh();
         let d_max = body.material().fracture_stress;
-        let strength: Vec<Real> = (0..mesh.tet_count())
-            .map(|e| match criterion.spread {
-                StrengthSpread::None => d_max,
-                StrengthSpread::Weibull { modulus, seed } => d_max * weibull_unit_mean(modulus, seed, key(e)),
-            })
-            .collect();
+        let strength: Vec<Real> = match criterion.spread {
+            StrengthSpread::None => vec![d_max; mesh.tet_count()],
+            StrengthSpread::Weibull { modulus, seed } => {
+                let weibull = Weibull::unit_mean(modulus);
+                (0..mesh.tet_count())
+                    .map(|e| d_max * weibull.draw(seed, key(e)))
+                    .collect()
+            }
+        };
         let neighbours = element_neighbours(mesh);
         let volumes: Vec<Real> = (0..mesh.tet_count())
             .map(|e| mesh.tet_volume(e) * mesh.material_fraction(e))
@@ -318,20 +321,35 @@ fn below_strength(s: &Mat3, strength: Real) -> bool {
     m[(0, 0)] > 0.0 && m[(0, 0)] * m[(1, 1)] - m[(0, 1)] * m[(1, 0)] > 0.0 && m.determinant() > 0.0
 }
 
-/// A Weibull draw with unit mean: `(−ln U)^{1/m} / Γ(1 + 1/m)`, U from SplitMix64 of
-/// (seed, index).
-fn weibull_unit_mean(modulus: Real, seed: u64, index: u64) -> Real {
-    let mut z = seed
-        ^ index
-            .wrapping_mul(0x9E37_79B9_7F4A_7C15)
-            .wrapping_add(0x632B_E59B_D9B4_E019);
-    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
-    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
-    z ^= z >> 31;
-    // U in (0, 1]: never 0, so −ln U is finite.
-    let u = ((z >> 11) as Real + 1.0) / (1u64 << 53) as Real;
-    let m = modulus.max(1e-3);
-    (-u.ln()).powf(1.0 / m) / gamma(1.0 + 1.0 / m)
+/// The Weibull distribution of modulus `m` scaled to unit mean: draws
+/// `(−ln U)^{1/m} / Γ(1 + 1/m)`, U from SplitMix64 of (seed, index). Γ is found once
+/// per distribution, not per draw (a rebuilt body draws every element's strength).
+struct Weibull {
+    exponent: Real,
+    scale: Real,
+}
+
+impl Weibull {
+    fn unit_mean(modulus: Real) -> Self {
+        let m = modulus.max(1e-3);
+        Self {
+            exponent: 1.0 / m,
+            scale: gamma(1.0 + 1.0 / m),
+        }
+    }
+
+    fn draw(&self, seed: u64, index: u64) -> Real {
+        let mut z = seed
+            ^ index
+                .wrapping_mul(0x9E37_79B9_7F4A_7C15)
+                .wrapping_add(0x632B_E59B_D9B4_E019);
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^= z >> 31;
+        // U in (0, 1]: never 0, so −ln U is finite.
+        let u = ((z >> 11) as Real + 1.0) / (1u64 << 53) as Real;
+        (-u.ln()).powf(self.exponent) / self.scale
+    }
 }
 
 /// Γ(x) for x > 0 (Lanczos, g = 7, nine terms: about 15 digits).

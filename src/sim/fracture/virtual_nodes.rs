@@ -1363,22 +1363,24 @@ fn make_manifold(
     // The pairs by their edge's lower vertex, in order (a counting sort, not a map of
     // every edge): a pair is a repeat if one before it in its vertex's run has the
     // same higher vertex.
-    let ends = |&(h, _): &(u32, u32)| {
-        let (t, k) = ((h / 3) as usize, (h % 3) as usize);
-        let (a, b) = (triangles[t][k], triangles[t][(k + 1) % 3]);
-        (a.min(b), a.max(b))
-    };
+    let ends: Vec<(u32, u32)> = matched
+        .iter()
+        .map(|&(h, _)| {
+            let (t, k) = ((h / 3) as usize, (h % 3) as usize);
+            let (a, b) = (triangles[t][k], triangles[t][(k + 1) % 3]);
+            (a.min(b), a.max(b))
+        })
+        .collect();
     let (by_low, low_start) = crate::sim::bucket_by(
         surface.vertex_tet.len(),
-        || matched.iter().enumerate().map(|(i, m)| (ends(m).0, i as u32)),
-        |&(low, _)| low as usize,
+        || ends.iter().enumerate().map(|(i, &(low, high))| (low, high, i as u32)),
+        |&(low, _, _)| low as usize,
     );
     let mut repeats: Vec<u32> = Vec::new();
     for run in low_start.windows(2) {
         let run = &by_low[run[0]..run[1]];
-        for (n, &(_, i)) in run.iter().enumerate() {
-            let high = ends(&matched[i as usize]).1;
-            if run[..n].iter().any(|&(_, j)| ends(&matched[j as usize]).1 == high) {
+        for (n, &(_, high, i)) in run.iter().enumerate() {
+            if run[..n].iter().any(|&(_, h, _)| h == high) {
                 repeats.push(i);
             }
         }

@@ -325,6 +325,20 @@ impl<T: Default> Clone for Kept<T> {
     }
 }
 
+impl<V: Clone> Kept<HashMap<u32, V>> {
+    /// What is kept for `elements` (of this domain), keyed by their places in that
+    /// list: the share of a fragment's domain made of them.
+    fn carried(&self, elements: &[u32]) -> Self {
+        let kept = self.lock().unwrap_or_else(|e| e.into_inner());
+        let share = elements
+            .iter()
+            .enumerate()
+            .filter_map(|(l, e)| kept.get(e).map(|v| (l as u32, v.clone())))
+            .collect();
+        Self(std::sync::Mutex::new(share))
+    }
+}
+
 impl<T> std::ops::Deref for Kept<T> {
     type Target = std::sync::Mutex<T>;
     fn deref(&self) -> &Self::Target {
@@ -534,25 +548,10 @@ impl Domain {
                 None => fine_clip::ClipCache::default(),
             };
             let fine = fine_parts.map(|(sub, _, _)| sub);
-            // The parent's piece volumes of these elements: the fragment's first split
-            // meets the same cuts on them.
-            let kept_volumes: PieceVolumes = {
-                let parent = self.volumes.lock().unwrap_or_else(|e| e.into_inner());
-                elements
-                    .iter()
-                    .enumerate()
-                    .filter_map(|(l, e)| parent.get(e).map(|kept| (l as u32, kept.clone())))
-                    .collect()
-            };
-            // And its drawings: the fragment's elements keep their local node order.
-            let kept_drawings: Drawings = {
-                let parent = self.drawings.lock().unwrap_or_else(|e| e.into_inner());
-                elements
-                    .iter()
-                    .enumerate()
-                    .filter_map(|(l, e)| parent.get(e).map(|kept| (l as u32, kept.clone())))
-                    .collect()
-            };
+            // The parent's piece volumes and drawings of these elements: the fragment's
+            // first split meets the same cuts on them (its elements keep their local
+            // node order).
+            let (kept_volumes, kept_drawings) = (self.volumes.carried(&elements), self.drawings.carried(&elements));
             let surface = EmbeddedSurface::default();
             let fraction = elements
                 .iter()
@@ -584,8 +583,8 @@ impl Domain {
                 root_node,
                 root_element: elements.iter().map(|&e| self.root_element[e as usize]).collect(),
                 clips: Kept(std::sync::Mutex::new(clips)),
-                volumes: Kept(std::sync::Mutex::new(kept_volumes)),
-                drawings: Kept(std::sync::Mutex::new(kept_drawings)),
+                volumes: kept_volumes,
+                drawings: kept_drawings,
                 mesh,
             };
             // Reset the scratch maps for the next fragment.

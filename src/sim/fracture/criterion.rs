@@ -133,8 +133,13 @@ impl StressField {
     /// fracture keys the replicas of a broken body by the element they came from, so
     /// material keeps its strength through every topology change.
     pub fn with_keys(body: &Body, criterion: CrackCriterion, key: impl Fn(usize) -> u64) -> Self {
-        let mesh = body.mesh();
-        let d_max = body.material().fracture_stress;
+        Self::for_mesh(body.mesh(), body.material().fracture_stress, criterion, key)
+    }
+
+    /// As [`StressField::with_keys`], for a body on `mesh` whose fracture stress is
+    /// `d_max`, Pa: made from the mesh alone, so fracture builds it while the body is
+    /// assembled.
+    pub fn for_mesh(mesh: &TetMesh, d_max: Real, criterion: CrackCriterion, key: impl Fn(usize) -> u64) -> Self {
         let strength: Vec<Real> = match criterion.spread {
             StrengthSpread::None => vec![d_max; mesh.tet_count()],
             StrengthSpread::Weibull { modulus, seed } => {

@@ -209,11 +209,24 @@ impl Fracturing {
         let old_copy = self.old_copies(&next);
         events.topology_changed = true;
         if next.fragments.len() == 1 {
-            let rebuilt = carry_over(body, &next, |i| old_copy[i] as usize, &mut events.rebuild_seconds)?;
-            self.field = keyed_field(&rebuilt, self.criterion, &self.domain, &next);
-            *body = rebuilt;
+            let d_max = body.material().fracture_stress;
+            let large = next.mesh.tet_count() >= PARALLEL_REBUILD;
+            let (rebuilt, field) = join_if(
+                large,
+                || carry_over(body, &next, |i| old_copy[i] as usize, &mut events.rebuild_seconds),
+                || keyed_field(&next, d_max, self.criterion, &self.domain),
+            );
+            let old = (
+                std::mem::replace(body, rebuilt?),
+                std::mem::replace(&mut self.field, field),
+            );
+            let old_split = self.current.replace(next);
+            if large {
+                // What a large body was is freed on another thread: milliseconds the
+                // step need not wait for.
+                rayon::spawn(move || drop((old, old_split)));
+            }
             self.cuts = cuts;
-            self.current = Some(next);
             return Ok(events);
         }
         // The material came apart: one body per fragment, each on its own domain.
@@ -239,15 +252,23 @@ impl Fracturing {
                     to_next[*a as usize] = b;
                 }
             }
-            let fragment = carry_over(
-                body,
-                &split,
-                |i| old_copy[to_next[i] as usize] as usize,
-                &mut events.rebuild_seconds,
-            )?;
+            let d_max = body.material().fracture_stress;
+            let (fragment, field) = join_if(
+                split.mesh.tet_count() >= PARALLEL_REBUILD,
+                || {
+                    carry_over(
+                        body,
+                        &split,
+                        |i| old_copy[to_next[i] as usize] as usize,
+                        &mut events.rebuild_seconds,
+                    )
+                },
+                || keyed_field(&split, d_max, self.criterion, &domain),
+            );
+            let fragment = fragment?;
             let fracture = Fracturing {
                 node_elements: domain.node_elements(),
-                field: keyed_field(&fragment, self.criterion, &domain, &split),
+                field,
                 domain,
                 cuts: sub_cuts,
                 criterion: self.criterion,
@@ -265,11 +286,19 @@ impl Fracturing {
             .max_by(|&a, &b| volumes[a].total_cmp(&volumes[b]).then(b.cmp(&a)))
             .unwrap_or(0);
         let kept = pieces.remove(largest);
-        *body = kept.body;
-        *self = Fracturing {
-            broken_off: std::mem::take(&mut self.broken_off),
-            ..kept.fracture
-        };
+        let large = body.mesh().tet_count() >= PARALLEL_REBUILD;
+        let old_body = std::mem::replace(body, kept.body);
+        let broken_off = std::mem::take(&mut self.broken_off);
+        let old_self = std::mem::replace(
+            self,
+            Fracturing {
+                broken_off,
+                ..kept.fracture
+            },
+        );
+        if large {
+            rayon::spawn(move || drop((old_body, old_self)));
+        }
         events.broken_off = pieces.len();
         self.broken_off.extend(pieces);
         Ok(events)
@@ -407,10 +436,24 @@ fn carry_over(
     Ok(rebuilt)
 }
 
-/// The stress field of a rebuilt body, its random strengths keyed by root element.
-fn keyed_field(body: &Body, criterion: CrackCriterion, domain: &Domain, split: &SplitMesh) -> StressField {
+/// Bodies rebuilt on at least this many elements are assembled while their stress
+/// field is made (and their old selves freed) on another of rayon's threads: the
+/// 100K explode's 51,700-replica core re-splits every two or three steps while the
+/// other core has stepped the small fragments and waits.
+const PARALLEL_REBUILD: usize = 4096;
+
+/// `(a(), b())`, the two on rayon's threads if `parallel`.
+fn join_if<A: Send, B: Send>(parallel: bool, a: impl FnOnce() -> A + Send, b: impl FnOnce() -> B + Send) -> (A, B) {
+    if parallel { rayon::join(a, b) } else { (a(), b()) }
+}
+
+/// The stress field of a body rebuilt on `split` of `domain` with fracture stress
+/// `d_max` (Pa), its random strengths keyed by root element.
+fn keyed_field(split: &SplitMesh, d_max: Real, criterion: CrackCriterion, domain: &Domain) -> StressField {
     let roots = domain.root_elements();
-    StressField::with_keys(body, criterion, |r| roots[split.element_origin[r] as usize] as u64)
+    StressField::for_mesh(&split.mesh, d_max, criterion, |r| {
+        roots[split.element_origin[r] as usize] as u64
+    })
 }
 
 /// Bodies breaking together without Bevy (tests, tools, the benchmark): each

@@ -34,7 +34,7 @@ use crate::sim::fem::{
     SymbolicFactor, SystemSolver, analyse, block_fill, dof_permutation, extract_rotation, minimum_degree,
     nested_dissection, pcg, principal_stress,
 };
-use crate::sim::{Damping, ElasticMaterial, Mat3, MaterialError, MeshError, Real, TetMesh, Vec3};
+use crate::sim::{Damping, ElasticMaterial, EmbeddedSurface, Mat3, MaterialError, MeshError, Real, TetMesh, Vec3};
 
 /// How a body is simulated.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -958,6 +958,24 @@ impl Body {
     /// largest took 10–18 ms to order that way against nested dissection's 17–32.)
     pub(crate) fn inherit_ordering(&mut self, parent: &Body) {
         self.minimum_degree_wins |= parent.minimum_degree_wins;
+    }
+
+    /// Finds the direct solver's ordering and symbolic analysis now rather than in the
+    /// first step (fracture does it for a large rebuilt body while the split's surface
+    /// is drawn). A failure leaves them unfound, for the step to find and report.
+    pub(crate) fn prepare_symbolic(&mut self) {
+        if self.ensure_symbolic().is_err() {
+            self.symbolic = None;
+        }
+    }
+
+    /// Replaces the mesh's drawn surface (fracture builds a large body before its
+    /// split's surface is drawn); what contact found on the old one is dropped.
+    pub(crate) fn replace_surface(&mut self, surface: EmbeddedSurface) -> Result<(), MeshError> {
+        self.mesh.set_surface(surface)?;
+        self.surface_edges = std::sync::OnceLock::new();
+        self.samples = Default::default();
+        Ok(())
     }
 
     /// Advances the body by `dt` seconds with one implicit Euler step. On error the

@@ -369,3 +369,54 @@ fn a_piece_of_a_cut_element_cracks_again_along_its_crack_but_not_across_it() {
         );
     }
 }
+
+#[test]
+fn a_large_body_cracked_open_in_one_piece_is_rebuilt_with_the_surface_its_split_drew() {
+    // A body of 4,096 elements or more that holds together is rebuilt while its
+    // split's surface is drawn, and gets that surface after: the body's surface must
+    // be the split's, closed, and the body must step on (its factor's analysis was
+    // found during the rebuild).
+    let mesh = bevy_fracture::sim::mesh::box_lattice(Vec3::zeros(), Vec3::new(1.0, 0.25, 0.25), [32, 8, 8]).unwrap();
+    assert!(mesh.tet_count() >= 4096, "{} elements", mesh.tet_count());
+    let material = ElasticMaterial::new(1e8, 0.0, 1000.0).with_fracture_stress(1.5e6);
+    let settings = BodySettings {
+        gravity: Vec3::zeros(),
+        ..Default::default()
+    };
+    let mut body = Body::new(mesh, material, settings).unwrap();
+    let criterion = CrackCriterion {
+        max_cracks_per_step: 4,
+        ..Default::default()
+    };
+    let mut fracture = Fracturing::new(&body, criterion);
+    stretch(&mut body, Vec3::x(), 2.0 * 1.5e6 / 1e8);
+    let events = fracture.step(&mut body).unwrap();
+    assert!(events.topology_changed && events.broken_off == 0, "{events:?}");
+    let split = fracture.split().expect("the cracks opened");
+    let (mine, drawn) = (body.mesh().surface(), split.mesh.surface());
+    assert!(!mine.triangles.is_empty());
+    assert_eq!(mine.triangles, drawn.triangles, "the split's triangles");
+    assert_eq!(mine.vertex_tet, drawn.vertex_tet);
+    let bits = |s: &bevy_fracture::sim::EmbeddedSurface| -> Vec<[u64; 4]> {
+        s.vertex_bary.iter().map(|w| w.map(f64::to_bits)).collect()
+    };
+    assert_eq!(bits(mine), bits(drawn));
+    let mut uses = std::collections::HashMap::new();
+    for t in &mine.triangles {
+        for k in 0..3 {
+            *uses
+                .entry((t[k].min(t[(k + 1) % 3]), t[k].max(t[(k + 1) % 3])))
+                .or_insert(0) += 1;
+        }
+    }
+    assert!(uses.values().all(|&n| n == 2), "closed: every edge in two triangles");
+    let before = body.total_energy();
+    for _ in 0..5 {
+        body.step(1e-3).unwrap();
+    }
+    assert!(
+        body.total_energy().is_finite() && body.total_energy() <= before * (1.0 + 1e-9),
+        "steps on, energy bounded: {} after {before}",
+        body.total_energy()
+    );
+}

@@ -9,6 +9,7 @@
 //! Each node copy of a new split takes the position and velocity of the copy that held
 //! the same material before (pieces only ever get smaller).
 
+use super::virtual_nodes::split_domain_with;
 use super::{CrackCriterion, Domain, EdgeCuts, SplitError, SplitMesh, StressField, TET_EDGES, split_domain};
 use crate::sim::{Body, BodyError, Real, Vec3};
 
@@ -37,7 +38,9 @@ pub struct FractureEvents {
     pub broken_off: usize,
     /// Of this step's fracture time, the seconds spent building the new bodies
     /// (element matrices and assembly; their factorisation happens in their next
-    /// step).
+    /// step, but for a large body left in one piece, whose ordering and symbolic
+    /// analysis are found here, while the split's surface is drawn on another
+    /// thread — these seconds overlap the drawing's).
     pub rebuild_seconds: Real,
     /// Of this step's fracture time, the seconds spent finding the overstressed
     /// elements (stresses, smoothing, principal stresses; every step, whether
@@ -199,25 +202,66 @@ impl Fracturing {
             .iter()
             .map(|&e| self.domain.root_elements()[e] as usize)
             .collect();
-        let next = split_domain(&self.domain, &cuts)?;
         let before = (body.node_count(), body.mesh().tet_count());
+        let d_max = body.material().fracture_stress;
+        let large = self.domain.mesh().tet_count() >= PARALLEL_REBUILD;
+        // A large body that holds together is rebuilt (assembled, its stress field
+        // made, its factor's ordering and symbolic analysis found) while the split's
+        // surface is drawn on another thread; it gets the surface after.
+        let (parent, this) = (&*body, &*self);
+        let rebuild = |next: &SplitMesh| {
+            if (next.mesh.node_count(), next.mesh.tet_count()) == before {
+                return None;
+            }
+            let old_copy = this.old_copies(next);
+            let mut seconds = 0.0;
+            let rebuilt = carry_over(parent, next, |i| old_copy[i] as usize, &mut seconds).map(|mut b| {
+                let t = std::time::Instant::now();
+                b.prepare_symbolic();
+                seconds += t.elapsed().as_secs_f64();
+                b
+            });
+            Some((
+                rebuilt,
+                keyed_field(next, d_max, this.criterion, &this.domain),
+                old_copy,
+                seconds,
+            ))
+        };
+        let (next, early) = split_domain_with(&self.domain, &cuts, large.then_some(rebuild))?;
         if (next.mesh.node_count(), next.mesh.tet_count()) == before {
             // A crack front inside the material: cut points recorded, nothing opened.
             self.cuts = cuts;
             return Ok(events);
         }
-        let old_copy = self.old_copies(&next);
         events.topology_changed = true;
+        let (early, old_copy) = match early.flatten() {
+            Some((rebuilt, field, old_copy, seconds)) => {
+                events.rebuild_seconds += seconds;
+                (Some((rebuilt, field)), old_copy)
+            }
+            None => (None, self.old_copies(&next)),
+        };
         if next.fragments.len() == 1 {
-            let d_max = body.material().fracture_stress;
-            let large = next.mesh.tet_count() >= PARALLEL_REBUILD;
-            let (rebuilt, field) = join_if(
-                large,
-                || carry_over(body, &next, |i| old_copy[i] as usize, &mut events.rebuild_seconds),
-                || keyed_field(&next, d_max, self.criterion, &self.domain),
-            );
+            let (rebuilt, field) = match early {
+                Some((rebuilt, field)) => {
+                    let mut rebuilt = rebuilt?;
+                    rebuilt
+                        .replace_surface(next.mesh.surface().clone())
+                        .map_err(SplitError::from)?;
+                    (rebuilt, field)
+                }
+                None => {
+                    let (rebuilt, field) = join_if(
+                        large,
+                        || carry_over(body, &next, |i| old_copy[i] as usize, &mut events.rebuild_seconds),
+                        || keyed_field(&next, d_max, self.criterion, &self.domain),
+                    );
+                    (rebuilt?, field)
+                }
+            };
             let old = (
-                std::mem::replace(body, rebuilt?),
+                std::mem::replace(body, rebuilt),
                 std::mem::replace(&mut self.field, field),
             );
             let old_split = self.current.replace(next);
@@ -252,7 +296,6 @@ impl Fracturing {
                     to_next[*a as usize] = b;
                 }
             }
-            let d_max = body.material().fracture_stress;
             let (fragment, field) = join_if(
                 split.mesh.tet_count() >= PARALLEL_REBUILD,
                 || {
@@ -481,12 +524,14 @@ pub struct SetStep {
     pub step_seconds: Real,
     /// Time spent in fracture (criterion, cuts, splits, rebuilding bodies), s.
     pub fracture_seconds: Real,
-    /// Of `fracture_seconds`, the time spent building new bodies (assembly), s.
+    /// Of `fracture_seconds`, the time spent building new bodies (assembly, and a large
+    /// body's ordering and symbolic analysis: [`FractureEvents::rebuild_seconds`]), s.
     pub rebuild_seconds: Real,
     /// Of `fracture_seconds`, the time spent in the crack criterion, s.
     pub criterion_seconds: Real,
     /// Of `step_seconds`, the time of the body steps that refactored (a new body's
-    /// first step: ordering, symbolic and numeric factorisation, one solve), s.
+    /// first step: ordering, symbolic and numeric factorisation, one solve; numeric
+    /// only where fracture analysed it), s.
     pub refactor_seconds: Real,
     /// Each body whose topology changed, in body order.
     pub changes: Vec<TopologyChange>,

@@ -607,6 +607,18 @@ pub fn split(mesh: &TetMesh, cuts: &EdgeCuts) -> Result<SplitMesh, SplitError> {
 
 /// Splits the material `domain` owns along `cuts` (see the module docs).
 pub fn split_domain(domain: &Domain, cuts: &EdgeCuts) -> Result<SplitMesh, SplitError> {
+    split_domain_with(domain, cuts, None::<fn(&SplitMesh)>).map(|(split, _)| split)
+}
+
+/// [`split_domain`], running `meanwhile` (if given) on the split while its surface is
+/// drawn, on another of rayon's threads, when the material holds together in one
+/// fragment of a mesh drawn by its own boundary: the split it sees has every part
+/// but the surface (empty). Returns what `meanwhile` returned, if it ran.
+pub(crate) fn split_domain_with<R: Send>(
+    domain: &Domain,
+    cuts: &EdgeCuts,
+    meanwhile: Option<impl FnOnce(&SplitMesh) -> R + Send>,
+) -> Result<(SplitMesh, Option<R>), SplitError> {
     let mesh = &domain.mesh;
     let tets = mesh.tets();
     // 1. Replicas: (element, local nodes of its piece as bits, material fraction).
@@ -705,11 +717,33 @@ pub fn split_domain(domain: &Domain, cuts: &EdgeCuts) -> Result<SplitMesh, Split
         parent
     };
     let mut links: Vec<(usize, usize)> = Vec::new();
+    let mut meanwhile = meanwhile;
     loop {
         let mut built = build_split(domain, &replicas, &first_replica, with_links(&links));
+        if domain.boundary_drawn
+            && built.fragments.len() == 1
+            && let Some(meanwhile) = meanwhile.take()
+        {
+            let mut split = built.finish()?;
+            let (surface, out) = rayon::join(
+                || {
+                    fractured_surface(
+                        domain,
+                        cuts,
+                        split.mesh.tets(),
+                        &split.element_origin,
+                        &split.element_piece,
+                        &split.first_replica,
+                    )
+                },
+                || meanwhile(&split),
+            );
+            split.mesh.set_surface(surface)?;
+            return Ok((split, Some(out)));
+        }
         if scaffolding.is_empty() || built.fragments.len() < 2 {
             built.draw(domain, cuts);
-            return built.finish();
+            return Ok((built.finish()?, None));
         }
         let maybe_drawn: Vec<bool> = built
             .fragments
@@ -728,7 +762,7 @@ pub fn split_domain(domain: &Domain, cuts: &EdgeCuts) -> Result<SplitMesh, Split
         let drawn = built.drawn_fragments();
         let late = built.void_links(&drawn);
         if late.is_empty() {
-            return built.finish();
+            return Ok((built.finish()?, None));
         }
         // Gluing pieces with nothing drawn changes no drawn triangle (nor which
         // vertices they share), so the surface is kept, moved to the merged replicas.
@@ -739,7 +773,7 @@ pub fn split_domain(domain: &Domain, cuts: &EdgeCuts) -> Result<SplitMesh, Split
             *r = glued_split.merged_of[built.source[*r as usize]];
         }
         glued_split.surface = surface;
-        return glued_split.finish();
+        return Ok((glued_split.finish()?, None));
     }
 }
 

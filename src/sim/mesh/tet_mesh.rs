@@ -141,6 +141,14 @@ impl TetMesh {
         .with_material_fractions(fraction)
     }
 
+    /// Replaces the drawn surface (fracture draws a split's surface while its body is
+    /// built on the mesh), checked as [`TetMesh::fractured`] checks it.
+    pub(crate) fn set_surface(&mut self, surface: EmbeddedSurface) -> Result<(), MeshError> {
+        surface.validate(self.tets.len())?;
+        self.surface = surface;
+        Ok(())
+    }
+
     /// Whether fracture made the mesh ([`TetMesh::fractured`]): its elements are
     /// replicas of cut ones, each holding a piece of the material, so node copies may
     /// carry next to no mass.

@@ -960,13 +960,31 @@ impl Body {
         self.minimum_degree_wins |= parent.minimum_degree_wins;
     }
 
-    /// Finds the direct solver's ordering and symbolic analysis now rather than in the
-    /// first step (fracture does it for a large rebuilt body while the split's surface
-    /// is drawn). A failure leaves them unfound, for the step to find and report.
-    pub(crate) fn prepare_symbolic(&mut self) {
+    /// Prepares the solver now rather than in the first step (fracture does it for a
+    /// large rebuilt body while the split's surface is drawn): the direct solver's
+    /// ordering and symbolic analysis, and for the linear model, whose matrix depends
+    /// only on Δt, the factor for a step of `dt` seconds (the body it was cut from
+    /// last stepped by it). A failure leaves them unmade, for the step to make and
+    /// report.
+    pub(crate) fn prepare_solver(&mut self, dt: Option<Real>) {
         if self.ensure_symbolic().is_err() {
             self.symbolic = None;
+            return;
         }
+        if let Some(dt) = dt.filter(|dt| dt.is_finite() && *dt > 0.0)
+            && self.settings.model == ElementModel::Linear
+            && self.system.is_none()
+        {
+            let a = self.system_matrix(dt);
+            if self.build_system(dt, a).is_err() {
+                self.system = None;
+            }
+        }
+    }
+
+    /// The Δt of the body's current system matrix (its last step's), s.
+    pub(crate) fn system_dt(&self) -> Option<Real> {
+        self.system.as_ref().map(|s| s.dt)
     }
 
     /// Replaces the mesh's drawn surface (fracture builds a large body before its

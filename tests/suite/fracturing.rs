@@ -374,8 +374,8 @@ fn a_piece_of_a_cut_element_cracks_again_along_its_crack_but_not_across_it() {
 fn a_large_body_cracked_open_in_one_piece_is_rebuilt_with_the_surface_its_split_drew() {
     // A body of 4,096 elements or more that holds together is rebuilt while its
     // split's surface is drawn, and gets that surface after: the body's surface must
-    // be the split's, closed, and the body must step on (its factor's analysis was
-    // found during the rebuild).
+    // be the split's, closed, and the body must step on (its solver was prepared
+    // during the rebuild).
     let mesh = bevy_fracture::sim::mesh::box_lattice(Vec3::zeros(), Vec3::new(1.0, 0.25, 0.25), [32, 8, 8]).unwrap();
     assert!(mesh.tet_count() >= 4096, "{} elements", mesh.tet_count());
     let material = ElasticMaterial::new(1e8, 0.0, 1000.0).with_fracture_stress(1.5e6);
@@ -389,6 +389,7 @@ fn a_large_body_cracked_open_in_one_piece_is_rebuilt_with_the_surface_its_split_
         ..Default::default()
     };
     let mut fracture = Fracturing::new(&body, criterion);
+    body.step(1e-3).unwrap(); // the step its solver is prepared for
     stretch(&mut body, Vec3::x(), 2.0 * 1.5e6 / 1e8);
     let events = fracture.step(&mut body).unwrap();
     assert!(events.topology_changed && events.broken_off == 0, "{events:?}");
@@ -410,6 +411,16 @@ fn a_large_body_cracked_open_in_one_piece_is_rebuilt_with_the_surface_its_split_
         }
     }
     assert!(uses.values().all(|&n| n == 2), "closed: every edge in two triangles");
+    // Its factor for the last step's Δt was made with it (the linear model's matrix
+    // depends on nothing else): its first step solves with it, as a body built on
+    // the same mesh and state and factorised there does.
+    let mut twin = Body::new(body.mesh().clone(), material, settings).unwrap();
+    let (p, v) = (body.positions(), body.velocities_flat().to_vec());
+    twin.set_positions(|i, _| p[i]);
+    twin.set_velocities(|i, _| Vec3::new(v[3 * i], v[3 * i + 1], v[3 * i + 2]));
+    let (mine, theirs) = (body.step(1e-3).unwrap(), twin.step(1e-3).unwrap());
+    assert!(!mine.refactored && theirs.refactored, "{mine:?} / {theirs:?}");
+    assert_eq!(body.velocities_flat(), twin.velocities_flat(), "the same step to the bit");
     let before = body.total_energy();
     for _ in 0..5 {
         body.step(1e-3).unwrap();

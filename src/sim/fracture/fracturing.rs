@@ -38,9 +38,10 @@ pub struct FractureEvents {
     pub broken_off: usize,
     /// Of this step's fracture time, the seconds spent building the new bodies
     /// (element matrices and assembly; their factorisation happens in their next
-    /// step, but for a large body left in one piece, whose ordering and symbolic
-    /// analysis are found here, while the split's surface is drawn on another
-    /// thread — these seconds overlap the drawing's).
+    /// step, but for a large body left in one piece, whose solver is prepared here —
+    /// ordering, symbolic analysis and, for the linear model, the factor for the last
+    /// step's Δt — while the split's surface is drawn on another thread: these
+    /// seconds overlap the drawing's).
     pub rebuild_seconds: Real,
     /// Of this step's fracture time, the seconds spent finding the overstressed
     /// elements (stresses, smoothing, principal stresses; every step, whether
@@ -206,8 +207,9 @@ impl Fracturing {
         let d_max = body.material().fracture_stress;
         let large = self.domain.mesh().tet_count() >= PARALLEL_REBUILD;
         // A large body that holds together is rebuilt (assembled, its stress field
-        // made, its factor's ordering and symbolic analysis found) while the split's
-        // surface is drawn on another thread; it gets the surface after.
+        // made, its solver prepared: ordering, symbolic analysis and, for the linear
+        // model, the factor for the last step's Δt) while the split's surface is drawn
+        // on another thread; it gets the surface after.
         let (parent, this) = (&*body, &*self);
         let rebuild = |next: &SplitMesh| {
             if (next.mesh.node_count(), next.mesh.tet_count()) == before {
@@ -217,7 +219,7 @@ impl Fracturing {
             let mut seconds = 0.0;
             let rebuilt = carry_over(parent, next, |i| old_copy[i] as usize, &mut seconds).map(|mut b| {
                 let t = std::time::Instant::now();
-                b.prepare_symbolic();
+                b.prepare_solver(parent.system_dt());
                 seconds += t.elapsed().as_secs_f64();
                 b
             });
@@ -525,13 +527,13 @@ pub struct SetStep {
     /// Time spent in fracture (criterion, cuts, splits, rebuilding bodies), s.
     pub fracture_seconds: Real,
     /// Of `fracture_seconds`, the time spent building new bodies (assembly, and a large
-    /// body's ordering and symbolic analysis: [`FractureEvents::rebuild_seconds`]), s.
+    /// body's solver: [`FractureEvents::rebuild_seconds`]), s.
     pub rebuild_seconds: Real,
     /// Of `fracture_seconds`, the time spent in the crack criterion, s.
     pub criterion_seconds: Real,
     /// Of `step_seconds`, the time of the body steps that refactored (a new body's
-    /// first step: ordering, symbolic and numeric factorisation, one solve; numeric
-    /// only where fracture analysed it), s.
+    /// first step: ordering, symbolic and numeric factorisation, one solve; less what
+    /// fracture prepared, [`FractureEvents::rebuild_seconds`]), s.
     pub refactor_seconds: Real,
     /// Each body whose topology changed, in body order.
     pub changes: Vec<TopologyChange>,

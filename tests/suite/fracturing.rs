@@ -420,7 +420,11 @@ fn a_large_body_cracked_open_in_one_piece_is_rebuilt_with_the_surface_its_split_
     twin.set_velocities(|i, _| Vec3::new(v[3 * i], v[3 * i + 1], v[3 * i + 2]));
     let (mine, theirs) = (body.step(1e-3).unwrap(), twin.step(1e-3).unwrap());
     assert!(!mine.refactored && theirs.refactored, "{mine:?} / {theirs:?}");
-    assert_eq!(body.velocities_flat(), twin.velocities_flat(), "the same step to the bit");
+    assert_eq!(
+        body.velocities_flat(),
+        twin.velocities_flat(),
+        "the same step to the bit"
+    );
     let before = body.total_energy();
     for _ in 0..5 {
         body.step(1e-3).unwrap();

@@ -967,8 +967,8 @@ impl Body {
     /// last stepped by it). A failure leaves them unmade, for the step to make and
     /// report.
     pub(crate) fn prepare_solver(&mut self, dt: Option<Real>) {
+        // Both are kept only when made, so an error here leaves nothing behind.
         if self.ensure_symbolic().is_err() {
-            self.symbolic = None;
             return;
         }
         if let Some(dt) = dt.filter(|dt| dt.is_finite() && *dt > 0.0)
@@ -976,9 +976,7 @@ impl Body {
             && self.system.is_none()
         {
             let a = self.system_matrix(dt);
-            if self.build_system(dt, a).is_err() {
-                self.system = None;
-            }
+            let _unmade_until_the_step = self.build_system(dt, a);
         }
     }
 

@@ -396,21 +396,13 @@ fn a_large_body_cracked_open_in_one_piece_is_rebuilt_with_the_surface_its_split_
     let split = fracture.split().expect("the cracks opened");
     let (mine, drawn) = (body.mesh().surface(), split.mesh.surface());
     assert!(!mine.triangles.is_empty());
-    assert_eq!(mine.triangles, drawn.triangles, "the split's triangles");
-    assert_eq!(mine.vertex_tet, drawn.vertex_tet);
-    let bits = |s: &bevy_fracture::sim::EmbeddedSurface| -> Vec<[u64; 4]> {
-        s.vertex_bary.iter().map(|w| w.map(f64::to_bits)).collect()
-    };
-    assert_eq!(bits(mine), bits(drawn));
-    let mut uses = std::collections::HashMap::new();
-    for t in &mine.triangles {
-        for k in 0..3 {
-            *uses
-                .entry((t[k].min(t[(k + 1) % 3]), t[k].max(t[(k + 1) % 3])))
-                .or_insert(0) += 1;
-        }
-    }
-    assert!(uses.values().all(|&n| n == 2), "closed: every edge in two triangles");
+    assert!(crate::same_surface(mine, drawn), "the split's surface, to the bit");
+    let (mesh, rest) = (body.mesh(), mine.positions(body.mesh().tets(), body.mesh().nodes()));
+    let (enclosed, v) = (mine.enclosed_volume(&rest).unwrap(), mesh.material_volume());
+    assert!(
+        (enclosed - v).abs() < 1e-6 * v,
+        "closed, enclosing the material: {enclosed} vs {v}"
+    );
     // Its factor for the last step's Δt was made with it (the linear model's matrix
     // depends on nothing else): its first step solves with it, as a body built on
     // the same mesh and state and factorised there does.

@@ -38,6 +38,15 @@ mod virtual_nodes;
 use bevy_fracture::sim::mesh::box_lattice;
 use bevy_fracture::sim::{TetMesh, Vec3};
 
+/// Whether two surfaces are the same, triangle for triangle and vertex for vertex,
+/// their weights to the bit.
+pub fn same_surface(a: &bevy_fracture::sim::EmbeddedSurface, b: &bevy_fracture::sim::EmbeddedSurface) -> bool {
+    let bits = |s: &bevy_fracture::sim::EmbeddedSurface| -> Vec<[u64; 4]> {
+        s.vertex_bary.iter().map(|w| w.map(f64::to_bits)).collect()
+    };
+    a.triangles == b.triangles && a.crack == b.crack && a.vertex_tet == b.vertex_tet && bits(a) == bits(b)
+}
+
 /// A box mesh `[0, size]` with `cells` cubes along each axis.
 pub fn boxed(size: [f64; 3], cells: [usize; 3]) -> TetMesh {
     box_lattice(Vec3::zeros(), Vec3::from(size), cells).expect("a box lattice is valid")

@@ -485,11 +485,7 @@ fn a_fragment_flying_undeformed_is_solved_every_step_its_node_copies_may_be_near
 
 /// Whether two splits drew the same surface, vertex for vertex, to the bit.
 fn same_surface(a: &bevy_fracture::sim::fracture::SplitMesh, b: &bevy_fracture::sim::fracture::SplitMesh) -> bool {
-    let (a, b) = (a.mesh.surface(), b.mesh.surface());
-    let bits = |s: &bevy_fracture::sim::EmbeddedSurface| -> Vec<[u64; 4]> {
-        s.vertex_bary.iter().map(|w| w.map(f64::to_bits)).collect()
-    };
-    a.triangles == b.triangles && a.crack == b.crack && a.vertex_tet == b.vertex_tet && bits(a) == bits(b)
+    crate::same_surface(a.mesh.surface(), b.mesh.surface())
 }
 
 #[test]

@@ -1048,6 +1048,7 @@ fn fractured_surface(
     // hold (`Domain::drawings`): a body cracking again redraws only where it cracked.
     let mut kept = domain.drawings.lock().unwrap_or_else(|e| e.into_inner());
     let mut ids: Vec<u32> = Vec::new();
+    let mut last_signature: Option<(u32, [u64; 6])> = None;
     for (r, (&e, &mask)) in element_origin.iter().zip(element_piece).enumerate() {
         // The fine surface's clipping draws the cracks (below); a replica holding the
         // whole element (uncut, or a crack stopping inside it) draws only boundary
@@ -1057,7 +1058,15 @@ fn fractured_surface(
         }
         let orig = mesh.tets()[e as usize];
         let boundary = domain.boundary[e as usize];
-        let signature = cut_signature(cuts, &orig);
+        // An element's replicas are consecutive: its cuts are read once for all.
+        let signature = match last_signature {
+            Some((le, s)) if le == e => s,
+            _ => {
+                let s = cut_signature(cuts, &orig);
+                last_signature = Some((e, s));
+                s
+            }
+        };
         let fresh;
         let drawing = if signature == [UNCUT; 6] {
             fresh = draw_piece(cuts, x, &orig, mask, boundary);

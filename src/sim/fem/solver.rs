@@ -6,7 +6,10 @@ use std::sync::Arc;
 
 use faer::dyn_stack::{MemBuffer, MemStack};
 use faer::perm::PermRef;
-use faer::sparse::linalg::cholesky::{LltRef, SymbolicCholesky, SymmetricOrdering, factorize_symbolic_cholesky};
+use faer::sparse::linalg::SupernodalThreshold;
+use faer::sparse::linalg::cholesky::{
+    CholeskySymbolicParams, LltRef, SymbolicCholesky, SymmetricOrdering, factorize_symbolic_cholesky,
+};
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
 use faer::{Conj, MatMut, Side};
 
@@ -94,10 +97,30 @@ pub fn analyse(
         Some((fwd, inv)) => SymmetricOrdering::Custom(PermRef::new_checked(fwd, inv, pattern.dim())),
         None => SymmetricOrdering::Amd,
     };
-    factorize_symbolic_cholesky(sym, Side::Lower, ordering, Default::default())
+    // Supernodal from `SUPERNODAL_DIM` on: faer picks the simplicial factorisation
+    // where the factor's flops per entry are few (under 40), as on bodies fracture made
+    // (cracks cut the graph, so little fills in), but a node's three degrees of freedom
+    // make every supernode three columns wide or more and there the supernodal kernels
+    // win (see `SUPERNODAL_DIM`).
+    let params = CholeskySymbolicParams {
+        supernodal_flop_ratio_threshold: if pattern.dim() >= SUPERNODAL_DIM {
+            SupernodalThreshold::FORCE_SUPERNODAL
+        } else {
+            SupernodalThreshold::AUTO
+        },
+        ..Default::default()
+    };
+    factorize_symbolic_cholesky(sym, Side::Lower, ordering, params)
         .map(Arc::new)
         .map_err(|e| SolveError::Factorization(format!("{e:?}")))
 }
+
+/// Systems of at least this many degrees of freedom are factored supernodally whatever
+/// faer's flop rule says. Timed on the 100K explode's bodies (each factorisation, one
+/// run each way): its 60K-DOF remnants factor in 29–47 ms against 63–91 simplicial,
+/// 1K–2K-DOF fragments in 0.8–1.3 ms against 1.2–2.3, for a third more factor entries;
+/// below ~1K the two differ by microseconds, and faer's choice is kept.
+const SUPERNODAL_DIM: usize = 1024;
 
 /// A solver bound to one system matrix.
 pub enum SystemSolver {

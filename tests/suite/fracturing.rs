@@ -427,3 +427,76 @@ fn a_large_body_cracked_open_in_one_piece_is_rebuilt_with_the_surface_its_split_
         body.total_energy()
     );
 }
+
+#[test]
+fn pieces_of_elements_shared_with_another_fragment_take_none_of_the_per_step_slots() {
+    // Fragments part through cut elements, each keeping its pieces of them with a
+    // share of their material fixed then; a crack through such a piece would reshape
+    // that material, so none is made. Such pieces must not be candidates either: with
+    // one crack allowed per step, a fragment pulled hardest where it parted must still
+    // crack, the slot going to an element that can.
+    let criterion = CrackCriterion {
+        max_cracks_per_step: 1,
+        spatial_smoothing: 0.0,
+        ..Default::default()
+    };
+    let mut set = FractureSet::new(notched_bar(1.5e6), criterion);
+    for step in 0..2000 {
+        let ramp = (step as f64 / 30.0).min(1.0);
+        for (body, _) in &mut set.bodies {
+            let tip = body.mesh().nodes_where(|p| p.x > 1.0 - 1e-9);
+            body.apply_force_to(&tip, Vec3::new(1e4 * ramp, 0.0, 0.0));
+        }
+        set.step(1e-3).unwrap();
+        if set.bodies.len() > 1 {
+            break;
+        }
+    }
+    assert!(set.bodies.len() > 1, "the bar came apart");
+    // The free piece (the bar's far end), and the replicas of its shared elements.
+    let (mut body, mut fracture) = set
+        .bodies
+        .into_iter()
+        .find(|(b, _)| b.mesh().nodes().iter().all(|p| p.x > 0.25))
+        .expect("a piece of the far end broke off");
+    let split = fracture.split().expect("a fragment's split").clone();
+    let shared: Vec<usize> = (0..body.mesh().tet_count())
+        .filter(|&r| fracture.domain().owned(split.element_origin[r] as usize) != 0b1111)
+        .collect();
+    assert!(!shared.is_empty(), "it parted through cut elements");
+    let centroid_x = |r: usize| {
+        body.mesh().tets()[r]
+            .iter()
+            .map(|&n| body.mesh().nodes()[n as usize].x)
+            .sum::<f64>()
+            / 4.0
+    };
+    let crack_x = shared.iter().map(|&r| centroid_x(r)).sum::<f64>() / shared.len() as f64;
+    // Pulled across the bar (along the crack) the more the nearer the crack: the
+    // uniaxial stress E ε g(x), g falling linearly from 1 at the crack, sheared by
+    // nothing (u_x cancels ∂u_y/∂x), so its pieces there are the most stressed.
+    let (strain, reach, y0) = (3.0 * 1.5e6 / 1e8, 0.3, 0.05);
+    let rest = body.mesh().nodes().to_vec();
+    body.set_positions(|i, _| {
+        let (p, dy) = (rest[i], rest[i].y - y0);
+        let g = 1.0 - (p.x - crack_x) / reach;
+        p + Vec3::new(strain * dy * dy / (2.0 * reach), strain * dy * g, 0.0)
+    });
+    body.set_velocities(|_, _| Vec3::zeros());
+    let most = (0..body.mesh().tet_count())
+        .max_by(|&a, &b| body.principal_stress(a).0.total_cmp(&body.principal_stress(b).0))
+        .unwrap();
+    assert!(shared.contains(&most), "a shared piece is the most stressed replica");
+    let shared_roots: Vec<usize> = shared.iter().map(|&r| fracture.root_elements()[r] as usize).collect();
+    let events = fracture.step(&mut body).unwrap();
+    eprintln!(
+        "{} shared replicas, crack at x = {crack_x:.3}; cracked {:?}",
+        shared.len(),
+        events.cracked_elements
+    );
+    assert!(
+        !events.cracked_elements.is_empty(),
+        "the slot went to an element that can crack"
+    );
+    assert!(events.cracked_elements.iter().all(|e| !shared_roots.contains(e)));
+}

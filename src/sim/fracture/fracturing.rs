@@ -142,13 +142,18 @@ impl Fracturing {
         // stress along that crack is the piece's own: what pulls across it comes from
         // its replica's void part (virtual nodes) being pulled about, and would carve
         // slivers off the crack face. The crack's plane is the one through the piece's
-        // cut points as they are now.
+        // cut points as they are now. A piece of an element shared with another
+        // fragment is not a candidate either: that element's material is fixed in shape
+        // (see `reshapes_shared`), and a crack through the piece reshapes it. (On the
+        // 100K explode every one of 594,802 such tries was undone, and they took most
+        // of the per-step slots from elements that could crack.)
         let piece_of = |r: usize| current.as_ref().map_or(0b1111, |s| s.element_piece[r]);
         let (tets, domain_tets) = (body.mesh().tets(), self.domain.mesh().tets());
-        let cuts = &self.cuts;
+        let (cuts, domain) = (&self.cuts, &self.domain);
         let candidates = self.field.update_where(body, |r, sigma| match (piece_of(r), current) {
             (0b1111, _) | (_, None) => Some(*sigma),
             (piece, _) if piece.count_ones() < 2 => None,
+            (_, Some(split)) if domain.owned(split.element_origin[r] as usize) != 0b1111 => None,
             (piece, Some(split)) => {
                 let (t, orig) = (tets[r], domain_tets[split.element_origin[r] as usize]);
                 let inside = |k: usize| piece & (1 << k) != 0;

@@ -192,6 +192,12 @@ const SAMPLE_NODES: usize = 8;
 /// exactly (see the module docs).
 const MAX_TURN: Real = 0.5;
 
+/// A body cut from another takes its elimination order while it has at most this
+/// many times the nodes of the mesh the order was found on ([`Body::inherit_ordering`]):
+/// the 100K explode's large remnants re-split for 1–5 newly cut elements at a time
+/// add a few dozen copies to ~17K nodes each time.
+const INHERITED_GROWTH: Real = 1.05;
+
 /// A step's motion before contact ([`Body::predict`]) and what [`Body::commit`]
 /// keeps of it.
 pub(crate) struct Predicted {
@@ -307,6 +313,13 @@ pub struct Body {
     /// than nested dissection, on this body's mesh or the one it was cut from (see
     /// [`Body::inherit_ordering`]): then it is taken without comparing.
     minimum_degree_wins: bool,
+    /// The nodes in the elimination order of the factor's analysis, once made, or the
+    /// order inherited from the body this one was cut from, to be analysed (see
+    /// [`Body::inherit_ordering`]).
+    node_order: Option<Vec<u32>>,
+    /// The node count of the body whose mesh `node_order` was found on (this one's,
+    /// or an ancestor's it was inherited from).
+    order_nodes: usize,
     time: Real,
     /// Nodes that slid on a contact in the last step, with their kinetic impulse's
     /// direction (friction's warm start).
@@ -380,6 +393,8 @@ impl Body {
             system: None,
             symbolic: None,
             minimum_degree_wins: false,
+            node_order: None,
+            order_nodes: 0,
             time: 0.0,
             sliding: Default::default(),
             contact_warm: Default::default(),
@@ -925,39 +940,71 @@ impl Body {
             // Orders are found and compared on the node graph (a ninth of the scalar
             // matrix's entries); only the one kept is analysed on the scalar matrix.
             let nd = || nested_dissection(self.mesh.nodes(), &self.pattern);
-            let order = match self.settings.ordering {
-                FillOrdering::NestedDissection => nd(),
-                FillOrdering::MinimumDegree => minimum_degree(&self.pattern)?,
-                FillOrdering::Auto if self.minimum_degree_wins => minimum_degree(&self.pattern)?,
-                FillOrdering::Auto => {
-                    // Nested dissection is counted only up to minimum degree's fill.
-                    let amd = minimum_degree(&self.pattern)?;
-                    let nd = nd();
-                    let amd_fill = block_fill(&self.pattern, &amd, None);
-                    match block_fill(&self.pattern, &nd, amd_fill) {
-                        Some(_) => nd,
-                        None => {
-                            self.minimum_degree_wins = true;
-                            amd
+            // An order inherited from the body this one was cut from (only under
+            // `Auto`: see `inherit_ordering`), or one found afresh.
+            let order = match self.node_order.take() {
+                Some(inherited) => inherited,
+                None => {
+                    self.order_nodes = self.mesh.node_count();
+                    match self.settings.ordering {
+                        FillOrdering::NestedDissection => nd(),
+                        FillOrdering::MinimumDegree => minimum_degree(&self.pattern)?,
+                        FillOrdering::Auto if self.minimum_degree_wins => minimum_degree(&self.pattern)?,
+                        FillOrdering::Auto => {
+                            // Nested dissection is counted only up to minimum degree's fill.
+                            let amd = minimum_degree(&self.pattern)?;
+                            let nd = nd();
+                            let amd_fill = block_fill(&self.pattern, &amd, None);
+                            match block_fill(&self.pattern, &nd, amd_fill) {
+                                Some(_) => nd,
+                                None => {
+                                    self.minimum_degree_wins = true;
+                                    amd
+                                }
+                            }
                         }
                     }
                 }
             };
             self.symbolic = Some(analyse(&self.pattern, Some(&dof_permutation(&order)))?);
+            self.node_order = Some(order);
         }
         Ok(())
     }
 
-    /// Takes `parent`'s finding that minimum degree fills its factor less than nested
-    /// dissection ([`FillOrdering::Auto`]), for a body on a mesh cut from `parent`'s:
-    /// cracks only take connections away (each node copy keeps a subset of its
-    /// node's neighbours), so a cracked mesh favours minimum degree still, and its
-    /// refactorisation orders the mesh once instead of twice with both fills counted.
-    /// (The 100K-element box blown apart by `bench explode`, after 30 steps: its four
-    /// largest remnants' factors fill 1/3–1/8 as much under minimum degree; the two
-    /// largest took 10–18 ms to order that way against nested dissection's 17–32.)
-    pub(crate) fn inherit_ordering(&mut self, parent: &Body) {
+    /// Takes `parent`'s elimination order for a body on a mesh cut from `parent`'s by
+    /// a few cracks, whose node `i` holds the material of `parent`'s node `old(i)`:
+    /// each node in its old node's place, the copies of one node one after another
+    /// ([`FillOrdering::Auto`] only). Cracks only take connections away (each copy
+    /// keeps a subset of its node's neighbours), so that order fills the factor no
+    /// more than it filled `parent`'s, and a large body re-split for a few newly cut
+    /// elements is not ordered afresh. Only while the copies added since the order
+    /// was found are few (`INHERITED_GROWTH`): cracks open the graph up, and a fresh
+    /// order of a shattered remnant fills far less than its uncracked parent's (the
+    /// 100K explode's first remnant: a fifth of the factor's entries). Also takes
+    /// `parent`'s finding that minimum degree fills less than nested dissection, for
+    /// when it is ordered afresh: a cracked mesh favours it still (that explode's four
+    /// largest remnants after 30 steps fill 1/3–1/8 as much under minimum degree).
+    pub(crate) fn inherit_ordering(&mut self, parent: &Body, old: impl Fn(usize) -> usize) {
         self.minimum_degree_wins |= parent.minimum_degree_wins;
+        let n = self.node_count();
+        if self.settings.ordering != FillOrdering::Auto
+            || self.symbolic.is_some()
+            || n < parent.node_count()
+            || n as Real > parent.order_nodes as Real * INHERITED_GROWTH
+        {
+            return;
+        }
+        if let Some(order) = &parent.node_order {
+            let mut rank = vec![0u32; parent.node_count()];
+            for (k, &node) in order.iter().enumerate() {
+                rank[node as usize] = k as u32;
+            }
+            let mut mine: Vec<u32> = (0..n as u32).collect();
+            mine.sort_unstable_by_key(|&i| (rank[old(i as usize)], i));
+            self.node_order = Some(mine);
+            self.order_nodes = parent.order_nodes;
+        }
     }
 
     /// Prepares the solver now rather than in the first step (fracture does it for a
@@ -1909,6 +1956,12 @@ impl Body {
     /// the last step that assembled it: a [`CorotatedSystem::Lagged`] step does not).
     pub fn stiffness(&self) -> &SymMatrix {
         &self.stiffness
+    }
+
+    /// The nodes in the elimination order of the direct solver's factor (`None` before
+    /// its analysis, in the first step or before, or with CG).
+    pub fn elimination_order(&self) -> Option<&[u32]> {
+        self.symbolic.as_ref().and(self.node_order.as_deref())
     }
 
     /// Stored entries of the current Cholesky factor (0 before the first step or with

@@ -405,17 +405,22 @@ fn a_large_body_cracked_open_in_one_piece_is_rebuilt_with_the_surface_its_split_
     );
     // Its factor for the last step's Δt was made with it (the linear model's matrix
     // depends on nothing else): its first step solves with it, as a body built on
-    // the same mesh and state and factorised there does.
+    // the same mesh and state and factorised there does — to round-off, since the
+    // rebuilt body eliminates in the order it inherited from the uncracked one
+    // (`a_body_cracked_a_little_keeps_its_parents_elimination_order_and_its_fill`).
     let mut twin = Body::new(body.mesh().clone(), material, settings).unwrap();
     let (p, v) = (body.positions(), body.velocities_flat().to_vec());
     twin.set_positions(|i, _| p[i]);
     twin.set_velocities(|i, _| Vec3::new(v[3 * i], v[3 * i + 1], v[3 * i + 2]));
     let (mine, theirs) = (body.step(1e-3).unwrap(), twin.step(1e-3).unwrap());
     assert!(!mine.refactored && theirs.refactored, "{mine:?} / {theirs:?}");
-    assert_eq!(
-        body.velocities_flat(),
-        twin.velocities_flat(),
-        "the same step to the bit"
+    let (a, b) = (body.velocities_flat(), twin.velocities_flat());
+    let scale = b.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    let diff = a.iter().zip(b).fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+    eprintln!("first step against a freshly factorised twin: |Δv| {diff:.2e} of {scale:.2e} m/s");
+    assert!(
+        diff <= 1e-12 * scale,
+        "the same step to round-off: {diff:e} of {scale:e}"
     );
     let before = body.total_energy();
     for _ in 0..5 {
@@ -499,4 +504,59 @@ fn pieces_of_elements_shared_with_another_fragment_take_none_of_the_per_step_slo
         "the slot went to an element that can crack"
     );
     assert!(events.cracked_elements.iter().all(|e| !shared_roots.contains(e)));
+}
+
+#[test]
+fn a_body_cracked_a_little_keeps_its_parents_elimination_order_and_its_fill() {
+    // A body re-split for a few newly cut elements takes the order its factor was
+    // analysed in, each node copy in its old node's place (copies of one node one
+    // after another), instead of ordering its mesh afresh: as a sequence of root
+    // nodes, the new order is the old one with some entries repeated. Cracks only take
+    // connections away, so it fills the factor about as little as a fresh order does.
+    let mut body = notched_bar(1.5e6);
+    let mut fracture = Fracturing::new(&body, CrackCriterion::default());
+    let roots_in_order = |body: &Body, fracture: &Fracturing| -> Vec<u32> {
+        let roots = fracture.root_nodes();
+        let mut seq: Vec<u32> = body
+            .elimination_order()
+            .unwrap()
+            .iter()
+            .map(|&n| roots[n as usize])
+            .collect();
+        seq.dedup();
+        seq
+    };
+    let mut changes = 0;
+    for step in 0..200 {
+        let ramp = (step as f64 / 30.0).min(1.0);
+        let tip = body.mesh().nodes_where(|p| p.x > 1.0 - 1e-9);
+        body.apply_force_to(&tip, Vec3::new(1e4 * ramp, 0.0, 0.0));
+        body.step(1e-3).unwrap();
+        let (before, nodes) = (roots_in_order(&body, &fracture), body.node_count());
+        let events = fracture.step(&mut body).unwrap();
+        if !events.topology_changed || events.broken_off > 0 {
+            continue;
+        }
+        body.step(1e-3).unwrap();
+        let after = roots_in_order(&body, &fracture);
+        let mut fresh = Body::new(body.mesh().clone(), *body.material(), *body.settings()).unwrap();
+        fresh.step(1e-3).unwrap();
+        eprintln!(
+            "step {step}: {nodes} -> {} nodes, factor {} entries, fresh order {}",
+            body.node_count(),
+            body.factor_nnz(),
+            fresh.factor_nnz()
+        );
+        assert!(body.node_count() > nodes);
+        assert_eq!(after, before, "the parent's order, copies beside their nodes");
+        assert!(
+            (body.factor_nnz() as f64) < 1.1 * fresh.factor_nnz() as f64,
+            "filling about as little as a fresh order"
+        );
+        changes += 1;
+        if changes == 3 {
+            return;
+        }
+    }
+    panic!("the bar cracked open only {changes} times without coming apart");
 }

@@ -475,7 +475,7 @@ fn carry_over(
 ) -> Result<Body, BodyError> {
     let t = std::time::Instant::now();
     let mut rebuilt = Body::new(split.mesh.clone(), *body.material(), *body.settings())?;
-    rebuilt.inherit_ordering(body);
+    rebuilt.inherit_ordering(body, &old);
     *seconds += t.elapsed().as_secs_f64();
     let (p, v) = (body.positions_flat(), body.velocities_flat());
     let at = |flat: &[Real], i: usize| Vec3::new(flat[3 * i], flat[3 * i + 1], flat[3 * i + 2]);

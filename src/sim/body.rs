@@ -980,8 +980,9 @@ impl Body {
     /// more than it filled `parent`'s, and a large body re-split for a few newly cut
     /// elements is not ordered afresh. Only while the copies added since the order
     /// was found are few (`INHERITED_GROWTH`): cracks open the graph up, and a fresh
-    /// order of a shattered remnant fills far less than its uncracked parent's (the
-    /// 100K explode's first remnant: a fifth of the factor's entries). Also takes
+    /// order of a shattered remnant fills far less than its uncracked parent's (with
+    /// no bound, the 100K explode's remnants took 126–455 ms to analyse in their
+    /// first steps against 23–58 ordered afresh). Also takes
     /// `parent`'s finding that minimum degree fills less than nested dissection, for
     /// when it is ordered afresh: a cracked mesh favours it still (that explode's four
     /// largest remnants after 30 steps fill 1/3–1/8 as much under minimum degree).

@@ -21,6 +21,17 @@ fn notched_bar(fracture_stress: f64) -> Body {
     body
 }
 
+/// The pull on the bar's free end at `step`: up to 10 kN (nominal 1 MPa in the
+/// section), ramped over 30 ms — ten times the 3 ms a stress wave takes to cross the
+/// bar — so the load is quasi-static: a sudden pull would double the stress at the
+/// clamp as its wave reflects there, and crack the bar at the wrong end. Applied to
+/// the copies of the end's nodes (by rest position), whichever body holds them.
+fn pull_tip(body: &mut Body, step: usize) {
+    let ramp = (step as f64 / 30.0).min(1.0);
+    let tip = body.mesh().nodes_where(|p| p.x > 1.0 - 1e-9);
+    body.apply_force_to(&tip, Vec3::new(1e4 * ramp, 0.0, 0.0));
+}
+
 /// Pulls the notched bar for `steps` steps while it breaks. Returns the bodies and the
 /// steps at which a topology changed. Checks at every step that mass is conserved to
 /// 1e-12 and volume to 1e-9 over all bodies and that nothing went non-finite.
@@ -30,15 +41,8 @@ fn run(fracture_stress: f64, steps: usize) -> (FractureSet, Vec<usize>) {
     let mut set = FractureSet::new(body, CrackCriterion::default());
     let mut changes = Vec::new();
     for step in 0..steps {
-        // Up to 10 kN pulling the free end (nominal 1 MPa in the section), ramped over
-        // 30 ms — ten times the 3 ms a stress wave takes to cross the bar — so the load
-        // is quasi-static: a sudden pull would double the stress at the clamp as its
-        // wave reflects there, and crack the bar at the wrong end.
-        let ramp = (step as f64 / 30.0).min(1.0);
         for (body, _) in &mut set.bodies {
-            // Rest positions: the copies of the end's nodes, whichever body holds them.
-            let tip = body.mesh().nodes_where(|p| p.x > 1.0 - 1e-9);
-            body.apply_force_to(&tip, Vec3::new(1e4 * ramp, 0.0, 0.0));
+            pull_tip(body, step);
         }
         let before: Vec<usize> = set.bodies.iter().map(|(b, _)| b.mesh().tet_count()).collect();
         let report = set.step(1e-3).unwrap();
@@ -103,9 +107,7 @@ fn a_notched_bar_pulled_apart_cracks_open_at_the_notch_first() {
     };
     let mut first = None;
     for step in 0..200 {
-        let ramp = (step as f64 / 30.0).min(1.0);
-        let tip = body.mesh().nodes_where(|p| p.x > 1.0 - 1e-9);
-        body.apply_force_to(&tip, Vec3::new(1e4 * ramp, 0.0, 0.0));
+        pull_tip(&mut body, step);
         body.step(1e-3).unwrap();
         if fracture.step(&mut body).unwrap().topology_changed {
             first = Some(step);
@@ -281,10 +283,8 @@ fn first_crack() -> (Body, Fracturing, Vec<usize>) {
     };
     let mut set = FractureSet::new(notched_bar(1.5e6), criterion);
     for step in 0.. {
-        let ramp = (step as f64 / 30.0).min(1.0);
         for (body, _) in &mut set.bodies {
-            let tip = body.mesh().nodes_where(|p| p.x > 1.0 - 1e-9);
-            body.apply_force_to(&tip, Vec3::new(1e4 * ramp, 0.0, 0.0));
+            pull_tip(body, step);
         }
         if set.step(1e-3).unwrap().topology_changes > 0 {
             break;
@@ -447,10 +447,8 @@ fn pieces_of_elements_shared_with_another_fragment_take_none_of_the_per_step_slo
     };
     let mut set = FractureSet::new(notched_bar(1.5e6), criterion);
     for step in 0..2000 {
-        let ramp = (step as f64 / 30.0).min(1.0);
         for (body, _) in &mut set.bodies {
-            let tip = body.mesh().nodes_where(|p| p.x > 1.0 - 1e-9);
-            body.apply_force_to(&tip, Vec3::new(1e4 * ramp, 0.0, 0.0));
+            pull_tip(body, step);
         }
         set.step(1e-3).unwrap();
         if set.bodies.len() > 1 {
@@ -528,9 +526,7 @@ fn a_body_cracked_a_little_keeps_its_parents_elimination_order_and_its_fill() {
     };
     let mut changes = 0;
     for step in 0..200 {
-        let ramp = (step as f64 / 30.0).min(1.0);
-        let tip = body.mesh().nodes_where(|p| p.x > 1.0 - 1e-9);
-        body.apply_force_to(&tip, Vec3::new(1e4 * ramp, 0.0, 0.0));
+        pull_tip(&mut body, step);
         body.step(1e-3).unwrap();
         let (before, nodes) = (roots_in_order(&body, &fracture), body.node_count());
         let events = fracture.step(&mut body).unwrap();

@@ -211,43 +211,40 @@ impl Fracturing {
         let before = (body.node_count(), body.mesh().tet_count());
         let d_max = body.material().fracture_stress;
         let large = self.domain.mesh().tet_count() >= PARALLEL_REBUILD;
-        // A large body that holds together is rebuilt (assembled, its stress field
-        // made, its solver prepared: ordering, symbolic analysis and, for the linear
-        // model, the factor for the last step's Δt) while the split's surface is drawn
-        // on another thread; it gets the surface after.
+        // A large body that holds together is rebuilt (assembled, its solver
+        // prepared: ordering, symbolic analysis and, for the linear model, the factor
+        // for the last step's Δt) while the split's surface is drawn on another
+        // thread, which then makes its stress field (the drawing is the shorter: on
+        // the 100K explode's remnants ~85 ms against ~130); it gets the surface after.
         let (parent, this) = (&*body, &*self);
+        let opened = |next: &SplitMesh| (next.mesh.node_count(), next.mesh.tet_count()) != before;
         let rebuild = |next: &SplitMesh| {
-            if (next.mesh.node_count(), next.mesh.tet_count()) == before {
-                return None;
-            }
-            let old_copy = this.old_copies(next);
-            let mut seconds = 0.0;
-            let rebuilt = carry_over(parent, next, |i| old_copy[i] as usize, &mut seconds).map(|mut b| {
-                let t = std::time::Instant::now();
-                b.prepare_solver(parent.system_dt());
-                seconds += t.elapsed().as_secs_f64();
-                b
-            });
-            Some((
-                rebuilt,
-                keyed_field(next, d_max, this.criterion, &this.domain),
-                old_copy,
-                seconds,
-            ))
+            opened(next).then(|| {
+                let old_copy = this.old_copies(next);
+                let mut seconds = 0.0;
+                let rebuilt = carry_over(parent, next, |i| old_copy[i] as usize, &mut seconds).map(|mut b| {
+                    let t = std::time::Instant::now();
+                    b.prepare_solver(parent.system_dt());
+                    seconds += t.elapsed().as_secs_f64();
+                    b
+                });
+                (rebuilt, old_copy, seconds)
+            })
         };
-        let (next, early) = split_domain_with(&self.domain, &cuts, large.then_some(rebuild))?;
+        let field = |next: &SplitMesh| opened(next).then(|| keyed_field(next, d_max, this.criterion, &this.domain));
+        let (next, early) = split_domain_with(&self.domain, &cuts, large.then_some((rebuild, field)))?;
         if (next.mesh.node_count(), next.mesh.tet_count()) == before {
             // A crack front inside the material: cut points recorded, nothing opened.
             self.cuts = cuts;
             return Ok(events);
         }
         events.topology_changed = true;
-        let (early, old_copy) = match early.flatten() {
-            Some((rebuilt, field, old_copy, seconds)) => {
+        let (early, old_copy) = match early {
+            Some((Some((rebuilt, old_copy, seconds)), Some(field))) => {
                 events.rebuild_seconds += seconds;
                 (Some((rebuilt, field)), old_copy)
             }
-            None => (None, self.old_copies(&next)),
+            _ => (None, self.old_copies(&next)),
         };
         if next.fragments.len() == 1 {
             let (rebuilt, field) = match early {

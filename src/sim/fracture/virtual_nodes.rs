@@ -607,18 +607,19 @@ pub fn split(mesh: &TetMesh, cuts: &EdgeCuts) -> Result<SplitMesh, SplitError> {
 
 /// Splits the material `domain` owns along `cuts` (see the module docs).
 pub fn split_domain(domain: &Domain, cuts: &EdgeCuts) -> Result<SplitMesh, SplitError> {
-    split_domain_with(domain, cuts, None::<fn(&SplitMesh)>).map(|(split, _)| split)
+    split_domain_with(domain, cuts, None::<(fn(&SplitMesh), fn(&SplitMesh))>).map(|(split, _)| split)
 }
 
-/// [`split_domain`], running `meanwhile` (if given) on the split while its surface is
-/// drawn, on another of rayon's threads, when the material holds together in one
-/// fragment of a mesh drawn by its own boundary: the split it sees has every part
-/// but the surface (empty). Returns what `meanwhile` returned, if it ran.
-pub(crate) fn split_domain_with<R: Send>(
+/// [`split_domain`], running `meanwhile.0` (if given) on the split while its surface
+/// is drawn, on another of rayon's threads, and `meanwhile.1` after the drawing on the
+/// drawing's thread, when the material holds together in one fragment of a mesh
+/// drawn by its own boundary: the split they see has every part but the surface
+/// (empty). Returns what they returned, if they ran.
+pub(crate) fn split_domain_with<R: Send, S: Send>(
     domain: &Domain,
     cuts: &EdgeCuts,
-    meanwhile: Option<impl FnOnce(&SplitMesh) -> R + Send>,
-) -> Result<(SplitMesh, Option<R>), SplitError> {
+    meanwhile: Option<(impl FnOnce(&SplitMesh) -> R + Send, impl FnOnce(&SplitMesh) -> S + Send)>,
+) -> Result<(SplitMesh, Option<(R, S)>), SplitError> {
     let mesh = &domain.mesh;
     let tets = mesh.tets();
     // 1. Replicas: (element, local nodes of its piece as bits, material fraction).
@@ -722,24 +723,25 @@ pub(crate) fn split_domain_with<R: Send>(
         let mut built = build_split(domain, &replicas, &first_replica, with_links(&links));
         if domain.boundary_drawn
             && built.fragments.len() == 1
-            && let Some(meanwhile) = meanwhile.take()
+            && let Some((beside, after)) = meanwhile.take()
         {
             let mut split = built.finish()?;
-            let (surface, out) = rayon::join(
+            let ((surface, then), out) = rayon::join(
                 || {
-                    fractured_surface(
+                    let surface = fractured_surface(
                         domain,
                         cuts,
                         split.mesh.tets(),
                         &split.element_origin,
                         &split.element_piece,
                         &split.first_replica,
-                    )
+                    );
+                    (surface, after(&split))
                 },
-                || meanwhile(&split),
+                || beside(&split),
             );
             split.mesh.set_surface(surface)?;
-            return Ok((split, Some(out)));
+            return Ok((split, Some((out, then))));
         }
         if scaffolding.is_empty() || built.fragments.len() < 2 {
             built.draw(domain, cuts);

@@ -404,7 +404,7 @@ impl Fracturing {
                 if owned == 0b1111 || !t.contains(&b) {
                     return false;
                 }
-                let Some(volumes) = domain.piece_volumes(cuts, f) else {
+                let Some(volumes) = domain.tried_piece_volumes(cuts, f) else {
                     return true;
                 };
                 let mut held = 0.0;

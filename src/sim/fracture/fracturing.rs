@@ -233,7 +233,7 @@ impl Fracturing {
         };
         let field = |next: &SplitMesh| opened(next).then(|| keyed_field(next, d_max, this.criterion, &this.domain));
         let (next, early) = split_domain_with(&self.domain, &cuts, large.then_some((rebuild, field)))?;
-        if (next.mesh.node_count(), next.mesh.tet_count()) == before {
+        if !opened(&next) {
             // A crack front inside the material: cut points recorded, nothing opened.
             self.cuts = cuts;
             return Ok(events);

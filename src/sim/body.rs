@@ -31,8 +31,8 @@ use crate::sim::contact::{
 };
 use crate::sim::fem::{
     BlockPattern, ElementModel, ElementShape, FillOrdering, LinearSolver, MassModel, SolveError, SymMatrix,
-    SymbolicFactor, SystemSolver, analyse, block_fill, dof_permutation, extract_rotation, minimum_degree,
-    nested_dissection, pcg, principal_stress,
+    SymbolicFactor, SystemSolver, analyse, block_fill, extract_rotation, minimum_degree, nested_dissection, pcg,
+    principal_stress,
 };
 use crate::sim::{Damping, ElasticMaterial, EmbeddedSurface, Mat3, MaterialError, MeshError, Real, TetMesh, Vec3};
 
@@ -296,7 +296,10 @@ pub struct Body {
     pinned: Vec<bool>,
     forces: Vec<Real>,
     impulses: Vec<Real>,
-    mass: SymMatrix,
+    /// The consistent mass matrix; `None` for the lumped one, which is `node_mass` on
+    /// the diagonal (stored as a matrix it would be a full pattern of zeros, written
+    /// and paged in by every body fracture makes).
+    mass: Option<SymMatrix>,
     node_mass: Vec<Real>,
     stiffness: SymMatrix,
     rotations: Vec<UnitQuaternion<Real>>,
@@ -377,7 +380,7 @@ impl Body {
             pinned: vec![false; 3 * nodes],
             forces: vec![0.0; 3 * nodes],
             impulses: vec![0.0; 3 * nodes],
-            mass: SymMatrix::zeros(pattern.clone()),
+            mass: None,
             node_mass: vec![0.0; nodes],
             stiffness: SymMatrix::zeros(pattern.clone()),
             rotations: vec![UnitQuaternion::identity(); mesh.tet_count()],
@@ -410,25 +413,26 @@ impl Body {
 
     fn assemble_material(&mut self) {
         let rho = self.material.density;
-        let mut mass = SymMatrix::zeros(self.pattern.clone());
         let mut node_mass = vec![0.0; self.mesh.node_count()];
         for (e, t) in self.mesh.tets().iter().enumerate() {
             let m = rho * self.shapes[e].volume;
             for a in 0..4 {
                 node_mass[t[a] as usize] += m / 4.0;
             }
-            for b in 0..4 {
-                for a in 0..4 {
-                    let w = match self.settings.mass {
-                        MassModel::Lumped if a == b => m / 4.0,
-                        MassModel::Lumped => continue,
-                        MassModel::Consistent => m * if a == b { 2.0 } else { 1.0 } / 20.0,
-                    };
-                    mass.add_block(t[b], self.slots[e][4 * b + a], &(Mat3::identity() * w));
+        }
+        self.mass = (self.settings.mass == MassModel::Consistent).then(|| {
+            let mut mass = SymMatrix::zeros(self.pattern.clone());
+            for (e, t) in self.mesh.tets().iter().enumerate() {
+                let m = rho * self.shapes[e].volume;
+                for b in 0..4 {
+                    for a in 0..4 {
+                        let w = m * if a == b { 2.0 } else { 1.0 } / 20.0;
+                        mass.add_block(t[b], self.slots[e][4 * b + a], &(Mat3::identity() * w));
+                    }
                 }
             }
-        }
-        self.mass = mass;
+            mass
+        });
         self.node_mass = node_mass;
         self.stiffness = self.assemble_stiffness(|e, g| *g = self.shapes[e].grads);
         self.current.take();
@@ -910,7 +914,12 @@ impl Body {
                 a.values[k] = if self.pinned[row] || self.pinned[col] {
                     if row == col { 1.0 } else { 0.0 }
                 } else {
-                    cm * self.mass.values[k] + ck * self.stiffness.values[k] + if row == col { ci } else { 0.0 }
+                    let m = match &self.mass {
+                        Some(mass) => mass.values[k],
+                        None if row == col => self.node_mass[row / 3],
+                        None => 0.0,
+                    };
+                    cm * m + ck * self.stiffness.values[k] + if row == col { ci } else { 0.0 }
                 };
             }
         }
@@ -966,7 +975,7 @@ impl Body {
                     }
                 }
             };
-            self.symbolic = Some(analyse(&self.pattern, Some(&dof_permutation(&order)))?);
+            self.symbolic = Some(analyse(&self.pattern, &order)?);
             self.node_order = Some(order);
         }
         Ok(())
@@ -1692,13 +1701,13 @@ impl Body {
 
     /// `y = M x`; the lumped mass is diagonal, so skip the sparse product.
     fn mass_times(&self, x: &[Real], y: &mut [Real]) {
-        match self.settings.mass {
-            MassModel::Lumped => {
+        match &self.mass {
+            None => {
                 for (i, (y, x)) in y.iter_mut().zip(x).enumerate() {
                     *y = self.node_mass[i / 3] * x;
                 }
             }
-            MassModel::Consistent => self.mass.mul_vec(x, y),
+            Some(mass) => mass.mul_vec(x, y),
         }
     }
 
@@ -1971,9 +1980,23 @@ impl Body {
         self.system.as_ref().map_or(0, |s| s.solver.factor_nnz())
     }
 
-    /// The assembled mass matrix.
-    pub fn mass_matrix(&self) -> &SymMatrix {
-        &self.mass
+    /// The assembled mass matrix (the lumped one is made on the pattern when asked
+    /// for: the body keeps only its diagonal, [`Body::node_mass`]).
+    pub fn mass_matrix(&self) -> std::borrow::Cow<'_, SymMatrix> {
+        match &self.mass {
+            Some(mass) => std::borrow::Cow::Borrowed(mass),
+            None => {
+                let mut mass = SymMatrix::zeros(self.pattern.clone());
+                for (j, &m) in self.node_mass.iter().enumerate() {
+                    let slot = self
+                        .pattern
+                        .block_slot(j as u32, j as u32)
+                        .expect("a node is its own neighbour");
+                    mass.add_block(j as u32, slot, &(Mat3::identity() * m));
+                }
+                std::borrow::Cow::Owned(mass)
+            }
+        }
     }
 }
 

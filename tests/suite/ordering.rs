@@ -58,10 +58,17 @@ fn the_node_graphs_fill_predicts_the_scalar_factors_fill_exactly() {
 fn minimum_degree_on_the_node_graph_fills_the_factor_as_little_as_on_the_scalar_matrix() {
     let mesh = mesh();
     let pattern = BlockPattern::from_elements(mesh.node_count(), mesh.tets());
-    let on_nodes = analyse(&pattern, Some(&dof_permutation(&minimum_degree(&pattern).unwrap())))
+    let on_nodes = analyse(&pattern, &minimum_degree(&pattern).unwrap()).unwrap().len_val();
+    // faer's own minimum degree on the scalar matrix, analysed by faer.
+    let n = pattern.dim();
+    let sym = SymbolicSparseColMatRef::new_checked(n, n, &pattern.col_ptr, None, &pattern.row_idx);
+    let params = CholeskySymbolicParams {
+        supernodal_flop_ratio_threshold: SupernodalThreshold::FORCE_SUPERNODAL,
+        ..Default::default()
+    };
+    let on_scalars = factorize_symbolic_cholesky(sym, faer::Side::Lower, SymmetricOrdering::Amd, params)
         .unwrap()
         .len_val();
-    let on_scalars = analyse(&pattern, None).unwrap().len_val();
     let ratio = on_nodes as f64 / on_scalars as f64;
     eprintln!("factor entries: node graph {on_nodes}, scalar matrix {on_scalars} ({ratio:.4})");
     assert!((ratio - 1.0).abs() < 0.02, "ratio {ratio}");
@@ -111,4 +118,48 @@ fn nested_dissection_numbers_every_node_once_and_fills_a_lattice_well_below_mini
         ratio < 0.9,
         "nested dissection fills {ratio:.3} of minimum degree's factor"
     );
+}
+
+#[test]
+fn the_factor_in_any_elimination_order_solves_the_system_in_the_bodys_numbering() {
+    // faer is handed the matrix already permuted (one triangle, in elimination
+    // order), and the solve permutes in and out itself: a wrong permutation leaves
+    // errors of order one (the solution's own size).
+    use crate::boxed;
+    use bevy_fracture::sim::MassModel;
+    use bevy_fracture::sim::fem::{LinearSolver, SymMatrix, SystemSolver};
+    for (mesh, supernodal) in [
+        (boxed([1.0, 0.5, 0.5], [3, 2, 2]), false),
+        (boxed([1.0, 0.5, 0.5], [8, 4, 4]), true),
+    ] {
+        let settings = BodySettings {
+            mass: MassModel::Consistent,
+            ..Default::default()
+        };
+        let body = Body::new(mesh, ElasticMaterial::new(1e7, 0.3, 1000.0), settings).unwrap();
+        let pattern = body.stiffness().pattern.clone();
+        let n = pattern.nodes;
+        // A = M + Δt² K at Δt = 1 ms: what a step solves.
+        let mut a = SymMatrix::zeros(pattern.clone());
+        for (k, v) in a.values.iter_mut().enumerate() {
+            *v = body.mass_matrix().values[k] + 1e-6 * body.stiffness().values[k];
+        }
+        let x_true: Vec<f64> = (0..3 * n).map(|i| ((i * 7919) % 101) as f64 / 50.0 - 1.0).collect();
+        let mut b = vec![0.0; 3 * n];
+        a.mul_vec(&x_true, &mut b);
+        let orders = [
+            ("nested dissection", nested_dissection(body.mesh().nodes(), &pattern)),
+            ("minimum degree", minimum_degree(&pattern).unwrap()),
+            ("reversed", (0..n as u32).rev().collect()),
+        ];
+        for (name, order) in orders {
+            let analysis = analyse(&pattern, &order).unwrap();
+            assert_eq!(analysis.is_supernodal(), supernodal, "{name}: {n} nodes");
+            let solver = SystemSolver::new(&a, LinearSolver::Direct, Some(&analysis)).unwrap();
+            let mut x = vec![0.0; 3 * n];
+            solver.solve(&a, &b, &mut x).unwrap();
+            let err = x.iter().zip(&x_true).map(|(p, q)| (p - q).abs()).fold(0.0, f64::max);
+            assert!(err < 1e-10, "{name}, {n} nodes: error {err:e}");
+        }
+    }
 }

@@ -14,7 +14,7 @@ pub use element::{
 };
 pub use ordering::{block_fill, dof_permutation, minimum_degree, nested_dissection};
 pub(crate) use solver::pcg;
-pub use solver::{FillOrdering, LinearSolver, SolveError, SymbolicFactor, SystemSolver, analyse};
+pub use solver::{Analysis, FillOrdering, LinearSolver, SolveError, SymbolicFactor, SystemSolver, analyse};
 pub use sparse::{BlockPattern, SymMatrix};
 
 /// How element forces are computed.

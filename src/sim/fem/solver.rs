@@ -5,10 +5,10 @@
 use std::sync::Arc;
 
 use faer::dyn_stack::{MemBuffer, MemStack};
-use faer::perm::PermRef;
 use faer::sparse::linalg::SupernodalThreshold;
 use faer::sparse::linalg::cholesky::{
-    CholeskySymbolicParams, LltRef, SymbolicCholesky, SymmetricOrdering, factorize_symbolic_cholesky,
+    CholeskySymbolicParams, LltRef, SymbolicCholesky, SymbolicCholeskyRaw, SymmetricOrdering,
+    factorize_symbolic_cholesky,
 };
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
 use faer::{Conj, MatMut, Side};
@@ -81,38 +81,164 @@ pub enum FillOrdering {
     MinimumDegree,
 }
 
-/// The symbolic Cholesky analysis of a pattern (ordering, elimination tree,
-/// supernodes): computed once, shared by every numeric factorisation on it.
-pub type SymbolicFactor = Arc<SymbolicCholesky<usize>>;
+/// The symbolic Cholesky analysis of a pattern in a node order (elimination tree,
+/// supernodes), computed once and shared by every numeric factorisation on it.
+///
+/// faer is handed the matrix already permuted, one triangle of it, in the order
+/// eliminated: it would otherwise permute the full matrix itself in every analysis
+/// and every numeric factorisation (an entry at a time, both triangles read), and
+/// the permuted triangle is made here a node block at a time (measured on the 100K
+/// explode: faer's permutation was 6 % of the run's CPU time).
+#[derive(Debug)]
+pub struct Analysis {
+    symbolic: SymbolicCholesky<u32>,
+    /// `fwd[k]` is the degree of freedom eliminated `k`-th.
+    fwd: Vec<u32>,
+    /// The permuted triangle the numeric factorisation reads (the lower for a
+    /// supernodal factor, the upper for a simplicial one): its pattern, and for each
+    /// entry where it is in the full matrix's values.
+    side: Side,
+    col_ptr: Vec<u32>,
+    row_idx: Vec<u32>,
+    source: Vec<u32>,
+}
 
-/// Computes the symbolic factor of `pattern`'s matrices; `dof_order` is a fill-reducing
-/// permutation `(forward, inverse)`, or `None` for minimum degree.
-pub fn analyse(
+impl Analysis {
+    /// Stored entries of the numeric factor.
+    pub fn len_val(&self) -> usize {
+        self.symbolic.len_val()
+    }
+
+    /// Whether the factor is supernodal (else simplicial).
+    pub fn is_supernodal(&self) -> bool {
+        matches!(self.symbolic.raw(), SymbolicCholeskyRaw::Supernodal(_))
+    }
+
+    /// Overwrites the `columns` right-hand sides in `x` (column-major) with the
+    /// solutions of `L Lᵀ` in the original numbering.
+    fn solve_in_place(&self, values: &[Real], x: &mut [Real], columns: usize) {
+        let n = self.fwd.len();
+        let par = solve_parallelism();
+        let mut permuted = vec![0.0; n * columns];
+        for (p, x) in permuted.chunks_exact_mut(n).zip(x.chunks_exact(n)) {
+            for (p, &old) in p.iter_mut().zip(&self.fwd) {
+                *p = x[old as usize];
+            }
+        }
+        let mut mem = MemBuffer::new(self.symbolic.solve_in_place_scratch::<Real>(columns, par));
+        LltRef::new(&self.symbolic, values).solve_in_place_with_conj(
+            Conj::No,
+            MatMut::from_column_major_slice_mut(&mut permuted, n, columns),
+            par,
+            MemStack::new(&mut mem),
+        );
+        for (p, x) in permuted.chunks_exact(n).zip(x.chunks_exact_mut(n)) {
+            for (&p, &old) in p.iter().zip(&self.fwd) {
+                x[old as usize] = p;
+            }
+        }
+    }
+}
+
+/// The shared symbolic analysis of a pattern.
+pub type SymbolicFactor = Arc<Analysis>;
+
+/// One triangle (`lower`, else upper) of `pattern`'s matrices permuted to the node
+/// order `order` (`order[k]` the node eliminated `k`-th), as CSC column pointers and
+/// sorted row indices, with (if `with_source`) each entry's index in the full
+/// pattern's values.
+fn permuted_triangle(
     pattern: &super::BlockPattern,
-    dof_order: Option<&(Vec<usize>, Vec<usize>)>,
-) -> Result<SymbolicFactor, SolveError> {
-    let sym =
-        SymbolicSparseColMatRef::new_checked(pattern.dim(), pattern.dim(), &pattern.col_ptr, None, &pattern.row_idx);
-    let ordering = match dof_order {
-        Some((fwd, inv)) => SymmetricOrdering::Custom(PermRef::new_checked(fwd, inv, pattern.dim())),
-        None => SymmetricOrdering::Amd,
-    };
+    order: &[u32],
+    lower: bool,
+    with_source: bool,
+) -> (Vec<u32>, Vec<u32>, Vec<u32>) {
+    let n = pattern.nodes;
+    let mut rank = vec![0u32; n];
+    for (k, &node) in order.iter().enumerate() {
+        rank[node as usize] = k as u32;
+    }
+    // Each node's half of its neighbours, nine entries a block, six on the diagonal.
+    let half = (pattern.nnz() + 3 * n) / 2;
+    let mut col_ptr = Vec::with_capacity(3 * n + 1);
+    let mut row_idx = Vec::with_capacity(half);
+    let mut source = Vec::with_capacity(if with_source { half } else { 0 });
+    col_ptr.push(0u32);
+    let mut near: Vec<(u32, u32)> = Vec::new();
+    for (k, &j) in order.iter().enumerate() {
+        let k = k as u32;
+        near.clear();
+        near.extend(
+            pattern
+                .neighbours(j)
+                .iter()
+                .enumerate()
+                .map(|(slot, &i)| (rank[i as usize], slot as u32))
+                .filter(|&(r, _)| if lower { r >= k } else { r <= k }),
+        );
+        near.sort_unstable();
+        for c in 0..3u32 {
+            let base = pattern.col_ptr[3 * j as usize + c as usize] as u32;
+            for &(i, slot) in &near {
+                for r in 0..3u32 {
+                    if i == k && (if lower { r < c } else { r > c }) {
+                        continue;
+                    }
+                    row_idx.push(3 * i + r);
+                    if with_source {
+                        source.push(base + 3 * slot + r);
+                    }
+                }
+            }
+            col_ptr.push(row_idx.len() as u32);
+        }
+    }
+    (col_ptr, row_idx, source)
+}
+
+/// The symbolic factor of `pattern`'s matrices with the nodes eliminated in `order`
+/// (`order[k]` the node eliminated `k`-th: a fill-reducing order such as
+/// [`nested_dissection`](super::nested_dissection) or
+/// [`minimum_degree`](super::minimum_degree)).
+pub fn analyse(pattern: &super::BlockPattern, order: &[u32]) -> Result<SymbolicFactor, SolveError> {
+    let dim = pattern.dim();
+    if order.len() != pattern.nodes || dim > u32::MAX as usize / 2 || pattern.nnz() > u32::MAX as usize {
+        return Err(SolveError::Factorization(format!(
+            "an order of {} nodes for {} (or a pattern past 32-bit indices)",
+            order.len(),
+            pattern.nodes
+        )));
+    }
+    let fwd: Vec<u32> = order.iter().flat_map(|&i| [3 * i, 3 * i + 1, 3 * i + 2]).collect();
+    // faer's analysis reads the upper triangle.
+    let (col_ptr, row_idx, _) = permuted_triangle(pattern, order, false, false);
+    let sym = SymbolicSparseColMatRef::new_checked(dim, dim, &col_ptr, None, &row_idx);
     // Supernodal from `SUPERNODAL_DIM` on: faer picks the simplicial factorisation
     // where the factor's flops per entry are few (under 40), as on bodies fracture made
     // (cracks cut the graph, so little fills in), but a node's three degrees of freedom
     // make every supernode three columns wide or more and there the supernodal kernels
     // win (see `SUPERNODAL_DIM`).
     let params = CholeskySymbolicParams {
-        supernodal_flop_ratio_threshold: if pattern.dim() >= SUPERNODAL_DIM {
+        supernodal_flop_ratio_threshold: if dim >= SUPERNODAL_DIM {
             SupernodalThreshold::FORCE_SUPERNODAL
         } else {
             SupernodalThreshold::AUTO
         },
         ..Default::default()
     };
-    factorize_symbolic_cholesky(sym, Side::Lower, ordering, params)
-        .map(Arc::new)
-        .map_err(|e| SolveError::Factorization(format!("{e:?}")))
+    let symbolic = factorize_symbolic_cholesky(sym, Side::Upper, SymmetricOrdering::Identity, params)
+        .map_err(|e| SolveError::Factorization(format!("{e:?}")))?;
+    // The supernodal factorisation reads the lower triangle, the simplicial the upper.
+    let lower = matches!(symbolic.raw(), SymbolicCholeskyRaw::Supernodal(_));
+    let (col_ptr, row_idx, source) = permuted_triangle(pattern, order, lower, true);
+    Ok(Arc::new(Analysis {
+        symbolic,
+        fwd,
+        side: if lower { Side::Lower } else { Side::Upper },
+        col_ptr,
+        row_idx,
+        source,
+    }))
 }
 
 /// Systems of at least this many degrees of freedom are factored supernodally whatever
@@ -146,29 +272,29 @@ impl SystemSolver {
                 let symbolic = symbolic
                     .ok_or_else(|| SolveError::Factorization("no symbolic analysis".into()))?
                     .clone();
-                let p = &a.pattern;
-                let sym = SymbolicSparseColMatRef::new_checked(p.dim(), p.dim(), &p.col_ptr, None, &p.row_idx);
-                let mat = SparseColMatRef::new(sym, &a.values);
+                let dim = a.pattern.dim();
+                let permuted: Vec<Real> = symbolic.source.iter().map(|&k| a.values[k as usize]).collect();
+                let sym = SymbolicSparseColMatRef::new_checked(dim, dim, &symbolic.col_ptr, None, &symbolic.row_idx);
+                let mat = SparseColMatRef::new(sym, &permuted);
                 let mut values = Vec::new();
                 values
                     .try_reserve_exact(symbolic.len_val())
                     .map_err(|_| SolveError::Factorization("out of memory".into()))?;
                 values.resize(symbolic.len_val(), 0.0);
                 let par = factor_parallelism(symbolic.len_val());
-                let mut mem =
-                    MemBuffer::try_new(symbolic.factorize_numeric_llt_scratch::<Real>(par, Default::default()))
-                        .map_err(|_| SolveError::Factorization("out of memory".into()))?;
-                symbolic
-                    .factorize_numeric_llt(
-                        &mut values,
-                        mat,
-                        Side::Lower,
-                        Default::default(),
-                        par,
-                        MemStack::new(&mut mem),
-                        Default::default(),
-                    )
-                    .map_err(|_| SolveError::NotPositiveDefinite)?;
+                let f = &symbolic.symbolic;
+                let mut mem = MemBuffer::try_new(f.factorize_numeric_llt_scratch::<Real>(par, Default::default()))
+                    .map_err(|_| SolveError::Factorization("out of memory".into()))?;
+                f.factorize_numeric_llt(
+                    &mut values,
+                    mat,
+                    symbolic.side,
+                    Default::default(),
+                    par,
+                    MemStack::new(&mut mem),
+                    Default::default(),
+                )
+                .map_err(|_| SolveError::NotPositiveDefinite)?;
                 Ok(Self::Direct { symbolic, values })
             }
             LinearSolver::ConjugateGradient {
@@ -259,16 +385,7 @@ impl SystemSolver {
     pub(crate) fn inverse_columns(&self, a: &SymMatrix, x: &mut [Real], columns: usize) {
         let n = a.pattern.dim();
         match self {
-            Self::Direct { symbolic, values } => {
-                let par = solve_parallelism();
-                let mut mem = MemBuffer::new(symbolic.solve_in_place_scratch::<Real>(columns, par));
-                LltRef::new(symbolic, values).solve_in_place_with_conj(
-                    Conj::No,
-                    MatMut::from_column_major_slice_mut(x, n, columns),
-                    par,
-                    MemStack::new(&mut mem),
-                );
-            }
+            Self::Direct { symbolic, values } => symbolic.solve_in_place(values, x, columns),
             Self::Cg {
                 inv_diag,
                 tolerance,
@@ -289,15 +406,7 @@ impl SystemSolver {
 
     fn apply_inverse(&self, x: &mut [Real]) {
         if let Self::Direct { symbolic, values } = self {
-            let n = x.len();
-            let par = solve_parallelism();
-            let mut mem = MemBuffer::new(symbolic.solve_in_place_scratch::<Real>(1, par));
-            LltRef::new(symbolic, values).solve_in_place_with_conj(
-                Conj::No,
-                MatMut::from_column_major_slice_mut(x, n, 1),
-                par,
-                MemStack::new(&mut mem),
-            );
+            symbolic.solve_in_place(values, x, 1);
         }
     }
 }

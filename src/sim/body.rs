@@ -907,23 +907,44 @@ impl Body {
             Damping::Rayleigh { alpha, beta } => (1.0 + dt * alpha, dt * beta + dt * dt, 0.0),
         };
         let p = &self.pattern;
-        let mut a = SymMatrix::zeros(p.clone());
+        // Entry by entry, `c_K K` and then the diagonal's terms: the pattern's position
+        // of each diagonal entry is found per column (its three rows are one block).
+        let mut values: Vec<Real> = match &self.mass {
+            Some(mass) => mass
+                .values
+                .iter()
+                .zip(&self.stiffness.values)
+                .map(|(m, k)| cm * m + ck * k)
+                .collect(),
+            None => self.stiffness.values.iter().map(|k| ck * k).collect(),
+        };
+        let any_pinned = self.has_pinned_nodes();
         for col in 0..p.dim() {
-            for k in p.col_ptr[col]..p.col_ptr[col + 1] {
-                let row = p.row_idx[k];
-                a.values[k] = if self.pinned[row] || self.pinned[col] {
-                    if row == col { 1.0 } else { 0.0 }
-                } else {
-                    let m = match &self.mass {
-                        Some(mass) => mass.values[k],
-                        None if row == col => self.node_mass[row / 3],
-                        None => 0.0,
-                    };
-                    cm * m + ck * self.stiffness.values[k] + if row == col { ci } else { 0.0 }
-                };
+            let range = p.col_ptr[col]..p.col_ptr[col + 1];
+            let diagonal = range.start + p.row_idx[range.clone()].partition_point(|&r| r < col);
+            if any_pinned && self.pinned[col] {
+                values[range].iter_mut().for_each(|v| *v = 0.0);
+                values[diagonal] = 1.0;
+                continue;
             }
+            if any_pinned {
+                for k in range {
+                    if self.pinned[p.row_idx[k]] {
+                        values[k] = 0.0;
+                    }
+                }
+            }
+            // In the order the terms were always summed: `c_M m + c_K k`, then `c_I`.
+            let d = &mut values[diagonal];
+            if self.mass.is_none() {
+                *d += cm * self.node_mass[col / 3];
+            }
+            *d += ci;
         }
-        a
+        SymMatrix {
+            pattern: p.clone(),
+            values,
+        }
     }
 
     /// Builds the system matrix for `dt` and factors it (or prepares CG).

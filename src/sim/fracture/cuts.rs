@@ -550,8 +550,15 @@ fn edge_index(a: usize, b: usize) -> usize {
 
 /// [`EdgeCuts::piece_count`] of an element whose edges are cut as `pattern`.
 fn piece_count_of(cut: &[bool; 6]) -> usize {
+    piece_masks(cut).1
+}
+
+/// The material pieces of an element whose edges [`TET_EDGES`] are cut where `cut`
+/// says, as masks of their local nodes (bits 0–3) in order of their smallest node
+/// (the order of [`EdgeCuts::pieces`]), and how many there are.
+pub(super) fn piece_masks(cut: &[bool; 6]) -> ([u8; 4], usize) {
     if *cut == [false; 6] {
-        return 1;
+        return ([0b1111, 0, 0, 0], 1);
     }
     let mut root = [0u8, 1, 2, 3];
     // Each node takes the least label across its uncut edges; every pass carries
@@ -564,7 +571,16 @@ fn piece_count_of(cut: &[bool; 6]) -> usize {
             }
         }
     }
-    (0..4).filter(|&i| root[i] == i as u8).count()
+    // A piece's label is its smallest node, so labels in order are pieces in order.
+    let (mut masks, mut count) = ([0u8; 4], 0);
+    for label in 0..4u8 {
+        let mask = (0..4).filter(|&i| root[i] == label).fold(0u8, |m, i| m | (1 << i));
+        if mask != 0 {
+            masks[count] = mask;
+            count += 1;
+        }
+    }
+    (masks, count)
 }
 
 /// Whether all three edges of face `face` (local nodes) are cut under `pattern`.

@@ -299,7 +299,8 @@ pub struct Domain {
     /// The fine surface's clips in cut elements from earlier splits of this domain.
     clips: Kept<fine_clip::ClipCache>,
     /// The piece volumes of cut elements from earlier splits, with the cuts on the
-    /// element's edges they were found for ([`Domain::piece_volumes`]).
+    /// element's edges they were found for: a body that keeps cracking is split again
+    /// every step, and most of its cut elements are unchanged.
     volumes: Kept<PieceVolumes>,
     /// What the pieces of cut elements drew in earlier splits, with the cuts on the
     /// element's edges they were drawn for (see [`fractured_surface`]).
@@ -416,35 +417,22 @@ impl Domain {
         &self.root_element
     }
 
-    /// [`EdgeCuts::piece_volumes`] of element `e` under `cuts`, kept from an earlier
-    /// split while the cuts on its edges are the same (a body that keeps cracking is
-    /// split again every step, and most of its cut elements are unchanged).
-    pub(super) fn piece_volumes(&self, cuts: &EdgeCuts, e: usize) -> Option<Vec<Real>> {
-        self.piece_volumes_keeping(cuts, e, true)
-    }
-
-    /// [`Domain::piece_volumes`] of cuts that may be undone (a crack being tried):
-    /// taken from what is kept if it matches, but not kept, so it does not displace
-    /// the volumes the next split needs (on the 100K explode, where tries are undone
-    /// every step, this spares 104K of the 458K recomputations of kept volumes).
+    /// [`EdgeCuts::piece_volumes`] of element `e` under cuts that may be undone (a
+    /// crack being tried): taken from those a split kept (the domain's `volumes`) if
+    /// its cuts are the same, but not kept, so it does not displace the volumes the
+    /// next split needs (on the 100K explode, where tries are undone every step, this
+    /// spares 104K of the 458K recomputations of kept volumes).
     pub(super) fn tried_piece_volumes(&self, cuts: &EdgeCuts, e: usize) -> Option<Vec<Real>> {
-        self.piece_volumes_keeping(cuts, e, false)
-    }
-
-    fn piece_volumes_keeping(&self, cuts: &EdgeCuts, e: usize, keep: bool) -> Option<Vec<Real>> {
         let t = &self.mesh.tets()[e];
         let signature = cut_signature(cuts, t);
-        let mut kept = self.volumes.lock().unwrap_or_else(|e| e.into_inner());
+        let kept = self.volumes.lock().unwrap_or_else(|e| e.into_inner());
         if let Some((s, v)) = kept.get(&(e as u32))
             && *s == signature
         {
             return Some(v.clone());
         }
-        let volumes = cuts.piece_volumes(self.mesh.nodes(), t)?;
-        if keep {
-            kept.insert(e as u32, (signature, volumes.clone()));
-        }
-        Some(volumes)
+        drop(kept);
+        cuts.piece_volumes(self.mesh.nodes(), t)
     }
 
     /// The original elements around each node.
@@ -639,34 +627,40 @@ pub(crate) fn split_domain_with<R: Send, S: Send>(
     // 1. Replicas: (element, local nodes of its piece as bits, material fraction).
     let mut replicas: Vec<(usize, u8, Real)> = Vec::with_capacity(mesh.tet_count());
     let mut first_replica = Vec::with_capacity(mesh.tet_count() + 1);
+    // Each element's cuts are read once (its six edges' parameters), and the kept
+    // piece volumes are locked once for all of them: a large body re-split for a few
+    // newly cut elements spent most of this step looking its cuts up again.
+    let mut kept = domain.volumes.lock().unwrap_or_else(|e| e.into_inner());
     for (e, t) in tets.iter().enumerate() {
         first_replica.push(replicas.len());
         let own = domain.owned[e];
         let base = mesh.material_fraction(e);
         let share = base * domain.share[e];
-        if cuts.piece_count(t) == 1 {
+        let signature = cut_signature(cuts, t);
+        let (masks, count) = super::cuts::piece_masks(&signature.map(|s| s != UNCUT));
+        if count == 1 {
             replicas.push((e, 0b1111, share));
             continue;
         }
-        let pieces = cuts.pieces(t);
+        let entry = kept.entry(e as u32).or_insert_with(|| ([UNCUT; 6], Vec::new()));
+        if entry.0 != signature {
+            let Some(volumes) = cuts.piece_volumes(mesh.nodes(), t) else {
+                kept.remove(&(e as u32));
+                return Err(SplitError::EmptyPiece { element: e });
+            };
+            *entry = (signature, volumes);
+        }
         // The owned pieces divide the owned share by their volumes.
-        let vols = domain
-            .piece_volumes(cuts, e)
-            .ok_or(SplitError::EmptyPiece { element: e })?;
-        let mine: Vec<(u8, Real)> = pieces
-            .iter()
-            .zip(vols)
-            .map(|(p, v)| (mask_of(p), v))
-            .filter(|&(m, _)| m & own == m)
-            .collect();
-        let total: Real = mine.iter().map(|&(_, v)| v).sum();
-        for (m, vol) in mine {
+        let mine = || masks[..count].iter().zip(&entry.1).filter(|&(&m, _)| m & own == m);
+        let total: Real = mine().map(|(_, v)| v).sum();
+        for (&m, &vol) in mine() {
             if vol <= 0.0 || total <= 0.0 {
                 return Err(SplitError::EmptyPiece { element: e });
             }
             replicas.push((e, m, share * vol / total));
         }
     }
+    drop(kept);
     first_replica.push(replicas.len());
     // 2. Glue replicas across shared faces where their material meets.
     let mut parent: Vec<u32> = (0..(4 * replicas.len()) as u32).collect();

@@ -224,9 +224,12 @@ struct System {
     /// A corotational body's element rotations the factor's matrix was assembled
     /// with (before `turned`), for [`CorotatedSystem::Lagged`]; empty otherwise.
     rotations: Vec<UnitQuaternion<Real>>,
-    /// Per element, the least `|q · q_f|` (the cosine of half the angle between its
-    /// rotation `q` and the factor's `q_f`) a lagged step accepts.
-    least_dot: Vec<Real>,
+    /// Per element, the largest sine of half the angle between its rotation and the
+    /// factor's a lagged step accepts. (Sines, not cosines: the limits of stiff
+    /// bodies, ~10⁻⁹ rad for glass, are below what a cosine resolves — cos(θ/2) is 1
+    /// to double precision for θ under ~3·10⁻⁸ — so a test by `|q · q_f|` against
+    /// them passed or failed by round-off.)
+    most_half_sine: Vec<Real>,
 }
 
 impl System {
@@ -957,7 +960,7 @@ impl Body {
             solver,
             turned: UnitQuaternion::identity(),
             rotations: Vec::new(),
-            least_dot: Vec::new(),
+            most_half_sine: Vec::new(),
         });
         self.factor_generation += 1;
         Ok(())
@@ -1244,10 +1247,10 @@ impl Body {
             && let (Some(c), CorotatedSystem::Lagged { max_drift }) = (&corotated, self.settings.corotated)
         {
             // A lagged step compares its rotations with the new factor's.
-            let least_dot = self.lag_limits(dt, max_drift);
+            let most_half_sine = self.lag_limits(dt, max_drift);
             let system = self.system.as_mut().expect("built above");
             system.rotations.clone_from(&c.rotations);
-            system.least_dot = least_dot;
+            system.most_half_sine = most_half_sine;
         }
         Ok(Predicted {
             v,
@@ -1338,7 +1341,7 @@ impl Body {
         (error * bound <= FREE_FLIGHT_TOLERANCE.powi(2) * speed).then_some(guess)
     }
 
-    /// Per element, the cosine of half the largest rotation away from the factor's a
+    /// Per element, the sine of half the largest rotation away from the factor's a
     /// lagged step at `dt` takes: `max_drift`, or less where the element is stiff
     /// against its mass at this step. A lagged matrix misplaces about `2 θ` of each
     /// element's implicit stiffness `c_K k_e` (`c_K = Δt² + Δt β`, `k_e` its largest
@@ -1360,8 +1363,9 @@ impl Body {
             .map(|shape| {
                 let gradients: Real = shape.grads.iter().map(|g| g.norm_squared()).sum();
                 let stable = LAG_STABILITY * rho / (4.0 * 2.0 * ck * modulus * gradients).max(Real::MIN_POSITIVE);
-                // |q₁ · q₂| = cos(θ/2) for the angle θ between two rotations.
-                (0.5 * max_drift.min(stable).clamp(0.0, std::f64::consts::PI)).cos()
+                // The rotation between two is a turn by θ about an axis: its
+                // quaternion's vector part has length sin(θ/2).
+                (0.5 * max_drift.min(stable).clamp(0.0, std::f64::consts::PI)).sin()
             })
             .collect()
     }
@@ -1377,8 +1381,8 @@ impl Body {
             .rotations
             .iter()
             .zip(rotations)
-            .zip(&system.least_dot)
-            .all(|((f, r), least)| (system.turned * f).coords.dot(&r.coords).abs() >= *least)
+            .zip(&system.most_half_sine)
+            .all(|((f, r), most)| (system.turned * f).rotation_to(r).imag().norm() <= *most)
     }
 
     /// The second half of a step: takes `predicted`'s velocities (adjusted by

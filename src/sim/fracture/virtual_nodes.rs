@@ -159,25 +159,33 @@ impl SplitMesh {
         let mut sub_element = vec![NONE; parent_tets.len()];
         let mut scratch = PartScratch::for_split(self);
         let s = self.mesh.surface();
-        let mut by_replica: Vec<Vec<u32>> = vec![Vec::new(); self.mesh.tet_count()];
-        for (ti, tri) in s.triangles.iter().enumerate() {
-            by_replica[s.vertex_tet[tri[0] as usize] as usize].push(ti as u32);
+        // Each fragment's triangles (all of a triangle's vertices lie in replicas of
+        // one fragment), in this split's order: one counting sort of them all.
+        let mut fragment_of = vec![0u32; self.mesh.tet_count()];
+        for (f, replicas) in self.fragments.iter().enumerate() {
+            for &r in replicas {
+                fragment_of[r as usize] = f as u32;
+            }
         }
+        let (by_fragment, start) = crate::sim::bucket_by(
+            self.fragments.len(),
+            || {
+                s.triangles
+                    .iter()
+                    .enumerate()
+                    .map(|(ti, tri)| (fragment_of[s.vertex_tet[tri[0] as usize] as usize], ti as u32))
+            },
+            |&(f, _)| f as usize,
+        );
         let mut out = Vec::with_capacity(subs.len());
-        for ((sub, _, elements), replicas) in subs.iter().zip(&self.fragments) {
+        for (f, ((sub, _, elements), replicas)) in subs.iter().zip(&self.fragments).enumerate() {
             for (l, &e) in elements.iter().enumerate() {
                 sub_element[e as usize] = l as u32;
                 for (&g, &n) in parent_tets[e as usize].iter().zip(&sub.mesh.tets()[l]) {
                     sub_node[g as usize] = n;
                 }
             }
-            // The fragment's triangles (all of a triangle's vertices lie in replicas of
-            // one fragment), in this split's order.
-            let mut mine: Vec<u32> = replicas
-                .iter()
-                .flat_map(|&r| by_replica[r as usize].iter().copied())
-                .collect();
-            mine.sort_unstable();
+            let mine: Vec<u32> = by_fragment[start[f]..start[f + 1]].iter().map(|&(_, t)| t).collect();
             let part = self.part(replicas, Some(&mine), &mut scratch);
             let node_origin = part
                 .copies
@@ -327,14 +335,23 @@ impl<T: Default> Clone for Kept<T> {
 }
 
 impl<V: Clone> Kept<HashMap<u32, V>> {
-    /// What is kept for `elements` (of this domain), keyed by their places in that
-    /// list: the share of a fragment's domain made of them.
-    fn carried(&self, elements: &[u32]) -> Self {
-        let kept = self.lock().unwrap_or_else(|e| e.into_inner());
+    /// What is kept in `kept` for `elements` (of this domain), keyed by their places
+    /// in that list: the share of a fragment's domain made of them. An element's entry
+    /// is moved out when `last(element)` (no other fragment takes it), else copied:
+    /// a large body breaking a few fragments off hands its remnant tens of thousands
+    /// of drawings, and copying them was most of the fragments' domains' making.
+    fn carried(kept: &mut HashMap<u32, V>, elements: &[u32], mut last: impl FnMut(u32) -> bool) -> Self {
         let share = elements
             .iter()
             .enumerate()
-            .filter_map(|(l, e)| kept.get(e).map(|v| (l as u32, v.clone())))
+            .filter_map(|(l, &e)| {
+                let v = if last(e) {
+                    kept.remove(&e)
+                } else {
+                    kept.get(&e).cloned()
+                };
+                v.map(|v| (l as u32, v))
+            })
             .collect();
         Self(std::sync::Mutex::new(share))
     }
@@ -462,6 +479,24 @@ impl Domain {
         let mut local_element = vec![NONE; n];
         let mut local_node = vec![NONE; self.mesh.node_count()];
         let mut out = Vec::with_capacity(split.fragments.len());
+        // How many fragments hold material of each element: the last to take an
+        // element's kept volumes and drawings takes them from this domain (a cache: the
+        // domain is replaced by the fragments' and only ever loses what it would
+        // recompute).
+        let mut holders = vec![0u32; n];
+        for replicas in &split.fragments {
+            let mut last = NONE;
+            for &r in replicas {
+                let e = split.element_origin[r as usize];
+                // A fragment's replicas of one element are consecutive.
+                if e != last {
+                    holders[e as usize] += 1;
+                    last = e;
+                }
+            }
+        }
+        let mut volumes = self.volumes.lock().unwrap_or_else(|e| e.into_inner());
+        let mut drawings = self.drawings.lock().unwrap_or_else(|e| e.into_inner());
         for replicas in &split.fragments {
             let mut elements: Vec<u32> = Vec::new();
             let mut owned: Vec<u8> = Vec::new();
@@ -553,7 +588,11 @@ impl Domain {
             // The parent's piece volumes and drawings of these elements: the fragment's
             // first split meets the same cuts on them (its elements keep their local
             // node order).
-            let (kept_volumes, kept_drawings) = (self.volumes.carried(&elements), self.drawings.carried(&elements));
+            for &e in &elements {
+                holders[e as usize] -= 1;
+            }
+            let kept_volumes = Kept::carried(&mut volumes, &elements, |e| holders[e as usize] == 0);
+            let kept_drawings = Kept::carried(&mut drawings, &elements, |e| holders[e as usize] == 0);
             let surface = EmbeddedSurface::default();
             let fraction = elements
                 .iter()

@@ -71,46 +71,71 @@ pub struct CrackCandidate {
 
 /// The face neighbours of every element (elements sharing a triangle with it).
 pub fn element_neighbours(mesh: &TetMesh) -> Vec<Vec<u32>> {
-    let face = |t: &[u32; 4], skip: usize| {
-        let mut f = [0u32; 3];
-        let mut k = 0;
-        for (i, &n) in t.iter().enumerate() {
-            if i != skip {
-                f[k] = n;
-                k += 1;
+    let nb = Neighbours::new(mesh);
+    (0..mesh.tet_count()).map(|e| nb.of(e).to_vec()).collect()
+}
+
+/// Each element's face neighbours in one list (compressed rows): a shattered body
+/// has tens of thousands of elements, and a list each was an allocation each, made
+/// and freed at every re-split.
+#[derive(Debug, Clone, Default)]
+struct Neighbours {
+    start: Vec<u32>,
+    list: Vec<u32>,
+}
+
+impl Neighbours {
+    fn new(mesh: &TetMesh) -> Self {
+        let face = |t: &[u32; 4], skip: usize| {
+            let mut f = [0u32; 3];
+            let mut k = 0;
+            for (i, &n) in t.iter().enumerate() {
+                if i != skip {
+                    f[k] = n;
+                    k += 1;
+                }
+            }
+            f.sort_unstable();
+            f
+        };
+        // Faces with their element, bucketed by their lowest node, each bucket then
+        // sorted: the order one sort of all of them would give.
+        let faces = || {
+            mesh.tets()
+                .iter()
+                .enumerate()
+                .flat_map(move |(e, t)| (0..4).map(move |skip| (face(t, skip), e as u32)))
+        };
+        let (mut faces, start) = crate::sim::bucket_by(mesh.node_count(), faces, |(f, _)| f[0] as usize);
+        // Each element's neighbours in the order they are met.
+        let mut pairs = Vec::new();
+        for n in 0..mesh.node_count() {
+            let bucket = &mut faces[start[n]..start[n + 1]];
+            bucket.sort_unstable();
+            for w in bucket.windows(2) {
+                if w[0].0 == w[1].0 {
+                    pairs.push((w[0].1, w[1].1));
+                    pairs.push((w[1].1, w[0].1));
+                }
             }
         }
-        f.sort_unstable();
-        f
-    };
-    // Faces with their element, bucketed by their lowest node, each bucket then
-    // sorted: the order one sort of all of them would give.
-    let faces = || {
-        mesh.tets()
-            .iter()
-            .enumerate()
-            .flat_map(move |(e, t)| (0..4).map(move |skip| (face(t, skip), e as u32)))
-    };
-    let (mut faces, start) = crate::sim::bucket_by(mesh.node_count(), faces, |(f, _)| f[0] as usize);
-    let mut out = vec![Vec::new(); mesh.tet_count()];
-    for n in 0..mesh.node_count() {
-        let bucket = &mut faces[start[n]..start[n + 1]];
-        bucket.sort_unstable();
-        for w in bucket.windows(2) {
-            if w[0].0 == w[1].0 {
-                out[w[0].1 as usize].push(w[1].1);
-                out[w[1].1 as usize].push(w[0].1);
-            }
+        let (sorted, start) = crate::sim::bucket_by(mesh.tet_count(), || pairs.iter().copied(), |&(e, _)| e as usize);
+        Self {
+            start: start.into_iter().map(|s| s as u32).collect(),
+            list: sorted.into_iter().map(|(_, n)| n).collect(),
         }
     }
-    out
+
+    fn of(&self, e: usize) -> &[u32] {
+        &self.list[self.start[e] as usize..self.start[e + 1] as usize]
+    }
 }
 
 /// The criterion's state for one body: neighbours, strengths, the time-smoothed stress.
 #[derive(Debug, Clone)]
 pub struct StressField {
     criterion: CrackCriterion,
-    neighbours: Vec<Vec<u32>>,
+    neighbours: Neighbours,
     volumes: Vec<Real>,
     strength: Vec<Real>,
     /// The least of `strength`, Pa.
@@ -149,16 +174,15 @@ impl StressField {
                     .collect()
             }
         };
-        let neighbours = element_neighbours(mesh);
+        let neighbours = Neighbours::new(mesh);
         let volumes: Vec<Real> = (0..mesh.tet_count())
             .map(|e| mesh.tet_volume(e) * mesh.material_fraction(e))
             .collect();
         Self {
             weakest: strength.iter().copied().fold(Real::INFINITY, Real::min),
             criterion,
-            neighbour_volume: neighbours
-                .iter()
-                .map(|nb| nb.iter().map(|&n| volumes[n as usize]).sum())
+            neighbour_volume: (0..mesh.tet_count())
+                .map(|e| neighbours.of(e).iter().map(|&n| volumes[n as usize]).sum())
                 .collect(),
             neighbours,
             volumes,
@@ -231,7 +255,7 @@ impl StressField {
             (&self.neighbours, &self.volumes, &self.neighbour_volume, &self.strength);
         // Own stress blended with the face neighbours' volume-weighted mean.
         let blended = |e: usize| -> Mat3 {
-            let nb = &neighbours[e];
+            let nb = neighbours.of(e);
             if nb.is_empty() || around[e] <= 0.0 || w == 0.0 {
                 return raw[e];
             }
@@ -280,7 +304,7 @@ impl StressField {
         // reads nine.
         (0..raw.len())
             .filter(|&e| {
-                let nb = &neighbours[e];
+                let nb = neighbours.of(e);
                 let bound = if nb.is_empty() || around[e] <= 0.0 || w == 0.0 {
                     norms[e]
                 } else {

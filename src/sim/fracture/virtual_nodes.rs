@@ -317,11 +317,41 @@ pub struct Domain {
 
 /// Per cut element, the cut parameters on its six edges ([`cut_signature`]) and, per
 /// piece (its local nodes as bits) drawn under them, its [`Drawing`].
-type Drawings = HashMap<u32, ([u64; 6], Vec<(u8, Drawing)>)>;
+type Drawings = PerElement<([u64; 6], Vec<(u8, Drawing)>)>;
 
 /// Per cut element, the cut parameters on its six edges (bits; `u64::MAX` uncut) and
 /// its pieces' volumes under them, m³.
-type PieceVolumes = HashMap<u32, ([u64; 6], Vec<Real>)>;
+type PieceVolumes = PerElement<([u64; 6], Vec<Real>)>;
+
+/// Something kept per element of a domain, in element order: a split reads its
+/// elements' entries one after another (as a map by element, each lookup was a cache
+/// miss, a large share of drawing a 56K-element remnant's surface).
+#[derive(Debug)]
+struct PerElement<V>(Vec<Option<V>>);
+
+impl<V> Default for PerElement<V> {
+    fn default() -> Self {
+        Self(Vec::new())
+    }
+}
+
+impl<V> PerElement<V> {
+    fn get(&self, e: u32) -> Option<&V> {
+        self.0.get(e as usize)?.as_ref()
+    }
+
+    /// Element `e`'s entry, in a table made for `elements` elements.
+    fn slot(&mut self, e: u32, elements: usize) -> &mut Option<V> {
+        if self.0.len() < elements {
+            self.0.resize_with(elements, || None);
+        }
+        &mut self.0[e as usize]
+    }
+
+    fn take(&mut self, e: u32) -> Option<V> {
+        self.0.get_mut(e as usize)?.take()
+    }
+}
 
 /// What a domain keeps from one split for the next (a cache); a copy of the domain
 /// starts without it.
@@ -334,26 +364,18 @@ impl<T: Default> Clone for Kept<T> {
     }
 }
 
-impl<V: Clone> Kept<HashMap<u32, V>> {
+impl<V: Clone> Kept<PerElement<V>> {
     /// What is kept in `kept` for `elements` (of this domain), keyed by their places
     /// in that list: the share of a fragment's domain made of them. An element's entry
     /// is moved out when `last(element)` (no other fragment takes it), else copied:
     /// a large body breaking a few fragments off hands its remnant tens of thousands
     /// of drawings, and copying them was most of the fragments' domains' making.
-    fn carried(kept: &mut HashMap<u32, V>, elements: &[u32], mut last: impl FnMut(u32) -> bool) -> Self {
+    fn carried(kept: &mut PerElement<V>, elements: &[u32], mut last: impl FnMut(u32) -> bool) -> Self {
         let share = elements
             .iter()
-            .enumerate()
-            .filter_map(|(l, &e)| {
-                let v = if last(e) {
-                    kept.remove(&e)
-                } else {
-                    kept.get(&e).cloned()
-                };
-                v.map(|v| (l as u32, v))
-            })
+            .map(|&e| if last(e) { kept.take(e) } else { kept.get(e).cloned() })
             .collect();
-        Self(std::sync::Mutex::new(share))
+        Self(std::sync::Mutex::new(PerElement(share)))
     }
 }
 
@@ -443,7 +465,7 @@ impl Domain {
         let t = &self.mesh.tets()[e];
         let signature = cut_signature(cuts, t);
         let kept = self.volumes.lock().unwrap_or_else(|e| e.into_inner());
-        if let Some((s, v)) = kept.get(&(e as u32))
+        if let Some((s, v)) = kept.get(e as u32)
             && *s == signature
         {
             return Some(v.clone());
@@ -681,14 +703,15 @@ pub(crate) fn split_domain_with<R: Send, S: Send>(
             replicas.push((e, 0b1111, share));
             continue;
         }
-        let entry = kept.entry(e as u32).or_insert_with(|| ([UNCUT; 6], Vec::new()));
-        if entry.0 != signature {
+        let slot = kept.slot(e as u32, tets.len());
+        if slot.as_ref().is_none_or(|(s, _)| *s != signature) {
             let Some(volumes) = cuts.piece_volumes(mesh.nodes(), t) else {
-                kept.remove(&(e as u32));
+                *slot = None;
                 return Err(SplitError::EmptyPiece { element: e });
             };
-            *entry = (signature, volumes);
+            *slot = Some((signature, volumes));
         }
+        let entry = slot.as_ref().expect("filled just above");
         // The owned pieces divide the owned share by their volumes.
         let mine = || masks[..count].iter().zip(&entry.1).filter(|&(&m, _)| m & own == m);
         let total: Real = mine().map(|(_, v)| v).sum();
@@ -1121,7 +1144,7 @@ fn fractured_surface(
             fresh = draw_piece(cuts, x, &orig, mask, boundary);
             &fresh
         } else {
-            let (s, pieces) = kept.entry(e).or_default();
+            let (s, pieces) = kept.slot(e, mesh.tet_count()).get_or_insert_with(Default::default);
             if *s != signature {
                 *s = signature;
                 pieces.clear();

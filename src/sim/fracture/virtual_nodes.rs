@@ -212,7 +212,7 @@ impl SplitMesh {
             }
             let count = part.tets.len() as u32;
             out.push(SplitMesh {
-                mesh: TetMesh::fractured(part.nodes, part.tets, part.fraction, part.surface).ok()?,
+                mesh: TetMesh::fractured_from_checked(part.nodes, part.tets, part.fraction, part.surface).ok()?,
                 node_origin,
                 element_origin,
                 element_piece,
@@ -629,7 +629,7 @@ impl Domain {
                     }
                 }
             }
-            let mesh = TetMesh::fractured(nodes, tets, fraction, surface)
+            let mesh = TetMesh::fractured_from_checked(nodes, tets, fraction, surface)
                 .expect("a fragment's elements are valid elements of a valid mesh");
             let domain = Domain {
                 owned,
@@ -868,7 +868,7 @@ struct Built {
 
 impl Built {
     fn finish(self) -> Result<SplitMesh, SplitError> {
-        let mesh = TetMesh::fractured(self.nodes, self.tets, self.fraction, self.surface)?;
+        let mesh = TetMesh::fractured_from_checked(self.nodes, self.tets, self.fraction, self.surface)?;
         Ok(SplitMesh {
             mesh,
             node_origin: self.node_origin,

@@ -141,6 +141,33 @@ impl TetMesh {
         .with_material_fractions(fraction)
     }
 
+    /// [`TetMesh::fractured`] of elements that are copies of a checked mesh's, each
+    /// node a copy of a node of it at the same rest position (a split's replicas, a
+    /// fragment's part of them): their shapes are the checked elements' shapes, so
+    /// only the surface and the fractions are checked again (in debug builds, the
+    /// elements too). Checking every element's shape again was 3 % of the 100K
+    /// explode's time, a remnant of 56K elements checked at every re-split.
+    pub(crate) fn fractured_from_checked(
+        nodes: Vec<Vec3>,
+        tets: Vec<[u32; 4]>,
+        fraction: Vec<Real>,
+        surface: EmbeddedSurface,
+    ) -> Result<Self, MeshError> {
+        debug_assert_eq!(validate_elements_inner(&nodes, &tets), Ok(()));
+        if nodes.is_empty() || tets.is_empty() {
+            return Err(MeshError::Empty);
+        }
+        surface.validate(tets.len())?;
+        Self {
+            nodes,
+            tets,
+            surface,
+            fraction: None,
+            fractured: true,
+        }
+        .with_material_fractions(fraction)
+    }
+
     /// Replaces the drawn surface (fracture draws a split's surface while its body is
     /// built on the mesh), checked as [`TetMesh::fractured`] checks it.
     pub(crate) fn set_surface(&mut self, surface: EmbeddedSurface) -> Result<(), MeshError> {

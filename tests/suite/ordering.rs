@@ -163,3 +163,31 @@ fn the_factor_in_any_elimination_order_solves_the_system_in_the_bodys_numbering(
         }
     }
 }
+
+#[test]
+fn an_order_that_is_not_a_permutation_or_a_matrix_on_another_pattern_is_a_typed_error() {
+    use bevy_fracture::sim::fem::{LinearSolver, SolveError, SymMatrix, SystemSolver};
+    let mesh = mesh();
+    let pattern = BlockPattern::from_elements(mesh.node_count(), mesh.tets());
+    let n = pattern.nodes as u32;
+    let mut repeated: Vec<u32> = (0..n).collect();
+    repeated[1] = 0;
+    for (name, order) in [
+        ("a node twice", repeated),
+        ("too short", (0..n - 1).collect()),
+        ("out of range", (1..=n).collect()),
+    ] {
+        assert!(
+            matches!(analyse(&pattern, &order), Err(SolveError::Factorization(_))),
+            "{name}"
+        );
+    }
+    let analysis = analyse(&pattern, &minimum_degree(&pattern).unwrap()).unwrap();
+    let other = crate::boxed([1.0, 0.5, 0.5], [3, 2, 2]);
+    let other = std::sync::Arc::new(BlockPattern::from_elements(other.node_count(), other.tets()));
+    let a = SymMatrix::zeros(other);
+    assert!(matches!(
+        SystemSolver::new(&a, LinearSolver::Direct, Some(&analysis)),
+        Err(SolveError::Factorization(_))
+    ));
+}

@@ -101,6 +101,8 @@ pub struct Analysis {
     col_ptr: Vec<u32>,
     row_idx: Vec<u32>,
     source: Vec<u32>,
+    /// Stored entries of the pattern analysed (its matrices' `values` length).
+    pattern_nnz: usize,
 }
 
 impl Analysis {
@@ -202,9 +204,17 @@ fn permuted_triangle(
 /// [`minimum_degree`](super::minimum_degree)).
 pub fn analyse(pattern: &super::BlockPattern, order: &[u32]) -> Result<SymbolicFactor, SolveError> {
     let dim = pattern.dim();
-    if order.len() != pattern.nodes || dim > u32::MAX as usize / 2 || pattern.nnz() > u32::MAX as usize {
+    if dim > u32::MAX as usize / 2 || pattern.nnz() > u32::MAX as usize {
+        return Err(SolveError::Factorization("a pattern past 32-bit indices".into()));
+    }
+    let mut seen = vec![false; pattern.nodes];
+    let is_permutation = order.len() == pattern.nodes
+        && order
+            .iter()
+            .all(|&i| (i as usize) < seen.len() && !std::mem::replace(&mut seen[i as usize], true));
+    if !is_permutation {
         return Err(SolveError::Factorization(format!(
-            "an order of {} nodes for {} (or a pattern past 32-bit indices)",
+            "the elimination order ({} entries) is not one of the {} nodes each",
             order.len(),
             pattern.nodes
         )));
@@ -238,6 +248,7 @@ pub fn analyse(pattern: &super::BlockPattern, order: &[u32]) -> Result<SymbolicF
         col_ptr,
         row_idx,
         source,
+        pattern_nnz: pattern.nnz(),
     }))
 }
 
@@ -273,6 +284,11 @@ impl SystemSolver {
                     .ok_or_else(|| SolveError::Factorization("no symbolic analysis".into()))?
                     .clone();
                 let dim = a.pattern.dim();
+                if a.values.len() != symbolic.pattern_nnz || dim != symbolic.fwd.len() {
+                    return Err(SolveError::Factorization(
+                        "the matrix is not on the pattern that was analysed".into(),
+                    ));
+                }
                 let permuted: Vec<Real> = symbolic.source.iter().map(|&k| a.values[k as usize]).collect();
                 let sym = SymbolicSparseColMatRef::new_checked(dim, dim, &symbolic.col_ptr, None, &symbolic.row_idx);
                 let mat = SparseColMatRef::new(sym, &permuted);

@@ -130,15 +130,7 @@ impl TetMesh {
         surface: EmbeddedSurface,
     ) -> Result<Self, MeshError> {
         validate_elements_inner(&nodes, &tets)?;
-        surface.validate(tets.len())?;
-        Self {
-            nodes,
-            tets,
-            surface,
-            fraction: None,
-            fractured: true,
-        }
-        .with_material_fractions(fraction)
+        Self::fractured_from_checked(nodes, tets, fraction, surface)
     }
 
     /// [`TetMesh::fractured`] of elements that are copies of a checked mesh's, each

@@ -1,8 +1,8 @@
 //! The rapier bridge: bodies and fragments collide with the game's rapier colliders.
 //!
 //! Nothing here adds rapier to the app. When the game has added bevy_rapier3d's
-//! `RapierPhysicsPlugin`, the awake [`SimBody`]s are stepped together with contact
-//! ([`SceneContact::step_all`]): each surface's motion is swept against the colliders
+//! `RapierPhysicsPlugin`, the awake [`SimBody`](super::SimBody)s are stepped together with contact
+//! (`SceneContact::step_all`): each surface's motion is swept against the colliders
 //! that rapier's broad phase finds in the body's swept box and against the other
 //! bodies' surfaces, one contact solve takes every body at once (a pile is solved as
 //! one), and the impulses the contacts apply come back to dynamic rigid bodies'

@@ -248,7 +248,7 @@ pub struct PackedScene {
     pub samples: Vec<[u32; 4]>,
     /// Per body, a BVH over its irradiance samples for the hierarchical gather
     /// (Jensen & Buhler 2002), flattened, two vectors a node: (area-weighted centre of
-    /// its samples, entry or [`LEAF`]), (radius about that centre, exit, sample, 0);
+    /// its samples, entry or `LEAF`), (radius about that centre, exit, sample, 0);
     /// entry and exit are indices into this array's nodes.
     pub sss_nodes: Vec<[u32; 4]>,
     /// Seconds spent building (or refitting) the BVHs.

@@ -12,7 +12,7 @@ pub const ROTATION_TOLERANCE: Real = 1e-7;
 /// started from `q` (the previous step's rotation): robust for inverted and degenerate
 /// elements, where a polar decomposition is not, and a few iterations when warm.
 ///
-/// It stops when the correction falls below [`ROTATION_TOLERANCE`]: a rotation that
+/// It stops when the correction falls below `ROTATION_TOLERANCE` (1e-7 rad): a rotation that
 /// far off reads as a strain of that size, far below any strain that matters here
 /// (glass breaks at 6e-4); 1e-9 took 60 % longer per step on a 10K-element torus.
 pub fn extract_rotation(f: &Mat3, q: &mut UnitQuaternion<Real>, max_iterations: usize) {

@@ -1029,11 +1029,11 @@ impl Body {
         {
             return;
         }
-        if let Some(order) = &parent.node_order {
-            let mut rank = vec![0u32; parent.node_count()];
-            for (k, &node) in order.iter().enumerate() {
-                rank[node as usize] = k as u32;
-            }
+        if let Some(rank) = parent
+            .node_order
+            .as_deref()
+            .and_then(|order| crate::sim::fem::places(order, parent.node_count()))
+        {
             let mut mine: Vec<u32> = (0..n as u32).collect();
             mine.sort_unstable_by_key(|&i| (rank[old(i as usize)], i));
             self.node_order = Some(mine);

@@ -12,6 +12,7 @@ pub use element::{
     ElementShape, elasticity_matrix, element_stiffness, element_stiffness_block, principal_stress, strain_displacement,
     stress_from_strain,
 };
+pub(crate) use ordering::places;
 pub use ordering::{block_fill, dof_permutation, minimum_degree, nested_dissection};
 pub(crate) use solver::pcg;
 pub use solver::{Analysis, FillOrdering, LinearSolver, SolveError, SymbolicFactor, SystemSolver, analyse};

@@ -181,6 +181,24 @@ fn order_leaf(nodes: &[u32], pattern: &BlockPattern, order: &mut Vec<u32>, local
     }
 }
 
+/// Each node's place in `order` (`order[k]` the node numbered `k`), or `None` if
+/// `order` is not a permutation of the `nodes` nodes.
+pub(crate) fn places(order: &[u32], nodes: usize) -> Option<Vec<u32>> {
+    const UNPLACED: u32 = u32::MAX;
+    if order.len() != nodes {
+        return None;
+    }
+    let mut place = vec![UNPLACED; nodes];
+    for (k, &node) in order.iter().enumerate() {
+        let slot = place.get_mut(node as usize)?;
+        if *slot != UNPLACED {
+            return None;
+        }
+        *slot = k as u32;
+    }
+    Some(place)
+}
+
 /// Expands a node order to degrees of freedom: `(forward, inverse)` with
 /// `forward[new] = old`.
 pub fn dof_permutation(node_order: &[u32]) -> (Vec<usize>, Vec<usize>) {

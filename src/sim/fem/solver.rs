@@ -146,20 +146,17 @@ impl Analysis {
 pub type SymbolicFactor = Arc<Analysis>;
 
 /// One triangle (`lower`, else upper) of `pattern`'s matrices permuted to the node
-/// order `order` (`order[k]` the node eliminated `k`-th), as CSC column pointers and
+/// order `order` (`order[k]` the node eliminated `k`-th, `rank` its inverse), as CSC column pointers and
 /// sorted row indices, with (if `with_source`) each entry's index in the full
 /// pattern's values.
 fn permuted_triangle(
     pattern: &super::BlockPattern,
     order: &[u32],
+    rank: &[u32],
     lower: bool,
     with_source: bool,
 ) -> (Vec<u32>, Vec<u32>, Vec<u32>) {
     let n = pattern.nodes;
-    let mut rank = vec![0u32; n];
-    for (k, &node) in order.iter().enumerate() {
-        rank[node as usize] = k as u32;
-    }
     // Each node's half of its neighbours, nine entries a block, six on the diagonal.
     let half = (pattern.nnz() + 3 * n) / 2;
     let mut col_ptr = Vec::with_capacity(3 * n + 1);
@@ -207,22 +204,21 @@ pub fn analyse(pattern: &super::BlockPattern, order: &[u32]) -> Result<SymbolicF
     if dim > u32::MAX as usize / 2 || pattern.nnz() > u32::MAX as usize {
         return Err(SolveError::Factorization("a pattern past 32-bit indices".into()));
     }
-    let mut seen = vec![false; pattern.nodes];
-    let is_permutation = order.len() == pattern.nodes
-        && order
-            .iter()
-            .all(|&i| (i as usize) < seen.len() && !std::mem::replace(&mut seen[i as usize], true));
-    if !is_permutation {
+    let Some(rank) = super::ordering::places(order, pattern.nodes) else {
         return Err(SolveError::Factorization(format!(
             "the elimination order ({} entries) is not one of the {} nodes each",
             order.len(),
             pattern.nodes
         )));
-    }
+    };
     let fwd: Vec<u32> = order.iter().flat_map(|&i| [3 * i, 3 * i + 1, 3 * i + 2]).collect();
-    // faer's analysis reads the upper triangle.
-    let (col_ptr, row_idx, _) = permuted_triangle(pattern, order, false, false);
-    let sym = SymbolicSparseColMatRef::new_checked(dim, dim, &col_ptr, None, &row_idx);
+    // faer's analysis reads the upper triangle, and so does a simplicial
+    // factorisation, which faer may choose only below `SUPERNODAL_DIM`: there the
+    // triangle is made with its sources once, for both.
+    let maybe_simplicial = dim < SUPERNODAL_DIM;
+    let upper = permuted_triangle(pattern, order, &rank, false, maybe_simplicial);
+    let (col_ptr, row_idx, _) = &upper;
+    let sym = SymbolicSparseColMatRef::new_checked(dim, dim, col_ptr, None, row_idx);
     // Supernodal from `SUPERNODAL_DIM` on: faer picks the simplicial factorisation
     // where the factor's flops per entry are few (under 40), as on bodies fracture made
     // (cracks cut the graph, so little fills in), but a node's three degrees of freedom
@@ -240,7 +236,10 @@ pub fn analyse(pattern: &super::BlockPattern, order: &[u32]) -> Result<SymbolicF
         .map_err(|e| SolveError::Factorization(format!("{e:?}")))?;
     // The supernodal factorisation reads the lower triangle, the simplicial the upper.
     let lower = matches!(symbolic.raw(), SymbolicCholeskyRaw::Supernodal(_));
-    let (col_ptr, row_idx, source) = permuted_triangle(pattern, order, lower, true);
+    let (col_ptr, row_idx, source) = match (lower, upper) {
+        (false, upper) if upper.2.len() == upper.1.len() => upper,
+        _ => permuted_triangle(pattern, order, &rank, lower, true),
+    };
     Ok(Arc::new(Analysis {
         symbolic,
         fwd,

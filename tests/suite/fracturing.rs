@@ -434,6 +434,89 @@ fn a_large_body_cracked_open_in_one_piece_is_rebuilt_with_the_surface_its_split_
 }
 
 #[test]
+fn a_large_body_that_comes_apart_keeps_its_largest_fragment_on_that_fragments_own_split() {
+    // A body of 4,096 elements or more that comes apart (the path that draws its
+    // split's surface on one thread and builds its bodies from that split's parts,
+    // `SplitMesh::restricted`) keeps the largest fragment. That body must be the
+    // fragment's own: the elements, material and surface of its split, each node
+    // where the material it holds was (the stretched rest shape), the mass of the
+    // whole less what broke off, and it must step on with its energy bounded.
+    // Strengths are spread (Weibull), as a game would set them.
+    let mesh = bevy_fracture::sim::mesh::box_lattice(Vec3::zeros(), Vec3::new(1.0, 0.25, 0.25), [32, 8, 8]).unwrap();
+    assert!(mesh.tet_count() >= 4096, "{} elements", mesh.tet_count());
+    let material = ElasticMaterial::new(1e8, 0.0, 1000.0).with_fracture_stress(1.5e6);
+    let settings = BodySettings {
+        gravity: Vec3::zeros(),
+        ..Default::default()
+    };
+    let mut body = Body::new(mesh, material, settings).unwrap();
+    let mass = body.total_mass();
+    let criterion = CrackCriterion {
+        max_cracks_per_step: 4096,
+        spread: bevy_fracture::sim::fracture::StrengthSpread::Weibull { modulus: 6.0, seed: 5 },
+        ..Default::default()
+    };
+    let mut fracture = Fracturing::new(&body, criterion);
+    body.step(1e-3).unwrap();
+    let strain = 3.0 * 1.5e6 / 1e8;
+    // Pulled until a crack crosses the section (the first steps' cracks end inside it).
+    let mut steps = 0;
+    let broken_off = loop {
+        stretch(&mut body, Vec3::x(), strain);
+        let events = fracture.step(&mut body).unwrap();
+        steps += 1;
+        if events.broken_off > 0 || steps == 8 {
+            break events.broken_off;
+        }
+    };
+    assert!(broken_off > 0, "came apart within {steps} steps");
+    let fragments = fracture.take_fragments();
+    let split = fracture.split().expect("the cracks opened");
+    let kept = body.mesh();
+    assert_eq!(kept.tets(), split.mesh.tets(), "the split's elements");
+    assert!(
+        (0..kept.tet_count()).all(|e| kept.material_fraction(e) == split.mesh.material_fraction(e)),
+        "and material"
+    );
+    let mine = kept.surface();
+    assert!(
+        crate::same_surface(mine, split.mesh.surface()),
+        "the split's surface, to the bit"
+    );
+    let rest = mine.positions(kept.tets(), kept.nodes());
+    let (enclosed, v) = (mine.enclosed_volume(&rest).unwrap(), kept.material_volume());
+    assert!(
+        (enclosed - v).abs() < 1e-6 * v,
+        "closed, enclosing the material: {enclosed} vs {v}"
+    );
+    for f in &fragments {
+        assert!(f.body.mesh().material_volume() <= v, "the largest is kept");
+    }
+    let p = body.positions();
+    let misplaced = (0..body.node_count())
+        .filter(|&i| {
+            let x = kept.nodes()[i];
+            (p[i] - (x + Vec3::x() * (strain * x.x))).norm() > 1e-12
+        })
+        .count();
+    assert_eq!(misplaced, 0, "every node where its material was");
+    let total = body.total_mass() + fragments.iter().map(|f| f.body.total_mass()).sum::<f64>();
+    assert!(
+        (total - mass).abs() <= 1e-12 * mass,
+        "mass conserved: {total} vs {mass}"
+    );
+    let before = body.total_energy();
+    for _ in 0..5 {
+        body.step(1e-3).unwrap();
+    }
+    assert!(
+        body.total_energy().is_finite() && body.total_energy() <= before * (1.0 + 1e-9),
+        "steps on, energy bounded: {} after {before}",
+        body.total_energy()
+    );
+}
+
+#[test]
 fn pieces_of_elements_shared_with_another_fragment_take_none_of_the_per_step_slots() {
     // Fragments part through cut elements, each keeping its pieces of them with a
     // share of their material fixed then; a crack through such a piece would reshape

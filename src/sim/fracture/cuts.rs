@@ -405,23 +405,13 @@ impl EdgeCuts {
 
     /// A corner of element `tet` as barycentric weights of its four nodes.
     pub fn corner_weights(&self, tet: &[u32; 4], corner: Corner) -> [Real; 4] {
-        let mut w = [0.0; 4];
-        let add_cut = |w: &mut [Real; 4], i: usize, j: usize, share: Real| {
-            let t = self.get(tet[i], tet[j]).unwrap_or(0.0);
-            w[i] += share * (1.0 - t);
-            w[j] += share * t;
-        };
-        match corner {
-            Corner::Node(k) => w[k] = 1.0,
-            Corner::Cut(i, j) => add_cut(&mut w, i, j, 1.0),
-            Corner::FaceCenter([a, b, c]) => {
-                for (i, j) in [(a, b), (b, c), (a, c)] {
-                    add_cut(&mut w, i, j, 1.0 / 3.0);
-                }
-            }
-            Corner::Centroid => w = [0.25; 4],
-        }
-        w
+        corner_weights_with(corner, |i, j| self.get(tet[i], tet[j]).unwrap_or(0.0))
+    }
+
+    /// The cut on edge `(a, b)` as it is kept: the parameter from the lower-numbered
+    /// node toward the higher ([`EdgeCuts::get`] turns it to run from `a`).
+    pub(crate) fn stored(&self, a: u32, b: u32) -> Option<Real> {
+        self.cuts.get(&(a.min(b), a.max(b))).copied()
     }
 
     /// Material volume of each piece of a split element (same order as
@@ -633,4 +623,27 @@ fn face_regions_of(pattern: &[bool; 6], face: &[usize; 3]) -> Vec<(u8, Vec<Corne
         regions.push((mask, poly));
     }
     regions
+}
+
+/// A corner of an element as barycentric weights of its four nodes, with
+/// `param(i, j)` the cut parameter on its edge from local node `i` toward `j` (0 where
+/// uncut).
+pub(crate) fn corner_weights_with(corner: Corner, param: impl Fn(usize, usize) -> Real) -> [Real; 4] {
+    let mut w = [0.0; 4];
+    let add_cut = |w: &mut [Real; 4], i: usize, j: usize, share: Real| {
+        let t = param(i, j);
+        w[i] += share * (1.0 - t);
+        w[j] += share * t;
+    };
+    match corner {
+        Corner::Node(k) => w[k] = 1.0,
+        Corner::Cut(i, j) => add_cut(&mut w, i, j, 1.0),
+        Corner::FaceCenter([a, b, c]) => {
+            for (i, j) in [(a, b), (b, c), (a, c)] {
+                add_cut(&mut w, i, j, 1.0 / 3.0);
+            }
+        }
+        Corner::Centroid => w = [0.25; 4],
+    }
+    w
 }

@@ -1071,44 +1071,58 @@ fn fractured_surface(
     let mut surface = EmbeddedSurface::default();
     // The replica that drew each triangle.
     let mut drawn_by: Vec<u32> = Vec::new();
-    // Splits of blasted boxes and notched bars drew 0.4–2.1 vertices per replica: sized
-    // so the map grows once at most, not step by step.
-    let mut cut_vertex: HashMap<u64, u32> = HashMap::with_capacity_and_hasher(tets.len(), Default::default());
-    let mut centre_vertex: HashMap<[u32; 3], u32> = HashMap::default();
     // A node copy's vertex and a replica's centroid are looked up by index (most
-    // corners are boundary faces' nodes), the others by key.
+    // corners are boundary faces' nodes); a cut point and a face centre by their
+    // lowest copy, in a list of the points on that copy's edges and faces: a map keyed
+    // by the copies put each of these at a random place in a table larger than the
+    // caches, where the lists are read in about the order they were made.
     let copies = tets.iter().flatten().max().map_or(0, |&n| n as usize + 1);
     let mut node_vertex = vec![u32::MAX; copies];
     let mut centroid_vertex = vec![u32::MAX; tets.len()];
-    let mut vertex = |surface: &mut EmbeddedSurface, r: usize, orig: &[u32; 4], c: Corner| -> u32 {
-        let t = &tets[r];
-        let make = |surface: &mut EmbeddedSurface| {
-            surface.vertex_tet.push(r as u32);
-            surface.vertex_bary.push(cuts.corner_weights(orig, c));
-            (surface.vertex_tet.len() - 1) as u32
-        };
-        let by_index = |slot: &mut u32, surface: &mut EmbeddedSurface| {
-            if *slot == u32::MAX {
-                *slot = make(surface);
-            }
-            *slot
-        };
-        match c {
-            Corner::Node(k) => by_index(&mut node_vertex[t[k] as usize], surface),
-            Corner::Centroid => by_index(&mut centroid_vertex[r], surface),
+    let mut first_point = vec![u32::MAX; copies];
+    // (the other copies — a cut point's second `u32::MAX` —, vertex, the next point
+    // of the lowest copy); splits of blasted boxes and notched bars drew 0.4–2.1
+    // vertices per replica: sized so the list grows once at most, not step by step.
+    let mut points: Vec<([u32; 2], u32, u32)> = Vec::with_capacity(tets.len());
+    let mut vertex =
+        |surface: &mut EmbeddedSurface, r: usize, orig: &[u32; 4], signature: &[u64; 6], c: Corner| -> u32 {
+            let t = &tets[r];
+            let make = |surface: &mut EmbeddedSurface| {
+                surface.vertex_tet.push(r as u32);
+                surface.vertex_bary.push(signed_corner_weights(orig, signature, c));
+                (surface.vertex_tet.len() - 1) as u32
+            };
+            let by_index = |slot: &mut u32, surface: &mut EmbeddedSurface| {
+                if *slot == u32::MAX {
+                    *slot = make(surface);
+                }
+                *slot
+            };
             // Unordered: where both sides of a crack have the same copies (its front,
             // where the material still holds together) they share the vertex.
-            Corner::Cut(u, v) => {
-                let (a, b) = (t[u].min(t[v]) as u64, t[u].max(t[v]) as u64);
-                *cut_vertex.entry(a << 32 | b).or_insert_with(|| make(surface))
+            let (lowest, others) = match c {
+                Corner::Node(k) => return by_index(&mut node_vertex[t[k] as usize], surface),
+                Corner::Centroid => return by_index(&mut centroid_vertex[r], surface),
+                Corner::Cut(u, v) => (t[u].min(t[v]), [t[u].max(t[v]), u32::MAX]),
+                Corner::FaceCenter([a, b, c]) => {
+                    let mut k = [t[a], t[b], t[c]];
+                    k.sort_unstable();
+                    (k[0], [k[1], k[2]])
+                }
+            };
+            let mut i = first_point[lowest as usize];
+            while i != u32::MAX {
+                let (key, id, next) = points[i as usize];
+                if key == others {
+                    return id;
+                }
+                i = next;
             }
-            Corner::FaceCenter([a, b, c]) => {
-                let mut k = [t[a], t[b], t[c]];
-                k.sort_unstable();
-                *centre_vertex.entry(k).or_insert_with(|| make(surface))
-            }
-        }
-    };
+            let id = make(surface);
+            points.push((others, id, first_point[lowest as usize]));
+            first_point[lowest as usize] = (points.len() - 1) as u32;
+            id
+        };
     let fan = |surface: &mut EmbeddedSurface, drawn_by: &mut Vec<u32>, r: usize, v: &[u32], crack: bool| {
         for k in 1..v.len().saturating_sub(1) {
             surface.triangles.push([v[0], v[k], v[k + 1]]);
@@ -1160,7 +1174,11 @@ fn fractured_surface(
         };
         for (crack, corners) in drawing.polygons() {
             ids.clear();
-            ids.extend(corners.iter().map(|&c| vertex(&mut surface, r, &orig, corner_of(c))));
+            ids.extend(
+                corners
+                    .iter()
+                    .map(|&c| vertex(&mut surface, r, &orig, &signature, corner_of(c))),
+            );
             fan(&mut surface, &mut drawn_by, r, &ids, crack);
         }
     }
@@ -1340,10 +1358,25 @@ fn draw_piece(cuts: &EdgeCuts, x: &[Vec3], orig: &[u32; 4], mask: u8, boundary: 
 /// An edge without a cut in [`cut_signature`].
 const UNCUT: u64 = u64::MAX;
 
-/// The cut parameters on element `t`'s six edges ([`TET_EDGES`]) as bits, [`UNCUT`]
+/// The cut parameters on element `t`'s six edges ([`TET_EDGES`]) as bits, each as
+/// it is kept (from the edge's lower-numbered node: [`EdgeCuts::stored`]), [`UNCUT`]
 /// where an edge has none: what the element's pieces, volumes and drawing depend on.
 fn cut_signature(cuts: &EdgeCuts, t: &[u32; 4]) -> [u64; 6] {
-    TET_EDGES.map(|(i, j)| cuts.get(t[i], t[j]).map_or(UNCUT, Real::to_bits))
+    TET_EDGES.map(|(i, j)| cuts.stored(t[i], t[j]).map_or(UNCUT, Real::to_bits))
+}
+
+/// [`TET_EDGES`]' index of the edge between local nodes `i` and `j`.
+const EDGE_INDEX: [[usize; 4]; 4] = [[6, 0, 1, 2], [0, 6, 3, 4], [1, 3, 6, 5], [2, 4, 5, 6]];
+
+/// The weights of `corner` of element `t` whose cuts are `signature`
+/// ([`cut_signature`]): [`EdgeCuts::corner_weights`] to the bit, without looking the
+/// cuts up again.
+fn signed_corner_weights(t: &[u32; 4], signature: &[u64; 6], corner: super::Corner) -> [Real; 4] {
+    super::cuts::corner_weights_with(corner, |i, j| match signature[EDGE_INDEX[i][j]] {
+        UNCUT => 0.0,
+        bits if t[i] < t[j] => Real::from_bits(bits),
+        bits => 1.0 - Real::from_bits(bits),
+    })
 }
 
 /// The barycentric weights of rest position `p` in element `t` (nodes `x`), kept to

@@ -153,12 +153,25 @@ impl SymMatrix {
     pub fn mul_vec(&self, x: &[Real], y: &mut [Real]) {
         y.iter_mut().for_each(|v| *v = 0.0);
         let p = &self.pattern;
-        for (col, &xc) in x.iter().enumerate() {
-            if xc == 0.0 {
-                continue;
-            }
-            for k in p.col_ptr[col]..p.col_ptr[col + 1] {
-                y[p.row_idx[k]] += self.values[k] * xc;
+        // Column by column as the scalar product would go, its rows read from the
+        // node blocks (three rows a neighbour): the values and a node index a block,
+        // half the memory of the values and a row index an entry (a large body's
+        // product streams tens of megabytes).
+        for j in 0..p.nodes {
+            let near = p.neighbours(j as u32);
+            for c in 0..3 {
+                let col = 3 * j + c;
+                let xc = x[col];
+                if xc == 0.0 {
+                    continue;
+                }
+                let values = &self.values[p.col_ptr[col]..p.col_ptr[col + 1]];
+                for (&i, v) in near.iter().zip(values.chunks_exact(3)) {
+                    let i = 3 * i as usize;
+                    y[i] += v[0] * xc;
+                    y[i + 1] += v[1] * xc;
+                    y[i + 2] += v[2] * xc;
+                }
             }
         }
     }

@@ -924,15 +924,15 @@ impl Body {
         let any_pinned = self.has_pinned_nodes();
         for col in 0..p.dim() {
             let range = p.col_ptr[col]..p.col_ptr[col + 1];
-            let diagonal = range.start + p.row_idx[range.clone()].partition_point(|&r| r < col);
+            let diagonal = p.diagonal_entry(col);
             if any_pinned && self.pinned[col] {
                 values[range].iter_mut().for_each(|v| *v = 0.0);
                 values[diagonal] = 1.0;
                 continue;
             }
             if any_pinned {
-                for k in range {
-                    if self.pinned[p.row_idx[k]] {
+                for (k, row) in range.zip(p.rows(col)) {
+                    if self.pinned[row] {
                         values[k] = 0.0;
                     }
                 }

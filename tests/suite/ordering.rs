@@ -22,8 +22,8 @@ fn mesh() -> TetMesh {
 /// exactly the structural non-zeros) in the node order `order`.
 fn scalar_fill(pattern: &BlockPattern, order: &[u32]) -> usize {
     let (fwd, inv) = dof_permutation(order);
-    let n = pattern.dim();
-    let sym = SymbolicSparseColMatRef::new_checked(n, n, &pattern.col_ptr, None, &pattern.row_idx);
+    let (n, rows) = (pattern.dim(), pattern.row_indices());
+    let sym = SymbolicSparseColMatRef::new_checked(n, n, &pattern.col_ptr, None, &rows);
     let params = CholeskySymbolicParams {
         supernodal_flop_ratio_threshold: SupernodalThreshold::FORCE_SIMPLICIAL,
         ..Default::default()
@@ -60,8 +60,8 @@ fn minimum_degree_on_the_node_graph_fills_the_factor_as_little_as_on_the_scalar_
     let pattern = BlockPattern::from_elements(mesh.node_count(), mesh.tets());
     let on_nodes = analyse(&pattern, &minimum_degree(&pattern).unwrap()).unwrap().len_val();
     // faer's own minimum degree on the scalar matrix, analysed by faer.
-    let n = pattern.dim();
-    let sym = SymbolicSparseColMatRef::new_checked(n, n, &pattern.col_ptr, None, &pattern.row_idx);
+    let (n, rows) = (pattern.dim(), pattern.row_indices());
+    let sym = SymbolicSparseColMatRef::new_checked(n, n, &pattern.col_ptr, None, &rows);
     let params = CholeskySymbolicParams {
         supernodal_flop_ratio_threshold: SupernodalThreshold::FORCE_SUPERNODAL,
         ..Default::default()

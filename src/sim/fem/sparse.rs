@@ -14,10 +14,11 @@ use crate::sim::{Mat3, Real};
 pub struct BlockPattern {
     /// Node count; the matrices are `3n × 3n`.
     pub nodes: usize,
-    /// CSC column pointers, `3n + 1` entries.
+    /// CSC column pointers, `3n + 1` entries. Column `3j + c`'s rows are three a
+    /// neighbour of node `j`, in order ([`BlockPattern::rows`]): they are not stored
+    /// (a 56K-element body's would be 35 MB, written in every rebuild and read in
+    /// every product).
     pub col_ptr: Vec<usize>,
-    /// CSC row indices, sorted within each column.
-    pub row_idx: Vec<usize>,
     adj_ptr: Vec<usize>,
     adj: Vec<u32>,
 }
@@ -60,20 +61,16 @@ impl BlockPattern {
             adj_ptr[j + 1] = adj.len();
         }
         let mut col_ptr = Vec::with_capacity(3 * nodes + 1);
-        let mut row_idx = Vec::with_capacity(9 * adj.len());
         col_ptr.push(0);
         for j in 0..nodes {
-            for _c in 0..3 {
-                for &i in &adj[adj_ptr[j]..adj_ptr[j + 1]] {
-                    row_idx.extend([3 * i as usize, 3 * i as usize + 1, 3 * i as usize + 2]);
-                }
-                col_ptr.push(row_idx.len());
+            let block_rows = 3 * (adj_ptr[j + 1] - adj_ptr[j]);
+            for c in 1..=3 {
+                col_ptr.push(col_ptr[3 * j] + c * block_rows);
             }
         }
         Self {
             nodes,
             col_ptr,
-            row_idx,
             adj_ptr,
             adj,
         }
@@ -81,7 +78,28 @@ impl BlockPattern {
 
     /// Number of stored entries.
     pub fn nnz(&self) -> usize {
-        self.row_idx.len()
+        self.col_ptr[3 * self.nodes]
+    }
+
+    /// The rows of column `col`'s entries, in order (sorted): `3i, 3i + 1, 3i + 2`
+    /// for each neighbour `i` of node `col / 3`.
+    pub fn rows(&self, col: usize) -> impl Iterator<Item = usize> + '_ {
+        self.neighbours((col / 3) as u32)
+            .iter()
+            .flat_map(|&i| [3 * i as usize, 3 * i as usize + 1, 3 * i as usize + 2])
+    }
+
+    /// The position in `values` of column `col`'s diagonal entry.
+    pub fn diagonal_entry(&self, col: usize) -> usize {
+        let j = (col / 3) as u32;
+        let slot = self.block_slot(j, j).expect("a node is its own neighbour");
+        self.col_ptr[col] + 3 * slot as usize + col % 3
+    }
+
+    /// Every column's rows (CSC row indices, sorted within each column): for
+    /// handing the pattern to a sparse solver as is.
+    pub fn row_indices(&self) -> Vec<usize> {
+        (0..self.dim()).flat_map(|col| self.rows(col)).collect()
     }
 
     /// Dimension `3n`.
@@ -126,7 +144,7 @@ impl BlockPattern {
 pub struct SymMatrix {
     /// The shared pattern.
     pub pattern: Arc<BlockPattern>,
-    /// Values, aligned with `pattern.row_idx`.
+    /// Values, column by column ([`BlockPattern::col_ptr`], [`BlockPattern::rows`]).
     pub values: Vec<Real>,
 }
 
@@ -179,13 +197,7 @@ impl SymMatrix {
     /// The diagonal.
     pub fn diagonal(&self) -> Vec<Real> {
         let p = &self.pattern;
-        (0..p.dim())
-            .map(|col| {
-                (p.col_ptr[col]..p.col_ptr[col + 1])
-                    .find(|&k| p.row_idx[k] == col)
-                    .map_or(0.0, |k| self.values[k])
-            })
-            .collect()
+        (0..p.dim()).map(|col| self.values[p.diagonal_entry(col)]).collect()
     }
 
     /// `½ xᵀ A x`.
@@ -200,8 +212,8 @@ impl SymMatrix {
         let p = &self.pattern;
         let mut d = nalgebra::DMatrix::zeros(p.dim(), p.dim());
         for col in 0..p.dim() {
-            for k in p.col_ptr[col]..p.col_ptr[col + 1] {
-                d[(p.row_idx[k], col)] = self.values[k];
+            for (k, row) in (p.col_ptr[col]..p.col_ptr[col + 1]).zip(p.rows(col)) {
+                d[(row, col)] = self.values[k];
             }
         }
         d

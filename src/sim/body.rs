@@ -924,7 +924,10 @@ impl Body {
         let any_pinned = self.has_pinned_nodes();
         for col in 0..p.dim() {
             let range = p.col_ptr[col]..p.col_ptr[col + 1];
-            let diagonal = p.diagonal_entry(col);
+            // Every node of a mesh is in an element, so every column has its diagonal.
+            let Some(diagonal) = p.diagonal_entry(col) else {
+                continue;
+            };
             if any_pinned && self.pinned[col] {
                 values[range].iter_mut().for_each(|v| *v = 0.0);
                 values[diagonal] = 1.0;

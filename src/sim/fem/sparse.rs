@@ -89,11 +89,12 @@ impl BlockPattern {
             .flat_map(|&i| [3 * i as usize, 3 * i as usize + 1, 3 * i as usize + 2])
     }
 
-    /// The position in `values` of column `col`'s diagonal entry.
-    pub fn diagonal_entry(&self, col: usize) -> usize {
+    /// The position in `values` of column `col`'s diagonal entry (`None` only for a
+    /// node in no element, which a [`crate::sim::TetMesh`] does not have).
+    pub fn diagonal_entry(&self, col: usize) -> Option<usize> {
         let j = (col / 3) as u32;
-        let slot = self.block_slot(j, j).expect("a node is its own neighbour");
-        self.col_ptr[col] + 3 * slot as usize + col % 3
+        let slot = self.block_slot(j, j)?;
+        Some(self.col_ptr[col] + 3 * slot as usize + col % 3)
     }
 
     /// Every column's rows (CSC row indices, sorted within each column): for
@@ -197,7 +198,9 @@ impl SymMatrix {
     /// The diagonal.
     pub fn diagonal(&self) -> Vec<Real> {
         let p = &self.pattern;
-        (0..p.dim()).map(|col| self.values[p.diagonal_entry(col)]).collect()
+        (0..p.dim())
+            .map(|col| p.diagonal_entry(col).map_or(0.0, |k| self.values[k]))
+            .collect()
     }
 
     /// `½ xᵀ A x`.

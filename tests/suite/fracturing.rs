@@ -370,12 +370,10 @@ fn a_piece_of_a_cut_element_cracks_again_along_its_crack_but_not_across_it() {
     }
 }
 
-#[test]
-fn a_large_body_cracked_open_in_one_piece_is_rebuilt_with_the_surface_its_split_drew() {
-    // A body of 4,096 elements or more that holds together is rebuilt while its
-    // split's surface is drawn, and gets that surface after: the body's surface must
-    // be the split's, closed, and the body must step on (its solver was prepared
-    // during the rebuild).
+/// A bar of 12,288 elements (large enough to be rebuilt beside its surface's
+/// drawing: 4,096 or more), E = 100 MPa, ν = 0, fracture stress 1.5 MPa, no gravity;
+/// with its material and settings.
+fn large_bar() -> (Body, ElasticMaterial, BodySettings) {
     let mesh = bevy_fracture::sim::mesh::box_lattice(Vec3::zeros(), Vec3::new(1.0, 0.25, 0.25), [32, 8, 8]).unwrap();
     assert!(mesh.tet_count() >= 4096, "{} elements", mesh.tet_count());
     let material = ElasticMaterial::new(1e8, 0.0, 1000.0).with_fracture_stress(1.5e6);
@@ -383,7 +381,16 @@ fn a_large_body_cracked_open_in_one_piece_is_rebuilt_with_the_surface_its_split_
         gravity: Vec3::zeros(),
         ..Default::default()
     };
-    let mut body = Body::new(mesh, material, settings).unwrap();
+    (Body::new(mesh, material, settings).unwrap(), material, settings)
+}
+
+#[test]
+fn a_large_body_cracked_open_in_one_piece_is_rebuilt_with_the_surface_its_split_drew() {
+    // A body of 4,096 elements or more that holds together is rebuilt while its
+    // split's surface is drawn, and gets that surface after: the body's surface must
+    // be the split's, closed, and the body must step on (its solver was prepared
+    // during the rebuild).
+    let (mut body, material, settings) = large_bar();
     let criterion = CrackCriterion {
         max_cracks_per_step: 4,
         ..Default::default()
@@ -442,14 +449,7 @@ fn a_large_body_that_comes_apart_keeps_its_largest_fragment_on_that_fragments_ow
     // where the material it holds was (the stretched rest shape), the mass of the
     // whole less what broke off, and it must step on with its energy bounded.
     // Strengths are spread (Weibull), as a game would set them.
-    let mesh = bevy_fracture::sim::mesh::box_lattice(Vec3::zeros(), Vec3::new(1.0, 0.25, 0.25), [32, 8, 8]).unwrap();
-    assert!(mesh.tet_count() >= 4096, "{} elements", mesh.tet_count());
-    let material = ElasticMaterial::new(1e8, 0.0, 1000.0).with_fracture_stress(1.5e6);
-    let settings = BodySettings {
-        gravity: Vec3::zeros(),
-        ..Default::default()
-    };
-    let mut body = Body::new(mesh, material, settings).unwrap();
+    let mut body = large_bar().0;
     let mass = body.total_mass();
     let criterion = CrackCriterion {
         max_cracks_per_step: 4096,

@@ -384,6 +384,20 @@ fn large_bar() -> (Body, ElasticMaterial, BodySettings) {
     (Body::new(mesh, material, settings).unwrap(), material, settings)
 }
 
+/// Five more free steps of 1 ms: finite, and no energy gained (implicit Euler only
+/// dissipates).
+fn steps_on_with_bounded_energy(body: &mut Body) {
+    let before = body.total_energy();
+    for _ in 0..5 {
+        body.step(1e-3).unwrap();
+    }
+    assert!(
+        body.total_energy().is_finite() && body.total_energy() <= before * (1.0 + 1e-9),
+        "steps on, energy bounded: {} after {before}",
+        body.total_energy()
+    );
+}
+
 #[test]
 fn a_large_body_cracked_open_in_one_piece_is_rebuilt_with_the_surface_its_split_drew() {
     // A body of 4,096 elements or more that holds together is rebuilt while its
@@ -429,15 +443,7 @@ fn a_large_body_cracked_open_in_one_piece_is_rebuilt_with_the_surface_its_split_
         diff <= 1e-12 * scale,
         "the same step to round-off: {diff:e} of {scale:e}"
     );
-    let before = body.total_energy();
-    for _ in 0..5 {
-        body.step(1e-3).unwrap();
-    }
-    assert!(
-        body.total_energy().is_finite() && body.total_energy() <= before * (1.0 + 1e-9),
-        "steps on, energy bounded: {} after {before}",
-        body.total_energy()
-    );
+    steps_on_with_bounded_energy(&mut body);
 }
 
 #[test]
@@ -505,15 +511,7 @@ fn a_large_body_that_comes_apart_keeps_its_largest_fragment_on_that_fragments_ow
         (total - mass).abs() <= 1e-12 * mass,
         "mass conserved: {total} vs {mass}"
     );
-    let before = body.total_energy();
-    for _ in 0..5 {
-        body.step(1e-3).unwrap();
-    }
-    assert!(
-        body.total_energy().is_finite() && body.total_energy() <= before * (1.0 + 1e-9),
-        "steps on, energy bounded: {} after {before}",
-        body.total_energy()
-    );
+    steps_on_with_bounded_energy(&mut body);
 }
 
 #[test]

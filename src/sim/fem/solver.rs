@@ -145,24 +145,35 @@ impl Analysis {
 /// The shared symbolic analysis of a pattern.
 pub type SymbolicFactor = Arc<Analysis>;
 
-/// One triangle (`lower`, else upper) of `pattern`'s matrices permuted to the node
-/// order `order` (`order[k]` the node eliminated `k`-th, `rank` its inverse), as CSC column pointers and
-/// sorted row indices, with (if `with_source`) each entry's index in the full
-/// pattern's values.
-fn permuted_triangle(
+/// A triangle of a permuted matrix as CSC column pointers, sorted row indices and
+/// (if asked for) each entry's index in the full pattern's values.
+type Triangle = (Vec<u32>, Vec<u32>, Vec<u32>);
+
+/// The upper triangle and, if `lower`, the lower of `pattern`'s matrices permuted to
+/// the node order `order` (`order[k]` the node eliminated `k`-th, `rank` its
+/// inverse), in one pass over the nodes (each node's neighbours ranked and sorted
+/// once for both); the upper with its sources if `upper_source`, the lower always.
+fn permuted_triangles(
     pattern: &super::BlockPattern,
     order: &[u32],
     rank: &[u32],
+    upper_source: bool,
     lower: bool,
-    with_source: bool,
-) -> (Vec<u32>, Vec<u32>, Vec<u32>) {
+) -> (Triangle, Option<Triangle>) {
     let n = pattern.nodes;
     // Each node's half of its neighbours, nine entries a block, six on the diagonal.
     let half = (pattern.nnz() + 3 * n) / 2;
-    let mut col_ptr = Vec::with_capacity(3 * n + 1);
-    let mut row_idx = Vec::with_capacity(half);
-    let mut source = Vec::with_capacity(if with_source { half } else { 0 });
-    col_ptr.push(0u32);
+    let triangle = |wanted: bool, source: bool| -> Triangle {
+        let cap = |on: bool| if on { half } else { 0 };
+        let mut col_ptr = Vec::with_capacity(if wanted { 3 * n + 1 } else { 0 });
+        col_ptr.push(0u32);
+        (
+            col_ptr,
+            Vec::with_capacity(cap(wanted)),
+            Vec::with_capacity(cap(wanted && source)),
+        )
+    };
+    let (mut up, mut low) = (triangle(true, upper_source), triangle(lower, true));
     let mut near: Vec<(u32, u32)> = Vec::new();
     for (k, &j) in order.iter().enumerate() {
         let k = k as u32;
@@ -172,27 +183,37 @@ fn permuted_triangle(
                 .neighbours(j)
                 .iter()
                 .enumerate()
-                .map(|(slot, &i)| (rank[i as usize], slot as u32))
-                .filter(|&(r, _)| if lower { r >= k } else { r <= k }),
+                .map(|(slot, &i)| (rank[i as usize], slot as u32)),
         );
         near.sort_unstable();
+        // The neighbours ranked at most k (upper) and at least k (lower).
+        let (to, from) = (
+            near.partition_point(|&(r, _)| r <= k),
+            near.partition_point(|&(r, _)| r < k),
+        );
         for c in 0..3u32 {
             let base = pattern.col_ptr[3 * j as usize + c as usize] as u32;
-            for &(i, slot) in &near {
-                for r in 0..3u32 {
-                    if i == k && (if lower { r < c } else { r > c }) {
-                        continue;
-                    }
-                    row_idx.push(3 * i + r);
-                    if with_source {
-                        source.push(base + 3 * slot + r);
+            let emit = |t: &mut Triangle, part: &[(u32, u32)], keep: &dyn Fn(u32) -> bool, source: bool| {
+                for &(i, slot) in part {
+                    for r in 0..3u32 {
+                        if i == k && !keep(r) {
+                            continue;
+                        }
+                        t.1.push(3 * i + r);
+                        if source {
+                            t.2.push(base + 3 * slot + r);
+                        }
                     }
                 }
+                t.0.push(t.1.len() as u32);
+            };
+            emit(&mut up, &near[..to], &|r| r <= c, upper_source);
+            if lower {
+                emit(&mut low, &near[from..], &|r| r >= c, true);
             }
-            col_ptr.push(row_idx.len() as u32);
         }
     }
-    (col_ptr, row_idx, source)
+    (up, lower.then_some(low))
 }
 
 /// The symbolic factor of `pattern`'s matrices with the nodes eliminated in `order`
@@ -215,8 +236,10 @@ pub fn analyse(pattern: &super::BlockPattern, order: &[u32]) -> Result<SymbolicF
     // faer's analysis reads the upper triangle, and so does a simplicial
     // factorisation, which faer may choose only below `SUPERNODAL_DIM`: there the
     // triangle is made with its sources once, for both.
+    // From `SUPERNODAL_DIM` on, the factorisation is supernodal (below) and reads the
+    // lower triangle, made in the same pass.
     let maybe_simplicial = dim < SUPERNODAL_DIM;
-    let upper = permuted_triangle(pattern, order, &rank, false, maybe_simplicial);
+    let (upper, made_lower) = permuted_triangles(pattern, order, &rank, maybe_simplicial, !maybe_simplicial);
     let (col_ptr, row_idx, _) = &upper;
     let sym = SymbolicSparseColMatRef::new_checked(dim, dim, col_ptr, None, row_idx);
     // Supernodal from `SUPERNODAL_DIM` on: faer picks the simplicial factorisation
@@ -236,9 +259,13 @@ pub fn analyse(pattern: &super::BlockPattern, order: &[u32]) -> Result<SymbolicF
         .map_err(|e| SolveError::Factorization(format!("{e:?}")))?;
     // The supernodal factorisation reads the lower triangle, the simplicial the upper.
     let lower = matches!(symbolic.raw(), SymbolicCholeskyRaw::Supernodal(_));
-    let (col_ptr, row_idx, source) = match (lower, upper) {
-        (false, upper) if upper.2.len() == upper.1.len() => upper,
-        _ => permuted_triangle(pattern, order, &rank, lower, true),
+    let (col_ptr, row_idx, source) = match (lower, upper, made_lower) {
+        (true, _, Some(made)) => made,
+        (false, upper, _) if upper.2.len() == upper.1.len() => upper,
+        (true, _, None) => permuted_triangles(pattern, order, &rank, false, true)
+            .1
+            .expect("asked for"),
+        (false, _, _) => permuted_triangles(pattern, order, &rank, true, false).0,
     };
     Ok(Arc::new(Analysis {
         symbolic,

@@ -163,17 +163,17 @@ fn permuted_triangles(
     let n = pattern.nodes;
     // Each node's half of its neighbours, nine entries a block, six on the diagonal.
     let half = (pattern.nnz() + 3 * n) / 2;
-    let triangle = |wanted: bool, source: bool| -> Triangle {
-        let cap = |on: bool| if on { half } else { 0 };
-        let mut col_ptr = Vec::with_capacity(if wanted { 3 * n + 1 } else { 0 });
+    let triangle = |source: bool| -> Triangle {
+        let mut col_ptr = Vec::with_capacity(3 * n + 1);
         col_ptr.push(0u32);
         (
             col_ptr,
-            Vec::with_capacity(cap(wanted)),
-            Vec::with_capacity(cap(wanted && source)),
+            Vec::with_capacity(half),
+            Vec::with_capacity(if source { half } else { 0 }),
         )
     };
-    let (mut up, mut low) = (triangle(true, upper_source), triangle(lower, true));
+    let mut up = triangle(upper_source);
+    let mut low = if lower { triangle(true) } else { Default::default() };
     let mut near: Vec<(u32, u32)> = Vec::new();
     for (k, &j) in order.iter().enumerate() {
         let k = k as u32;
@@ -193,10 +193,11 @@ fn permuted_triangles(
         );
         for c in 0..3u32 {
             let base = pattern.col_ptr[3 * j as usize + c as usize] as u32;
-            let emit = |t: &mut Triangle, part: &[(u32, u32)], keep: &dyn Fn(u32) -> bool, source: bool| {
+            // The diagonal block's entries on the triangle's side of the diagonal.
+            let emit = |t: &mut Triangle, part: &[(u32, u32)], is_lower: bool, source: bool| {
                 for &(i, slot) in part {
                     for r in 0..3u32 {
-                        if i == k && !keep(r) {
+                        if i == k && (if is_lower { r < c } else { r > c }) {
                             continue;
                         }
                         t.1.push(3 * i + r);
@@ -207,9 +208,9 @@ fn permuted_triangles(
                 }
                 t.0.push(t.1.len() as u32);
             };
-            emit(&mut up, &near[..to], &|r| r <= c, upper_source);
+            emit(&mut up, &near[..to], false, upper_source);
             if lower {
-                emit(&mut low, &near[from..], &|r| r >= c, true);
+                emit(&mut low, &near[from..], true, true);
             }
         }
     }
@@ -235,9 +236,9 @@ pub fn analyse(pattern: &super::BlockPattern, order: &[u32]) -> Result<SymbolicF
     let fwd: Vec<u32> = order.iter().flat_map(|&i| [3 * i, 3 * i + 1, 3 * i + 2]).collect();
     // faer's analysis reads the upper triangle, and so does a simplicial
     // factorisation, which faer may choose only below `SUPERNODAL_DIM`: there the
-    // triangle is made with its sources once, for both.
-    // From `SUPERNODAL_DIM` on, the factorisation is supernodal (below) and reads the
-    // lower triangle, made in the same pass.
+    // triangle is made with its sources once, for both. From `SUPERNODAL_DIM` on the
+    // factorisation is supernodal (below) and reads the lower triangle, made in the
+    // same pass.
     let maybe_simplicial = dim < SUPERNODAL_DIM;
     let (upper, made_lower) = permuted_triangles(pattern, order, &rank, maybe_simplicial, !maybe_simplicial);
     let (col_ptr, row_idx, _) = &upper;
@@ -259,13 +260,14 @@ pub fn analyse(pattern: &super::BlockPattern, order: &[u32]) -> Result<SymbolicF
         .map_err(|e| SolveError::Factorization(format!("{e:?}")))?;
     // The supernodal factorisation reads the lower triangle, the simplicial the upper.
     let lower = matches!(symbolic.raw(), SymbolicCholeskyRaw::Supernodal(_));
-    let (col_ptr, row_idx, source) = match (lower, upper, made_lower) {
-        (true, _, Some(made)) => made,
-        (false, upper, _) if upper.2.len() == upper.1.len() => upper,
-        (true, _, None) => permuted_triangles(pattern, order, &rank, false, true)
-            .1
-            .expect("asked for"),
-        (false, _, _) => permuted_triangles(pattern, order, &rank, true, false).0,
+    let (col_ptr, row_idx, source) = match (lower, made_lower) {
+        (true, Some(made)) => made,
+        (false, _) if upper.2.len() == upper.1.len() => upper,
+        // The triangle faer's choice reads, with its sources.
+        _ => {
+            let (upper, made_lower) = permuted_triangles(pattern, order, &rank, !lower, lower);
+            made_lower.unwrap_or(upper)
+        }
     };
     Ok(Arc::new(Analysis {
         symbolic,

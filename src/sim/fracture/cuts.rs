@@ -61,8 +61,7 @@ impl PartialEq for EdgeCuts {
 impl EdgeCuts {
     /// The cut on edge `(a, b)` as a parameter from `a` toward `b`.
     pub fn get(&self, a: u32, b: u32) -> Option<Real> {
-        let (lo, hi) = (a.min(b), a.max(b));
-        self.cuts.get(&(lo, hi)).map(|&t| if a == lo { t } else { 1.0 - t })
+        self.stored(a, b).map(|t| from_node(t, a, b))
     }
 
     /// Cuts edge `(a, b)` at parameter `t` from `a` (clamped to
@@ -646,4 +645,10 @@ pub(crate) fn corner_weights_with(corner: Corner, param: impl Fn(usize, usize) -
         Corner::Centroid => w = [0.25; 4],
     }
     w
+}
+
+/// A cut kept as `stored` ([`EdgeCuts::stored`]: from the edge's lower-numbered node)
+/// as the parameter from `a` toward `b`.
+pub(crate) fn from_node(stored: Real, a: u32, b: u32) -> Real {
+    if a < b { stored } else { 1.0 - stored }
 }

@@ -1374,8 +1374,7 @@ const EDGE_INDEX: [[usize; 4]; 4] = [[6, 0, 1, 2], [0, 6, 3, 4], [1, 3, 6, 5], [
 fn signed_corner_weights(t: &[u32; 4], signature: &[u64; 6], corner: super::Corner) -> [Real; 4] {
     super::cuts::corner_weights_with(corner, |i, j| match signature[EDGE_INDEX[i][j]] {
         UNCUT => 0.0,
-        bits if t[i] < t[j] => Real::from_bits(bits),
-        bits => 1.0 - Real::from_bits(bits),
+        bits => super::cuts::from_node(Real::from_bits(bits), t[i], t[j]),
     })
 }
 

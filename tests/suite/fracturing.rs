@@ -637,3 +637,62 @@ fn a_body_cracked_a_little_keeps_its_parents_elimination_order_and_its_fill() {
     }
     panic!("the bar cracked open only {changes} times without coming apart");
 }
+
+#[test]
+fn the_time_averaged_stress_survives_each_topology_change_in_the_replicas_holding_its_material() {
+    // With temporal smoothing the criterion compares a moving average of each
+    // element's stress; a crack renumbers the elements, and the average must follow
+    // the material: every element of the rebuilt body, and of each fragment that broke
+    // off, carries the average its material had (one of the old replicas of the same
+    // root element, to the bit), not a restarted one — a body that cracks every step
+    // would otherwise never be smoothed. Both rebuild paths: a small bar, and one of
+    // 4,096 elements or more (rebuilt beside its surface's drawing).
+    // A few cracks a step on the small bar, so that it cracks several times before it
+    // comes apart (and a split body's averages are carried again).
+    for (mut body, max_cracks_per_step) in [(notched_bar(1.5e6), 64), (large_bar().0, 4096)] {
+        let criterion = CrackCriterion {
+            temporal_smoothing: 0.5,
+            max_cracks_per_step,
+            spread: bevy_fracture::sim::fracture::StrengthSpread::Weibull { modulus: 6.0, seed: 5 },
+            ..Default::default()
+        };
+        let n = body.mesh().tet_count();
+        let mut fracture = Fracturing::new(&body, criterion);
+        body.step(1e-3).unwrap();
+        let (mut changes, mut broken_off) = (0, 0);
+        for _ in 0..12 {
+            stretch(&mut body, Vec3::x(), 3.0 * 1.5e6 / 1e8);
+            // The average this step makes, on the elements as they are.
+            let mut averaged = fracture.field().clone();
+            averaged.update(&body);
+            let mut by_root: std::collections::HashMap<u32, Vec<bevy_fracture::sim::Mat3>> = Default::default();
+            for (r, &root) in fracture.root_elements().iter().enumerate() {
+                by_root
+                    .entry(root)
+                    .or_default()
+                    .push(averaged.smoothed_stress(r).unwrap());
+            }
+            let events = fracture.step(&mut body).unwrap();
+            if !events.topology_changed {
+                continue;
+            }
+            changes += 1;
+            let fragments = fracture.take_fragments();
+            broken_off += fragments.len();
+            for f in std::iter::once(&fracture).chain(fragments.iter().map(|f| &f.fracture)) {
+                for (r, root) in f.root_elements().iter().enumerate() {
+                    let s = f.field().smoothed_stress(r).expect("the average is kept");
+                    assert!(
+                        by_root[root].contains(&s),
+                        "element {r} (root {root}) carries its material's average"
+                    );
+                }
+            }
+        }
+        eprintln!("{n} elements: {changes} topology changes, {broken_off} fragments broke off");
+        assert!(
+            changes >= 2 && broken_off > 0,
+            "{changes} changes, {broken_off} broke off"
+        );
+    }
+}

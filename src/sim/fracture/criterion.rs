@@ -37,7 +37,9 @@ pub struct CrackCriterion {
     /// 0 = the element's own stress; default 0.5.
     pub spatial_smoothing: Real,
     /// Weight of the previous step's smoothed stress, in [0, 1): 0 = none (default);
-    /// 0.5 averages over about two steps.
+    /// 0.5 averages over about two steps. The average follows the material through
+    /// cracks: each element of a split body (or fragment) carries the average of the
+    /// element that held its material.
     pub temporal_smoothing: Real,
     /// Strength spread. Default none.
     pub spread: StrengthSpread,
@@ -196,6 +198,29 @@ impl StressField {
     /// Strength of element `e`, Pa.
     pub fn strength(&self, e: usize) -> Real {
         self.strength[e]
+    }
+
+    /// Element `e`'s time-smoothed stress after the last update, Pa: `None` while
+    /// [`CrackCriterion::temporal_smoothing`] is 0 (nothing is averaged) and before
+    /// the first update.
+    pub fn smoothed_stress(&self, e: usize) -> Option<Mat3> {
+        self.smoothed.as_ref().map(|s| s[e])
+    }
+
+    /// Whether this field keeps a time average (temporal smoothing on and updated).
+    pub(crate) fn is_time_smoothed(&self) -> bool {
+        self.smoothed.is_some()
+    }
+
+    /// Carries the time average over a topology change: element `e` of this field
+    /// (made for the new mesh) takes `old`'s smoothed stress of element `from(e)`, the
+    /// element that held its material before. Without it the average would restart
+    /// at every crack, and a body that cracks every step would never be smoothed.
+    pub(crate) fn carry_smoothed(&mut self, old: &StressField, from: impl Fn(usize) -> usize) {
+        self.smoothed = old
+            .smoothed
+            .as_ref()
+            .map(|s| (0..self.strength.len()).map(|e| s[from(e)]).collect());
     }
 
     /// Updates the smoothed stress from the body's current state and returns the

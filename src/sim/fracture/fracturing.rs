@@ -96,6 +96,12 @@ impl Fracturing {
         &self.cuts
     }
 
+    /// The criterion's state: strengths and, with temporal smoothing, each element's
+    /// time-averaged stress (carried over to the new elements at a topology change).
+    pub fn field(&self) -> &StressField {
+        &self.field
+    }
+
     /// The current split (`None` before the first crack opened).
     pub fn split(&self) -> Option<&SplitMesh> {
         self.current.as_ref()
@@ -246,8 +252,11 @@ impl Fracturing {
             }
             _ => (None, self.old_copies(&next)),
         };
+        // With temporal smoothing, each new replica carries the average of the old one
+        // holding its material.
+        let old_replica = self.field.is_time_smoothed().then(|| self.old_replicas(&next));
         if next.fragments.len() == 1 {
-            let (rebuilt, field) = match early {
+            let (rebuilt, mut field) = match early {
                 Some((rebuilt, field)) => {
                     let mut rebuilt = rebuilt?;
                     rebuilt
@@ -264,6 +273,9 @@ impl Fracturing {
                     (rebuilt?, field)
                 }
             };
+            if let Some(old_replica) = &old_replica {
+                self.carry_smoothed(&mut field, old_replica, |r| r);
+            }
             let old = (
                 std::mem::replace(body, rebuilt),
                 std::mem::replace(&mut self.field, field),
@@ -290,12 +302,14 @@ impl Fracturing {
             // Each node of the fragment's split is the node of `next` in the replica of
             // the same element holding the same material.
             let mut to_next = vec![0u32; split.mesh.node_count()];
+            let mut replica_in_next = vec![0u32; split.mesh.tet_count()];
             for (r, t) in split.mesh.tets().iter().enumerate() {
                 let e = parent_element[split.element_origin[r] as usize] as usize;
                 let own = split.element_piece[r].trailing_zeros() as usize;
                 let k = next
                     .replica_holding(e, own)
                     .expect("the fragment's material is a piece of the split");
+                replica_in_next[r] = k as u32;
                 for (a, &b) in t.iter().zip(&next.mesh.tets()[k]) {
                     to_next[*a as usize] = b;
                 }
@@ -313,6 +327,10 @@ impl Fracturing {
                 || keyed_field(&split, d_max, self.criterion, &domain),
             );
             let fragment = fragment?;
+            let mut field = field;
+            if let Some(old_replica) = &old_replica {
+                self.carry_smoothed(&mut field, old_replica, |r| replica_in_next[r] as usize);
+            }
             let fracture = Fracturing {
                 node_elements: domain.node_elements(),
                 field,
@@ -422,27 +440,43 @@ impl Fracturing {
         })
     }
 
+    /// For each replica of `next`, the replica of the current body whose piece holds
+    /// its material (pieces only get smaller, so one does).
+    fn old_replicas(&self, next: &SplitMesh) -> Vec<u32> {
+        let owns = |r: usize| next.element_piece[r].trailing_zeros() as usize; // a material node of the new piece
+        (0..next.mesh.tet_count())
+            .map(|r| {
+                let e = next.element_origin[r] as usize;
+                match &self.current {
+                    None => e as u32,
+                    Some(cur) => cur
+                        .replica_holding(e, owns(r))
+                        .expect("pieces only get smaller, so an old replica holds the new piece")
+                        as u32,
+                }
+            })
+            .collect()
+    }
+
     /// For each node of `next`, the node of the current body holding the same material.
     fn old_copies(&self, next: &SplitMesh) -> Vec<u32> {
+        let previous = self
+            .current
+            .as_ref()
+            .map_or(self.domain.mesh().tets(), |cur| cur.mesh.tets());
         let mut old = vec![0u32; next.mesh.node_count()];
-        for (r, t) in next.mesh.tets().iter().enumerate() {
-            let e = next.element_origin[r] as usize;
-            let own = next.element_piece[r].trailing_zeros() as usize; // a material node of the new piece
-            let previous = match &self.current {
-                None => self.domain.mesh().tets()[e],
-                Some(cur) => {
-                    // The old replica of e whose piece holds that node.
-                    let k = cur
-                        .replica_holding(e, own)
-                        .expect("pieces only get smaller, so an old replica holds the new piece");
-                    cur.mesh.tets()[k]
-                }
-            };
-            for k in 0..4 {
-                old[t[k] as usize] = previous[k];
+        for (t, &k) in next.mesh.tets().iter().zip(&self.old_replicas(next)) {
+            for (a, &b) in t.iter().zip(&previous[k as usize]) {
+                old[*a as usize] = b;
             }
         }
         old
+    }
+
+    /// Carries the current field's time average (if any) over to `field`, made for a
+    /// mesh whose replica `r` holds the material of `next`'s replica `in_next(r)`.
+    fn carry_smoothed(&self, field: &mut StressField, old_replica: &[u32], in_next: impl Fn(usize) -> usize) {
+        field.carry_smoothed(&self.field, |r| old_replica[in_next(r)] as usize);
     }
 }
 

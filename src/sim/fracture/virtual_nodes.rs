@@ -316,8 +316,8 @@ pub struct Domain {
 }
 
 /// Per cut element, the cut parameters on its six edges ([`cut_signature`]) and, per
-/// piece (its local nodes as bits) drawn under them, its [`Drawing`].
-type Drawings = PerElement<([u64; 6], Vec<(u8, Drawing)>)>;
+/// piece (its local nodes as bits) drawn under them, its drawing ([`PieceDrawings`]).
+type Drawings = PerElement<([u64; 6], PieceDrawings)>;
 
 /// Per cut element, the cut parameters on its six edges (bits; `u64::MAX` uncut) and
 /// its pieces' volumes under them, m³.
@@ -1134,6 +1134,8 @@ fn fractured_surface(
     // hold (`Domain::drawings`): a body cracking again redraws only where it cracked.
     let mut kept = domain.drawings.lock().unwrap_or_else(|e| e.into_inner());
     let mut ids: Vec<u32> = Vec::new();
+    // An uncut element's boundary faces, drawn afresh each time (nothing to keep).
+    let mut fresh: Packed = Packed::new();
     let mut last_signature: Option<(u32, [u64; 6])> = None;
     for (r, (&e, &mask)) in element_origin.iter().zip(element_piece).enumerate() {
         // The fine surface's clipping draws the cracks (below); a replica holding the
@@ -1153,26 +1155,19 @@ fn fractured_surface(
                 s
             }
         };
-        let fresh;
-        let drawing = if signature == [UNCUT; 6] {
-            fresh = draw_piece(cuts, x, &orig, mask, boundary);
+        let drawing: &[u8] = if signature == [UNCUT; 6] {
+            fresh.clear();
+            draw_piece(&mut fresh, cuts, x, &orig, mask, boundary);
             &fresh
         } else {
             let (s, pieces) = kept.slot(e, mesh.tet_count()).get_or_insert_with(Default::default);
             if *s != signature {
                 *s = signature;
-                pieces.clear();
+                pieces.0.clear();
             }
-            let i = match pieces.iter().position(|(m, _)| *m == mask) {
-                Some(i) => i,
-                None => {
-                    pieces.push((mask, draw_piece(cuts, x, &orig, mask, boundary)));
-                    pieces.len() - 1
-                }
-            };
-            &pieces[i].1
+            pieces.get_or_draw(mask, |out| draw_piece(out, cuts, x, &orig, mask, boundary))
         };
-        for (crack, corners) in drawing.polygons() {
+        for (crack, corners) in polygons(drawing) {
             ids.clear();
             ids.extend(
                 corners
@@ -1251,24 +1246,51 @@ fn fractured_surface(
     surface
 }
 
-/// The polygons one piece of an element draws: its parts of the element's
-/// root-boundary faces, then its side of the crack through the element (walls are
-/// triangles). Packed, since a shattered body keeps tens of thousands: per polygon a
-/// byte of its corner count (bit 7 set for crack), then its corners ([`corner_code`]).
-#[derive(Debug, Clone, Default)]
-struct Drawing(Box<[u8]>);
+/// What a piece of an element draws, packed (a shattered body keeps tens of
+/// thousands): per polygon a byte of its corner count (bit 7 set for crack), then its
+/// corners ([`corner_code`]). Most fit inline, so a split reads a cut element's
+/// drawings where it reads its entry, in element order (a drawing behind a pointer of
+/// its own was a cache miss per cut element, ~20 % of the drawing loop's own time).
+type Packed = smallvec::SmallVec<[u8; 48]>;
 
-impl Drawing {
-    /// The polygons, each as whether it is crack and its corners' codes.
-    fn polygons(&self) -> impl Iterator<Item = (bool, &[u8])> {
-        let mut rest = &self.0[..];
-        std::iter::from_fn(move || {
-            let (&head, tail) = rest.split_first()?;
-            let (corners, next) = tail.split_at((head & 0x7f) as usize);
-            rest = next;
-            Some((head & 0x80 != 0, corners))
-        })
+/// The drawings of one cut element's pieces under one set of cuts: per piece its
+/// local nodes (bits), its drawing's length (two bytes, little-endian) and the
+/// drawing ([`Packed`]): the polygons the piece draws, its parts of the element's
+/// root-boundary faces, then its side of the crack through the element (walls are
+/// triangles).
+#[derive(Debug, Clone, Default)]
+struct PieceDrawings(Packed);
+
+impl PieceDrawings {
+    /// The drawing of the piece holding local nodes `mask`, drawn by `draw` (which
+    /// appends it) if it is not kept yet.
+    fn get_or_draw(&mut self, mask: u8, draw: impl FnOnce(&mut Packed)) -> &[u8] {
+        let mut at = 0;
+        while at < self.0.len() {
+            let len = u16::from_le_bytes([self.0[at + 1], self.0[at + 2]]) as usize;
+            if self.0[at] == mask {
+                return &self.0[at + 3..at + 3 + len];
+            }
+            at += 3 + len;
+        }
+        self.0.extend_from_slice(&[mask, 0, 0]);
+        draw(&mut self.0);
+        let len = u16::try_from(self.0.len() - at - 3).expect("a piece draws fewer than 64K corners");
+        self.0[at + 1..at + 3].copy_from_slice(&len.to_le_bytes());
+        &self.0[at + 3..]
     }
+}
+
+/// The polygons of a [`Packed`] drawing, each as whether it is crack and its corners'
+/// codes.
+fn polygons(drawing: &[u8]) -> impl Iterator<Item = (bool, &[u8])> {
+    let mut rest = drawing;
+    std::iter::from_fn(move || {
+        let (&head, tail) = rest.split_first()?;
+        let (corners, next) = tail.split_at((head & 0x7f) as usize);
+        rest = next;
+        Some((head & 0x80 != 0, corners))
+    })
 }
 
 /// A corner of an element as a byte: nodes 0–3, cut points 4 + 4 i + j, face centres
@@ -1301,11 +1323,11 @@ fn corner_of(code: u8) -> super::Corner {
     }
 }
 
-/// What the piece holding local nodes `mask` of element `orig` (rest positions `x`)
-/// draws, its element's root-boundary faces `boundary` (bits), cut by `cuts`.
-fn draw_piece(cuts: &EdgeCuts, x: &[Vec3], orig: &[u32; 4], mask: u8, boundary: u8) -> Drawing {
+/// Appends to `packed` what the piece holding local nodes `mask` of element `orig`
+/// (rest positions `x`) draws, its element's root-boundary faces `boundary` (bits),
+/// cut by `cuts` ([`Packed`]).
+fn draw_piece(packed: &mut Packed, cuts: &EdgeCuts, x: &[Vec3], orig: &[u32; 4], mask: u8, boundary: u8) {
     use super::Corner;
-    let mut packed = Vec::new();
     let mut polygon = |corners: &[Corner], crack: bool| {
         packed.push(corners.len() as u8 | if crack { 0x80 } else { 0 });
         packed.extend(corners.iter().map(|&c| corner_code(c)));
@@ -1352,7 +1374,6 @@ fn draw_piece(cuts: &EdgeCuts, x: &[Vec3], orig: &[u32; 4], mask: u8, boundary: 
             polygon(&wall, true);
         }
     }
-    Drawing(packed.into_boxed_slice())
 }
 
 /// An edge without a cut in [`cut_signature`].

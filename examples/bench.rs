@@ -257,6 +257,9 @@ struct BreakRun {
     rebuild_ms: Vec<f64>,
     /// Per step: of fracture_ms, the crack criterion, ms.
     criterion_ms: Vec<f64>,
+    /// Per step: of the topology update, drawing the splits' surfaces (thread time,
+    /// overlapping rebuild_ms for large bodies), ms.
+    surface_ms: Vec<f64>,
     /// Per step: of the step time, the steps that refactored, ms.
     refactor_ms: Vec<f64>,
     /// Root elements cut, in order.
@@ -287,6 +290,7 @@ fn run_breaking(
         run.fracture_ms.push(r.fracture_seconds * 1e3);
         run.rebuild_ms.push(r.rebuild_seconds * 1e3);
         run.criterion_ms.push(r.criterion_seconds * 1e3);
+        run.surface_ms.push(r.surface_seconds * 1e3);
         run.refactor_ms.push(r.refactor_seconds * 1e3);
         if trace {
             eprintln!(
@@ -361,6 +365,7 @@ fn break_figures(set: &bevy_fracture::sim::fracture::FractureSet, run: &BreakRun
         "topology_ms": topology.iter().sum::<f64>() / steps,
         "rebuild_ms": run.rebuild_ms.iter().sum::<f64>() / steps,
         "criterion_ms": run.criterion_ms.iter().sum::<f64>() / steps,
+        "surface_ms": run.surface_ms.iter().sum::<f64>() / steps,
         "refactor_ms": run.refactor_ms.iter().sum::<f64>() / steps,
         "topology_us_per_cut_element": per_cut(&topology),
         "mass_rel_error": run.mass_err, "volume_rel_error": run.volume_err,

@@ -414,6 +414,8 @@ fn a_large_body_cracked_open_in_one_piece_is_rebuilt_with_the_surface_its_split_
     stretch(&mut body, Vec3::x(), 2.0 * 1.5e6 / 1e8);
     let events = fracture.step(&mut body).unwrap();
     assert!(events.topology_changed && events.broken_off == 0, "{events:?}");
+    // Its surface was drawn (on the other thread), and that time is reported.
+    assert!(events.surface_seconds > 0.0, "{events:?}");
     let split = fracture.split().expect("the cracks opened");
     let (mine, drawn) = (body.mesh().surface(), split.mesh.surface());
     assert!(!mine.triangles.is_empty());

@@ -48,6 +48,11 @@ pub struct FractureEvents {
     /// anything cracks or not). The rest, after `rebuild_seconds`, is the topology
     /// update (cuts, splits, carrying the state over).
     pub criterion_seconds: Real,
+    /// Of the topology update, the seconds spent drawing the split's surface: the
+    /// crack faces and the original surface clipped at the cracks, made manifold
+    /// ([`SplitMesh::surface_seconds`]). For a large body these run on another thread
+    /// beside the rebuild, and overlap `rebuild_seconds`.
+    pub surface_seconds: Real,
 }
 
 /// A piece of material that broke off a body: a body of its own, with its fracture.
@@ -245,6 +250,7 @@ impl Fracturing {
             return Ok(events);
         }
         events.topology_changed = true;
+        events.surface_seconds = next.surface_seconds;
         let (early, old_copy) = match early {
             Some((Some((rebuilt, old_copy, seconds)), Some(field))) => {
                 events.rebuild_seconds += seconds;
@@ -299,6 +305,7 @@ impl Fracturing {
                 Some(split) => split,
                 None => split_domain(&domain, &sub_cuts)?,
             };
+            events.surface_seconds += split.surface_seconds;
             // Each node of the fragment's split is the node of `next` in the replica of
             // the same element holding the same material.
             let mut to_next = vec![0u32; split.mesh.node_count()];
@@ -567,6 +574,10 @@ pub struct SetStep {
     pub rebuild_seconds: Real,
     /// Of `fracture_seconds`, the time spent in the crack criterion, s.
     pub criterion_seconds: Real,
+    /// Of `fracture_seconds`, the time spent drawing the splits' surfaces
+    /// ([`FractureEvents::surface_seconds`]; overlapping `rebuild_seconds` for large
+    /// bodies), s.
+    pub surface_seconds: Real,
     /// Of `step_seconds`, the time of the body steps that refactored (a new body's
     /// first step: ordering, symbolic and numeric factorisation, one solve; less what
     /// fracture prepared, [`FractureEvents::rebuild_seconds`]), s.
@@ -667,6 +678,7 @@ impl FractureSet {
                 out.broken_off = events.broken_off;
                 out.rebuild_seconds = events.rebuild_seconds;
                 out.criterion_seconds = events.criterion_seconds;
+                out.surface_seconds = events.surface_seconds;
                 Ok((out, fracture.take_fragments()))
             })
             .collect();
@@ -689,6 +701,7 @@ impl FractureSet {
             out.broken_off += one.broken_off;
             out.rebuild_seconds += one.rebuild_seconds;
             out.criterion_seconds += one.criterion_seconds;
+            out.surface_seconds += one.surface_seconds;
             out.changes.extend(one.changes);
             born.extend(fragments.into_iter().map(|f| (f.body, f.fracture)));
         }

@@ -50,6 +50,10 @@ pub struct SplitMesh {
     pub first_replica: Vec<u32>,
     /// Elements of `mesh` grouped into fragments (connected through shared nodes).
     pub fragments: Vec<Vec<u32>>,
+    /// Seconds spent drawing `mesh`'s surface (the crack faces and the original
+    /// surface clipped at the cracks, made manifold), on the thread that drew it; 0
+    /// for a fragment's split taken from its parent's ([`SplitMesh::restricted`]).
+    pub surface_seconds: Real,
 }
 
 /// The replica of original element `e` whose piece holds local node `k`, from the
@@ -218,6 +222,7 @@ impl SplitMesh {
                 element_piece,
                 first_replica,
                 fragments: vec![(0..count).collect()],
+                surface_seconds: 0.0,
             });
         }
         Some(out)
@@ -798,6 +803,7 @@ pub(crate) fn split_domain_with<R: Send, S: Send>(
             let mut split = built.finish()?;
             let ((surface, then), out) = rayon::join(
                 || {
+                    let t = std::time::Instant::now();
                     let surface = fractured_surface(
                         domain,
                         cuts,
@@ -806,10 +812,12 @@ pub(crate) fn split_domain_with<R: Send, S: Send>(
                         &split.element_piece,
                         &split.first_replica,
                     );
-                    (surface, after(&split))
+                    ((surface, t.elapsed().as_secs_f64()), after(&split))
                 },
                 || beside(&split),
             );
+            let (surface, seconds) = surface;
+            split.surface_seconds = seconds;
             split.mesh.set_surface(surface)?;
             return Ok((split, Some((out, then))));
         }
@@ -845,6 +853,7 @@ pub(crate) fn split_domain_with<R: Send, S: Send>(
             *r = glued_split.merged_of[built.source[*r as usize]];
         }
         glued_split.surface = surface;
+        glued_split.surface_seconds = built.surface_seconds;
         return Ok((glued_split.finish()?, None));
     }
 }
@@ -860,6 +869,8 @@ struct Built {
     element_piece: Vec<u8>,
     first_replica: Vec<u32>,
     fragments: Vec<Vec<u32>>,
+    /// Seconds spent drawing `surface` ([`SplitMesh::surface_seconds`]).
+    surface_seconds: Real,
     /// For each element of `tets`, one of the replicas of step 1 merged into it.
     source: Vec<usize>,
     /// For each replica of step 1, the element of `tets` it was merged into.
@@ -876,11 +887,13 @@ impl Built {
             element_piece: self.element_piece,
             first_replica: self.first_replica,
             fragments: self.fragments,
+            surface_seconds: self.surface_seconds,
         })
     }
 
     /// Draws the split's surface ([`fractured_surface`]).
     fn draw(&mut self, domain: &Domain, cuts: &EdgeCuts) {
+        let t = std::time::Instant::now();
         self.surface = fractured_surface(
             domain,
             cuts,
@@ -889,6 +902,7 @@ impl Built {
             &self.element_piece,
             &self.first_replica,
         );
+        self.surface_seconds += t.elapsed().as_secs_f64();
     }
 
     /// Per fragment, whether its part of the drawn surface has a triangle.
@@ -1041,6 +1055,7 @@ fn build_split(
         element_piece,
         first_replica,
         fragments,
+        surface_seconds: 0.0,
         source,
         merged_of,
     }

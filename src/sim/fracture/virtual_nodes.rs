@@ -697,12 +697,15 @@ pub(crate) fn split_domain_with<R: Send, S: Send>(
     // piece volumes are locked once for all of them: a large body re-split for a few
     // newly cut elements spent most of this step looking its cuts up again.
     let mut kept = domain.volumes.lock().unwrap_or_else(|e| e.into_inner());
+    // (Kept for the drawing, which reads the cut elements' again.)
+    let mut signatures: Vec<[u64; 6]> = Vec::with_capacity(tets.len());
     for (e, t) in tets.iter().enumerate() {
         first_replica.push(replicas.len());
         let own = domain.owned[e];
         let base = mesh.material_fraction(e);
         let share = base * domain.share[e];
         let signature = cut_signature(cuts, t);
+        signatures.push(signature);
         let (masks, count) = super::cuts::piece_masks(&signature.map(|s| s != UNCUT));
         if count == 1 {
             replicas.push((e, 0b1111, share));
@@ -807,6 +810,7 @@ pub(crate) fn split_domain_with<R: Send, S: Send>(
                     let surface = fractured_surface(
                         domain,
                         cuts,
+                        &signatures,
                         split.mesh.tets(),
                         &split.element_origin,
                         &split.element_piece,
@@ -822,7 +826,7 @@ pub(crate) fn split_domain_with<R: Send, S: Send>(
             return Ok((split, Some((out, then))));
         }
         if scaffolding.is_empty() || built.fragments.len() < 2 {
-            built.draw(domain, cuts);
+            built.draw(domain, cuts, &signatures);
             return Ok((built.finish()?, None));
         }
         let maybe_drawn: Vec<bool> = built
@@ -838,7 +842,7 @@ pub(crate) fn split_domain_with<R: Send, S: Send>(
             links.extend(early);
             continue;
         }
-        built.draw(domain, cuts);
+        built.draw(domain, cuts, &signatures);
         let drawn = built.drawn_fragments();
         let late = built.void_links(&drawn);
         if late.is_empty() {
@@ -892,11 +896,12 @@ impl Built {
     }
 
     /// Draws the split's surface ([`fractured_surface`]).
-    fn draw(&mut self, domain: &Domain, cuts: &EdgeCuts) {
+    fn draw(&mut self, domain: &Domain, cuts: &EdgeCuts, signatures: &[[u64; 6]]) {
         let t = std::time::Instant::now();
         self.surface = fractured_surface(
             domain,
             cuts,
+            signatures,
             &self.tets,
             &self.element_origin,
             &self.element_piece,
@@ -1069,12 +1074,13 @@ fn build_split(
 /// centroid per replica. A crack that stops inside the material is a sheet whose two
 /// sides meet along its front; where two sheets touch along an edge, the surface is
 /// made manifold by giving each side its own vertices there ([`make_manifold`]). A
-/// mesh with a finer embedded surface keeps that surface (each vertex in the replica
-/// holding its element's nearest node) and gets the crack faces added; clipping the
-/// fine surface at the cracks is still to do.
+/// mesh with a finer embedded surface has that surface clipped at the cracks, with
+/// the crack faces inside it ([`fine_clip::clip`]). `signatures` are the domain
+/// elements' [`cut_signature`]s under `cuts` (the split read them already).
 fn fractured_surface(
     domain: &Domain,
     cuts: &EdgeCuts,
+    signatures: &[[u64; 6]],
     tets: &[[u32; 4]],
     element_origin: &[u32],
     element_piece: &[u8],
@@ -1151,7 +1157,6 @@ fn fractured_surface(
     let mut ids: Vec<u32> = Vec::new();
     // An uncut element's boundary faces, drawn afresh each time (nothing to keep).
     let mut fresh: Packed = Packed::new();
-    let mut last_signature: Option<(u32, [u64; 6])> = None;
     for (r, (&e, &mask)) in element_origin.iter().zip(element_piece).enumerate() {
         // The fine surface's clipping draws the cracks (below); a replica holding the
         // whole element (uncut, or a crack stopping inside it) draws only boundary
@@ -1161,15 +1166,7 @@ fn fractured_surface(
         }
         let orig = mesh.tets()[e as usize];
         let boundary = domain.boundary[e as usize];
-        // An element's replicas are consecutive: its cuts are read once for all.
-        let signature = match last_signature {
-            Some((le, s)) if le == e => s,
-            _ => {
-                let s = cut_signature(cuts, &orig);
-                last_signature = Some((e, s));
-                s
-            }
-        };
+        let signature = signatures[e as usize];
         let drawing: &[u8] = if signature == [UNCUT; 6] {
             fresh.clear();
             draw_piece(&mut fresh, cuts, x, &orig, mask, boundary);

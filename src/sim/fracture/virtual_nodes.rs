@@ -1516,7 +1516,7 @@ fn make_manifold(
     }
     let mut vertex_of_fan: Vec<u32> = vec![u32::MAX; parent.len()];
     let mut claimed = vec![false; surface.vertex_tet.len()];
-    let mut triangles = surface.triangles.clone();
+    let mut triangles = std::mem::take(&mut surface.triangles);
     for (t, tri) in triangles.iter_mut().enumerate() {
         for k in 0..3 {
             let fan = find(&mut parent, (3 * t + k) as u32);

@@ -697,7 +697,7 @@ pub(crate) fn split_domain_with<R: Send, S: Send>(
     // piece volumes are locked once for all of them: a large body re-split for a few
     // newly cut elements spent most of this step looking its cuts up again.
     let mut kept = domain.volumes.lock().unwrap_or_else(|e| e.into_inner());
-    // (Kept for the drawing, which reads the cut elements' again.)
+    // Each element's signature, which the drawing reads too.
     let mut signatures: Vec<[u64; 6]> = Vec::with_capacity(tets.len());
     for (e, t) in tets.iter().enumerate() {
         first_replica.push(replicas.len());
@@ -1175,7 +1175,7 @@ fn fractured_surface(
             let (s, pieces) = kept.slot(e, mesh.tet_count()).get_or_insert_with(Default::default);
             if *s != signature {
                 *s = signature;
-                pieces.0.clear();
+                pieces.clear();
             }
             pieces.get_or_draw(mask, |out| draw_piece(out, cuts, x, &orig, mask, boundary))
         };
@@ -1274,6 +1274,11 @@ type Packed = smallvec::SmallVec<[u8; 48]>;
 struct PieceDrawings(Packed);
 
 impl PieceDrawings {
+    /// Forgets every drawing (the element's cuts changed).
+    fn clear(&mut self) {
+        self.0.clear();
+    }
+
     /// The drawing of the piece holding local nodes `mask`, drawn by `draw` (which
     /// appends it) if it is not kept yet.
     fn get_or_draw(&mut self, mask: u8, draw: impl FnOnce(&mut Packed)) -> &[u8] {

@@ -674,11 +674,23 @@ fn the_time_averaged_stress_survives_each_topology_change_in_the_replicas_holdin
                     .or_default()
                     .push(averaged.smoothed_stress(r).unwrap());
             }
+            let before = fracture.split().cloned();
             let events = fracture.step(&mut body).unwrap();
             if !events.topology_changed {
                 continue;
             }
             changes += 1;
+            if events.broken_off == 0 {
+                // Still on its domain: each element carries exactly the average of the
+                // old replica of its element whose piece holds its material.
+                let next = fracture.split().expect("the cracks opened");
+                for r in 0..next.mesh.tet_count() {
+                    let e = next.element_origin[r] as usize;
+                    let own = next.element_piece[r].trailing_zeros() as usize;
+                    let old = before.as_ref().map_or(e, |b| b.replica_holding(e, own).unwrap());
+                    assert_eq!(fracture.field().smoothed_stress(r), averaged.smoothed_stress(old));
+                }
+            }
             let fragments = fracture.take_fragments();
             broken_off += fragments.len();
             for f in std::iter::once(&fracture).chain(fragments.iter().map(|f| &f.fracture)) {

@@ -207,15 +207,11 @@ impl StressField {
         self.smoothed.as_ref().map(|s| s[e])
     }
 
-    /// Whether this field keeps a time average (temporal smoothing on and updated).
-    pub(crate) fn is_time_smoothed(&self) -> bool {
-        self.smoothed.is_some()
-    }
-
     /// Carries the time average over a topology change: element `e` of this field
     /// (made for the new mesh) takes `old`'s smoothed stress of element `from(e)`, the
     /// element that held its material before. Without it the average would restart
     /// at every crack, and a body that cracks every step would never be smoothed.
+    /// Nothing happens while `old` keeps no average.
     pub(crate) fn carry_smoothed(&mut self, old: &StressField, from: impl Fn(usize) -> usize) {
         self.smoothed = old
             .smoothed

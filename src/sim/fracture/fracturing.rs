@@ -231,7 +231,8 @@ impl Fracturing {
         let opened = |next: &SplitMesh| (next.mesh.node_count(), next.mesh.tet_count()) != before;
         let rebuild = |next: &SplitMesh| {
             opened(next).then(|| {
-                let old_copy = this.old_copies(next);
+                let old_replica = this.old_replicas(next);
+                let old_copy = this.old_copies(next, &old_replica);
                 let mut seconds = 0.0;
                 let rebuilt = carry_over(parent, next, |i| old_copy[i] as usize, &mut seconds).map(|mut b| {
                     let t = std::time::Instant::now();
@@ -239,7 +240,7 @@ impl Fracturing {
                     seconds += t.elapsed().as_secs_f64();
                     b
                 });
-                (rebuilt, old_copy, seconds)
+                (rebuilt, (old_replica, old_copy), seconds)
             })
         };
         let field = |next: &SplitMesh| opened(next).then(|| keyed_field(next, d_max, this.criterion, &this.domain));
@@ -251,16 +252,20 @@ impl Fracturing {
         }
         events.topology_changed = true;
         events.surface_seconds = next.surface_seconds;
-        let (early, old_copy) = match early {
-            Some((Some((rebuilt, old_copy, seconds)), Some(field))) => {
+        // Each replica and node of `next` and the current body's one holding its
+        // material: the state is carried over by them, and with temporal smoothing
+        // each new replica carries the average of the old one.
+        let (early, (old_replica, old_copy)) = match early {
+            Some((Some((rebuilt, olds, seconds)), Some(field))) => {
                 events.rebuild_seconds += seconds;
-                (Some((rebuilt, field)), old_copy)
+                (Some((rebuilt, field)), olds)
             }
-            _ => (None, self.old_copies(&next)),
+            _ => {
+                let old_replica = self.old_replicas(&next);
+                let old_copy = self.old_copies(&next, &old_replica);
+                (None, (old_replica, old_copy))
+            }
         };
-        // With temporal smoothing, each new replica carries the average of the old one
-        // holding its material.
-        let old_replica = self.field.is_time_smoothed().then(|| self.old_replicas(&next));
         if next.fragments.len() == 1 {
             let (rebuilt, mut field) = match early {
                 Some((rebuilt, field)) => {
@@ -279,9 +284,7 @@ impl Fracturing {
                     (rebuilt?, field)
                 }
             };
-            if let Some(old_replica) = &old_replica {
-                self.carry_smoothed(&mut field, old_replica, |r| r);
-            }
+            self.carry_smoothed(&mut field, &old_replica, |r| r);
             let old = (
                 std::mem::replace(body, rebuilt),
                 std::mem::replace(&mut self.field, field),
@@ -335,9 +338,7 @@ impl Fracturing {
             );
             let fragment = fragment?;
             let mut field = field;
-            if let Some(old_replica) = &old_replica {
-                self.carry_smoothed(&mut field, old_replica, |r| replica_in_next[r] as usize);
-            }
+            self.carry_smoothed(&mut field, &old_replica, |r| replica_in_next[r] as usize);
             let fracture = Fracturing {
                 node_elements: domain.node_elements(),
                 field,
@@ -465,14 +466,15 @@ impl Fracturing {
             .collect()
     }
 
-    /// For each node of `next`, the node of the current body holding the same material.
-    fn old_copies(&self, next: &SplitMesh) -> Vec<u32> {
+    /// For each node of `next`, the node of the current body holding the same material
+    /// (`old_replica`: [`Self::old_replicas`]).
+    fn old_copies(&self, next: &SplitMesh, old_replica: &[u32]) -> Vec<u32> {
         let previous = self
             .current
             .as_ref()
             .map_or(self.domain.mesh().tets(), |cur| cur.mesh.tets());
         let mut old = vec![0u32; next.mesh.node_count()];
-        for (t, &k) in next.mesh.tets().iter().zip(&self.old_replicas(next)) {
+        for (t, &k) in next.mesh.tets().iter().zip(old_replica) {
             for (a, &b) in t.iter().zip(&previous[k as usize]) {
                 old[*a as usize] = b;
             }
@@ -480,8 +482,9 @@ impl Fracturing {
         old
     }
 
-    /// Carries the current field's time average (if any) over to `field`, made for a
-    /// mesh whose replica `r` holds the material of `next`'s replica `in_next(r)`.
+    /// Carries the current field's time average (if it keeps one) over to `field`,
+    /// made for a mesh whose replica `r` holds the material of `next`'s replica
+    /// `in_next(r)` (`old_replica`: [`Self::old_replicas`] of `next`).
     fn carry_smoothed(&self, field: &mut StressField, old_replica: &[u32], in_next: impl Fn(usize) -> usize) {
         field.carry_smoothed(&self.field, |r| old_replica[in_next(r)] as usize);
     }

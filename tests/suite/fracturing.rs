@@ -272,6 +272,54 @@ fn a_blast_shatters_a_body_with_a_fine_surface_into_closed_fragments() {
     assert!((set.total_mass() - mass).abs() < 1e-12 * mass);
 }
 
+#[test]
+fn a_blast_through_a_knotted_obj_surface_leaves_every_fragment_closed_at_every_step() {
+    // The trefoil of the `explosion` example, meshed from its OBJ surface and blown
+    // apart: after every step every fragment's surface (the knot's surface clipped at
+    // the cracks, crack faces clipped at it) is closed and encloses a positive volume.
+    // Two blasts that each once left a hole: at 3,000 elements a crack wall in a
+    // sliver of material past a sharp crease of the surface, placed by the nearer of
+    // two faces meeting there (inside on one side of an element face, outside on the
+    // other); at 5,000 the surface dipping through a crack wall and back in a closed
+    // ring, which split the wall nowhere.
+    use bevy_fracture::sim::fracture::StrengthSpread;
+    use bevy_fracture::sim::mesh::{Resolution, read_obj_surface, tetrahedralize_surface};
+    let bytes = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/assets/trefoil.obj")).unwrap();
+    let surface = read_obj_surface(&bytes).unwrap();
+    for (tets, seed) in [(3_000, 4), (5_000, 6)] {
+        let mesh = tetrahedralize_surface(&surface, Resolution::TargetTets(tets)).unwrap();
+        let material = ElasticMaterial::new(1e8, 0.25, 2000.0).with_fracture_stress(1e5);
+        let mut body = Body::new(mesh, material, BodySettings::default()).unwrap();
+        let (lo, hi) = body.mesh().bounds();
+        let (center, half) = ((lo + hi) / 2.0, (hi - lo).max() / 2.0);
+        let mass = body.total_mass();
+        body.apply_explosion(center, 20.0 * mass, 1.5 * half);
+        let criterion = CrackCriterion {
+            spread: StrengthSpread::Weibull { modulus: 6.0, seed },
+            max_cracks_per_step: 256,
+            ..Default::default()
+        };
+        let mut set = FractureSet::new(body, criterion);
+        for step in 0..8 {
+            set.step(1e-3).unwrap();
+            for (k, b) in set.drawn_bodies().enumerate() {
+                let v = b.enclosed_volume();
+                assert!(
+                    v.is_ok_and(|v| v > 0.0),
+                    "{tets} elements, step {step}, fragment {k} of {}: {v:?}",
+                    set.bodies.len()
+                );
+            }
+        }
+        assert!(
+            set.bodies.len() >= 50,
+            "the blast shatters the knot ({} bodies)",
+            set.bodies.len()
+        );
+        assert!((set.total_mass() - mass).abs() < 1e-12 * mass);
+    }
+}
+
 /// The notched bar pulled until its first crack opens at the notch (before it comes
 /// apart): the body, its fracture (every overstressed element cracks in a step, no
 /// per-step limit), and the replicas of the elements the crack split (those holding a

@@ -642,32 +642,65 @@ fn centroid_of(poly: &[Vtx]) -> Vec3 {
 }
 
 /// Whether `p` is behind the surface (inside the material) by the element's nearest
-/// surface triangle.
+/// surface point `q`: the side of `p − q` against the angle-weighted pseudonormal at
+/// `q` (Bærentzen & Aanæs 2005), the sum over the triangles nearest `p` — all those
+/// meeting at `q` when it is on an edge or a corner — of their unit normals, each
+/// weighted by its angle at `q` where `q` is its corner. A single triangle's normal
+/// (the first of those tied) is not enough there: past a ridge sharper than a right
+/// angle the two faces' normals put `p` on opposite sides, and a wall in a sliver of
+/// material across a crease came out inside on one side of an element face and
+/// outside on the other, a hole in the fragment's surface.
 fn point_inside(triangles: &[[Vec3; 3]], p: &Vec3) -> bool {
-    let mut best: Option<(Real, Real)> = None;
-    for t in triangles {
-        let (q, n) = closest_on_triangle(t, p);
-        let d2 = (p - q).norm_squared();
-        let side = (p - q).dot(&n);
-        if best.is_none_or(|(b, _)| d2 < b) {
-            best = Some((d2, side));
+    let nearest: Vec<(Vec3, Real)> = triangles
+        .iter()
+        .map(|t| {
+            let q = closest_on_triangle(t, p);
+            (q, (p - q).norm_squared())
+        })
+        .collect();
+    let Some(&(q, d2)) = nearest.iter().min_by(|a, b| a.1.total_cmp(&b.1)) else {
+        return true;
+    };
+    // Tied up to round-off: the nearest points of triangles meeting at `q` are `q`
+    // computed along different edges.
+    let scale = triangles
+        .iter()
+        .flatten()
+        .map(|v| (v - p).norm_squared())
+        .fold(0.0, Real::max);
+    let tol = 1e-18 * scale;
+    let mut normal = Vec3::zeros();
+    for (t, &(qt, dt)) in triangles.iter().zip(&nearest) {
+        if dt > d2 + tol || (qt - q).norm_squared() > tol {
+            continue;
         }
+        let Some(n) = (t[1] - t[0]).cross(&(t[2] - t[0])).try_normalize(0.0) else {
+            continue;
+        };
+        let weight = match (0..3).find(|&k| (t[k] - q).norm_squared() <= tol) {
+            Some(k) => {
+                let (u, v) = (t[(k + 1) % 3] - t[k], t[(k + 2) % 3] - t[k]);
+                u.angle(&v)
+            }
+            None => 1.0,
+        };
+        normal += n * weight;
     }
-    best.is_none_or(|(_, side)| side <= 0.0)
+    (p - q).dot(&normal) <= 0.0
 }
 
-/// The point of triangle `t` closest to `p`, and the triangle's normal.
-fn closest_on_triangle(t: &[Vec3; 3], p: &Vec3) -> (Vec3, Vec3) {
+/// The point of triangle `t` closest to `p`.
+fn closest_on_triangle(t: &[Vec3; 3], p: &Vec3) -> Vec3 {
     let n = (t[1] - t[0]).cross(&(t[2] - t[0]));
     let nn = n.norm_squared();
     if nn == 0.0 {
-        return (t[0], n);
+        return t[0];
     }
     // Project, then clamp to the edges if outside.
     let proj = p - n * (n.dot(&(p - t[0])) / nn);
     let inside = (0..3).all(|k| (t[(k + 1) % 3] - t[k]).cross(&(proj - t[k])).dot(&n) >= 0.0);
     if inside {
-        return (proj, n);
+        return proj;
     }
     let mut best = t[0];
     let mut bd = Real::INFINITY;
@@ -682,7 +715,7 @@ fn closest_on_triangle(t: &[Vec3; 3], p: &Vec3) -> (Vec3, Vec3) {
             best = q;
         }
     }
-    (best, n)
+    best
 }
 
 /// Splits wall triangle `w` (oriented out of its piece) by the surface's trace on it
@@ -718,6 +751,50 @@ fn split_wall(w: &[Vtx; 3], trace: &[Trace]) -> Vec<(Vec<Vtx>, Option<bool>)> {
         }
         split_by_chain(&mut parts, &chain);
     }
+    // What is left are closed loops: the surface dipping through the wall and back
+    // without reaching its edges (a dimple across a crack). A loop bounds a disk of
+    // the wall on the other side of the surface from the wall around it. The disk is
+    // a part of its own, turned as the wall is; the wall around it, the part the loop
+    // lies in less the disk, is that part and the disk reversed (a disk and its
+    // reverse cancel: the same plane, every edge once each way), each behind the
+    // surface or not by the rule below.
+    let wall_normal = (w[1].pos - w[0].pos).cross(&(w[2].pos - w[0].pos));
+    let mut holes: Vec<(usize, usize)> = Vec::new();
+    for start in 0..trace.len() {
+        if used[start] {
+            continue;
+        }
+        let mut ring = Vec::new();
+        let mut i = start;
+        loop {
+            used[i] = true;
+            ring.push(trace[i].0);
+            match next.get(&trace[i].1.key) {
+                Some(&j) if !used[j] => i = j,
+                _ => break,
+            }
+        }
+        if trace[i].1.key != trace[start].0.key || ring.len() < 3 {
+            continue;
+        }
+        let area: Vec3 = (0..ring.len())
+            .map(|k| ring[k].pos.cross(&ring[(k + 1) % ring.len()].pos))
+            .sum();
+        if area.dot(&wall_normal) < 0.0 {
+            ring.reverse();
+        }
+        let around = match parts.len() {
+            1 => 0,
+            _ => match (0..parts.len()).find(|&k| encloses(&parts[k].0, &ring[0].pos, &wall_normal)) {
+                Some(k) => k,
+                None => continue,
+            },
+        };
+        let reversed: Vec<Vtx> = ring.iter().rev().copied().collect();
+        holes.push((around, parts.len()));
+        parts.push((ring, None));
+        parts.push((reversed, None));
+    }
     // Each part is behind the surface if it runs a trace segment backwards (it lies on
     // the segment's right), in front if forwards: decided by the sheet beside it, so
     // traces that come and go through one edge of the wall are told apart.
@@ -734,7 +811,24 @@ fn split_wall(w: &[Vtx; 3], trace: &[Trace]) -> Vec<(Vec<Vtx>, Option<bool>)> {
             }
         }
     }
+    // The wall around a loop is on the other side of the surface from its disk.
+    for (around, disk) in holes {
+        if parts[around].1.is_none() {
+            parts[around].1 = parts[disk].1.map(|inside| !inside);
+        }
+    }
     parts
+}
+
+/// Whether the point `p`, in the plane of polygon `poly` (normal `normal`), lies
+/// inside it (its winding number about `p` in that plane, which is not zero).
+fn encloses(poly: &[Vtx], p: &Vec3, normal: &Vec3) -> bool {
+    let mut winding = 0.0;
+    for k in 0..poly.len() {
+        let (a, b) = (poly[k].pos - p, poly[(k + 1) % poly.len()].pos - p);
+        winding += a.cross(&b).dot(normal).atan2(a.dot(&b) * normal.norm());
+    }
+    winding.abs() > std::f64::consts::PI
 }
 
 /// Splits the part whose boundary holds both ends of `chain` along it.
@@ -805,4 +899,115 @@ fn insert_on_boundary(poly: &[Vtx], a: &Vtx, b: &Vtx) -> (Option<Vec<Vtx>>, Opti
     let ia = p.iter().position(|q| q.key == a.key);
     let ib = p.iter().position(|q| q.key == b.key);
     (Some(p), ia, ib)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn vtx(key: GeoKey, pos: Vec3) -> Vtx {
+        Vtx {
+            key,
+            support: 0b1111,
+            pos,
+        }
+    }
+
+    /// A ridge along x, sharper than a right angle (40°): the material lies below,
+    /// between face A (leaving the ridge downwards towards −y) and face B (towards +y),
+    /// both turned outward, with their outward unit normals.
+    fn ridge() -> ([Vec3; 3], [Vec3; 3], Vec3, Vec3) {
+        let (s, c) = (20f64.to_radians().sin(), 20f64.to_radians().cos());
+        let (o0, o1) = (Vec3::new(-1.0, 0.0, 0.0), Vec3::new(1.0, 0.0, 0.0));
+        let (a, b) = (Vec3::new(0.0, -s, -c) * 2.0, Vec3::new(0.0, s, -c) * 2.0);
+        ([o0, a, o1], [o0, o1, b], Vec3::new(0.0, -c, s), Vec3::new(0.0, c, s))
+    }
+
+    #[test]
+    fn past_a_sharp_ridge_a_point_is_outside_whichever_face_is_met_first() {
+        let (a, b, na, nb) = ridge();
+        for (t, n) in [(&a, na), (&b, nb)] {
+            let m = (t[1] - t[0]).cross(&(t[2] - t[0])).normalize();
+            assert!((m - n).norm() < 1e-12, "the faces are turned outward");
+        }
+        // Outside, nearest the ridge itself, nearly along B's normal: by A's normal
+        // alone (A's nearest point is the ridge too) it would be inside.
+        let p = (nb + na * 0.01) * 0.1;
+        for t in [&a, &b] {
+            assert!(
+                closest_on_triangle(t, &p).norm() < 1e-12,
+                "the nearest point is on the ridge"
+            );
+        }
+        assert!(p.dot(&na) < 0.0, "face A's normal alone puts it behind the surface");
+        assert!(!point_inside(&[a, b], &p), "A first");
+        assert!(!point_inside(&[b, a], &p), "B first");
+        // Inside the wedge.
+        let q = Vec3::new(0.2, 0.0, -0.1);
+        assert!(point_inside(&[a, b], &q) && point_inside(&[b, a], &q));
+        // Outside above the ridge, and beside either face (a point on it half a metre
+        // down, moved out along its normal).
+        for r in [Vec3::new(0.0, 0.0, 0.1), a[1] * 0.25 + na * 0.1, b[2] * 0.25 + nb * 0.1] {
+            assert!(!point_inside(&[a, b], &r) && !point_inside(&[b, a], &r), "{r:?}");
+        }
+    }
+
+    /// Signed area (along +z) of the parts behind the surface, and how many times
+    /// they run the directed edge `from → to`.
+    fn behind(parts: &[(Vec<Vtx>, Option<bool>)], from: GeoKey, to: GeoKey) -> (Real, usize) {
+        let mut area = 0.0;
+        let mut runs = 0;
+        for (poly, inside) in parts {
+            if *inside != Some(true) {
+                continue;
+            }
+            for k in 0..poly.len() {
+                let (p, q) = (&poly[k], &poly[(k + 1) % poly.len()]);
+                area += 0.5 * p.pos.cross(&q.pos).z;
+                runs += (p.key == from && q.key == to) as usize;
+            }
+        }
+        (area, runs)
+    }
+
+    #[test]
+    fn a_surface_dipping_through_a_wall_and_back_parts_the_disk_it_rings_from_the_wall_around_it() {
+        // A wall turned towards +z (area 1/2), and the trace of a surface crossing it
+        // in a closed square ring (area 1/100) that never reaches its edges.
+        let w = [
+            vtx(GeoKey::Corner(GCorner::Node(0)), Vec3::new(0.0, 0.0, 0.0)),
+            vtx(GeoKey::Corner(GCorner::Node(1)), Vec3::new(1.0, 0.0, 0.0)),
+            vtx(GeoKey::Corner(GCorner::Node(2)), Vec3::new(0.0, 1.0, 0.0)),
+        ];
+        let ring: Vec<Vtx> = [(0.2, 0.2), (0.3, 0.2), (0.3, 0.3), (0.2, 0.3)]
+            .iter()
+            .enumerate()
+            .map(|(k, &(x, y))| vtx(GeoKey::Fine(k as u32), Vec3::new(x, y, 0.0)))
+            .collect();
+        for turned in [false, true] {
+            let mut ring = ring.clone();
+            if turned {
+                ring.reverse();
+            }
+            let trace: Vec<Trace> = (0..4).map(|k| (ring[k], ring[(k + 1) % 4], Vec3::z())).collect();
+            let parts = split_wall(&w, &trace);
+            assert!(parts.iter().all(|(_, inside)| inside.is_some()), "every part is placed");
+            // The parts behind run each trace segment once, backwards (with the
+            // surface's own piece, every edge of the ring is in two polygons, once
+            // each way), and cover the wall behind the surface: the ring's disk when
+            // the ring runs clockwise round it (the disk lies on the segments'
+            // right), else the wall around it.
+            let want = if turned { 0.01 } else { 0.5 - 0.01 };
+            for (a, b, _) in &trace {
+                let (area, runs) = behind(&parts, b.key, a.key);
+                assert_eq!(
+                    runs, 1,
+                    "turned {turned}: the segment {:?} → {:?} is run back once",
+                    a.key, b.key
+                );
+                assert!((area - want).abs() < 1e-12, "turned {turned}: area {area}, want {want}");
+                assert_eq!(behind(&parts, a.key, b.key).1, 0, "and never forwards");
+            }
+        }
+    }
 }

@@ -651,42 +651,33 @@ fn centroid_of(poly: &[Vtx]) -> Vec3 {
 /// material across a crease came out inside on one side of an element face and
 /// outside on the other, a hole in the fragment's surface.
 fn point_inside(triangles: &[[Vec3; 3]], p: &Vec3) -> bool {
-    let nearest: Vec<(Vec3, Real)> = triangles
-        .iter()
-        .map(|t| {
-            let q = closest_on_triangle(t, p);
-            (q, (p - q).norm_squared())
-        })
-        .collect();
-    let Some(&(q, d2)) = nearest.iter().min_by(|a, b| a.1.total_cmp(&b.1)) else {
-        return true;
-    };
-    // Tied up to round-off: the nearest points of triangles meeting at `q` are `q`
-    // computed along different edges.
-    let scale = triangles
-        .iter()
-        .flatten()
-        .map(|v| (v - p).norm_squared())
-        .fold(0.0, Real::max);
-    let tol = 1e-18 * scale;
-    let mut normal = Vec3::zeros();
-    for (t, &(qt, dt)) in triangles.iter().zip(&nearest) {
-        if dt > d2 + tol || (qt - q).norm_squared() > tol {
-            continue;
-        }
+    // The nearest point so far, its squared distance, the pseudonormal of the
+    // triangles tied there. Tied up to round-off: the nearest points of triangles
+    // meeting at `q` are `q` found along different edges.
+    let mut nearest: Option<(Vec3, Real, Vec3)> = None;
+    for t in triangles {
+        let q = closest_on_triangle(t, p);
+        let d2 = (p - q).norm_squared();
+        let size = (t[1] - t[0]).norm_squared().max((t[2] - t[0]).norm_squared());
+        let tol = 1e-18 * (d2 + size);
+        let tied = match &nearest {
+            Some((best, bd2, _)) if d2 > bd2 + tol => continue,
+            Some((best, bd2, _)) => d2 >= bd2 - tol && (q - best).norm_squared() <= tol,
+            None => false,
+        };
         let Some(n) = (t[1] - t[0]).cross(&(t[2] - t[0])).try_normalize(0.0) else {
             continue;
         };
         let weight = match (0..3).find(|&k| (t[k] - q).norm_squared() <= tol) {
-            Some(k) => {
-                let (u, v) = (t[(k + 1) % 3] - t[k], t[(k + 2) % 3] - t[k]);
-                u.angle(&v)
-            }
+            Some(k) => (t[(k + 1) % 3] - t[k]).angle(&(t[(k + 2) % 3] - t[k])),
             None => 1.0,
         };
-        normal += n * weight;
+        match &mut nearest {
+            Some((_, _, normal)) if tied => *normal += n * weight,
+            _ => nearest = Some((q, d2, n * weight)),
+        }
     }
-    (p - q).dot(&normal) <= 0.0
+    nearest.is_none_or(|(q, _, normal)| (p - q).dot(&normal) <= 0.0)
 }
 
 /// The point of triangle `t` closest to `p`.

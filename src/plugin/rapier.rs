@@ -116,8 +116,11 @@ impl SceneContact<'_, '_> {
         settings: &crate::sim::contact::ContactSettings,
     ) -> Vec<Result<crate::sim::contact::ContactReport, crate::sim::StepError>> {
         use crate::sim::contact::{ContactReport, Gathered};
+        use rayon::prelude::*;
+        // Each body's own solve is independent of the others': on rayon's threads, in
+        // body order.
         let mut predicted: Vec<Result<crate::sim::body::Predicted, crate::sim::StepError>> =
-            bodies.iter_mut().map(|(_, body)| body.predict(dt)).collect();
+            bodies.par_iter_mut().map(|(_, body)| body.predict(dt)).collect();
         // The bodies in the solve, and each one's index in it.
         let solving: Vec<usize> = (0..bodies.len()).filter(|&i| predicted[i].is_ok()).collect();
         let mut slot = vec![None; bodies.len()];
@@ -271,21 +274,25 @@ impl SceneContact<'_, '_> {
             }
         }
         let seconds = started.elapsed().as_secs_f64() / solving.len().max(1) as f64;
-        let mut out = Vec::with_capacity(bodies.len());
-        for ((i, p), mut report) in predicted.into_iter().enumerate().zip(reports) {
-            report.seconds = seconds;
-            let body = &mut *bodies[i].1;
-            let committed = p.and_then(|p| body.commit(dt, p));
-            // The stress of an impact at its own time scale, for the fracture step.
-            let analysed = match (committed, settings.impact.duration(), slot[i]) {
-                (Ok(_), Some(duration), Some(k)) => body
-                    .impact_after_contact(&node_impulses[k], settings.bounce_threshold, duration)
-                    .map(|_| ()),
-                (result, _, _) => result.map(|_| ()),
-            };
-            out.push(analysed.map(|_| report));
-        }
-        out
+        // Committing each body's contact-corrected step is its own again.
+        bodies
+            .par_iter_mut()
+            .zip(predicted)
+            .zip(reports)
+            .zip(slot)
+            .map(|((((_, body), p), mut report), slot)| {
+                report.seconds = seconds;
+                let committed = p.and_then(|p| body.commit(dt, p));
+                // The stress of an impact at its own time scale, for the fracture step.
+                let analysed = match (committed, settings.impact.duration(), slot) {
+                    (Ok(_), Some(duration), Some(k)) => body
+                        .impact_after_contact(&node_impulses[k], settings.bounce_threshold, duration)
+                        .map(|_| ()),
+                    (result, _, _) => result.map(|_| ()),
+                };
+                analysed.map(|_| report)
+            })
+            .collect()
     }
 
     /// Retakes the surfaces of `bodies` (between substeps: the next one's contacts

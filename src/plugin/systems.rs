@@ -364,8 +364,17 @@ fn fracture_each(
     frozen: &mut MessageWriter<BodyFrozen>,
     commands: &mut Commands,
 ) {
-    for (entity, mut sim, mut fracture, spec, fragment) in bodies {
-        let events = match fracture.0.step(&mut sim.0) {
+    use rayon::prelude::*;
+    // Each body cracks on its own, on rayon's threads (a large remnant's re-split
+    // beside the many small fragments' criteria); what each did is reported, and its
+    // fragments spawned, in the query's order.
+    let mut all: Vec<_> = bodies.iter_mut().collect();
+    let results: Vec<_> = all
+        .par_iter_mut()
+        .map(|(_, sim, fracture, _, _)| fracture.0.step(&mut sim.0))
+        .collect();
+    for ((entity, _, mut fracture, spec, fragment), result) in all.into_iter().zip(results) {
+        let events = match result {
             Ok(events) => events,
             Err(err) => {
                 freeze(entity, format!("fracture failed: {err}"), frozen, commands);

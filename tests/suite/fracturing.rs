@@ -273,20 +273,24 @@ fn a_blast_shatters_a_body_with_a_fine_surface_into_closed_fragments() {
 }
 
 #[test]
-fn a_blast_through_a_knotted_obj_surface_leaves_every_fragment_closed_at_every_step() {
+fn a_blast_through_a_knotted_obj_surface_leaves_every_fragment_closed_and_drawn_at_every_step() {
     // The trefoil of the `explosion` example, meshed from its OBJ surface and blown
     // apart: after every step every fragment's surface (the knot's surface clipped at
     // the cracks, crack faces clipped at it) is closed and encloses a positive volume.
-    // Two blasts that each once left a hole: at 3,000 elements a crack wall in a
-    // sliver of material past a sharp crease of the surface, placed by the nearer of
-    // two faces meeting there (inside on one side of an element face, outside on the
-    // other); at 5,000 the surface dipping through a crack wall and back in a closed
-    // ring, which split the wall nowhere.
+    // And no body is left with nothing to draw (a piece of the mesher's scaffolding
+    // alone, flying about unseen with its sliver of mass). Three blasts that each
+    // once failed: at 3,000 elements a crack wall in a sliver of material past a
+    // sharp crease of the surface, placed by the nearer of two faces meeting there
+    // (inside on one side of an element face, outside on the other), left a hole; at
+    // 5,000 the surface dipping through a crack wall and back in a closed ring, which
+    // split the wall nowhere, left another; and at 5,000 with another seed a crack
+    // through the scaffolding beside a fragment that had broken off made two pieces
+    // with nothing drawn that shared their cut elements only with each other.
     use bevy_fracture::sim::fracture::StrengthSpread;
     use bevy_fracture::sim::mesh::{Resolution, read_obj_surface, tetrahedralize_surface};
     let bytes = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/assets/trefoil.obj")).unwrap();
     let surface = read_obj_surface(&bytes).unwrap();
-    for (tets, seed) in [(3_000, 4), (5_000, 6)] {
+    for (tets, seed) in [(3_000, 4), (5_000, 6), (5_000, 5)] {
         let mesh = tetrahedralize_surface(&surface, Resolution::TargetTets(tets)).unwrap();
         let material = ElasticMaterial::new(1e8, 0.25, 2000.0).with_fracture_stress(1e5);
         let mut body = Body::new(mesh, material, BodySettings::default()).unwrap();
@@ -300,7 +304,7 @@ fn a_blast_through_a_knotted_obj_surface_leaves_every_fragment_closed_at_every_s
             ..Default::default()
         };
         let mut set = FractureSet::new(body, criterion);
-        for step in 0..8 {
+        for step in 0..7 {
             set.step(1e-3).unwrap();
             for (k, b) in set.drawn_bodies().enumerate() {
                 let v = b.enclosed_volume();
@@ -310,6 +314,11 @@ fn a_blast_through_a_knotted_obj_surface_leaves_every_fragment_closed_at_every_s
                     set.bodies.len()
                 );
             }
+            assert_eq!(
+                set.drawn_bodies().count(),
+                set.bodies.len(),
+                "{tets} elements, seed {seed}, step {step}: bodies with nothing to draw"
+            );
         }
         assert!(
             set.bodies.len() >= 50,

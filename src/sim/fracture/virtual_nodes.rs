@@ -850,15 +850,27 @@ pub(crate) fn split_domain_with<R: Send, S: Send>(
         }
         // Gluing pieces with nothing drawn changes no drawn triangle (nor which
         // vertices they share), so the surface is kept, moved to the merged replicas.
-        links.extend(late);
-        let mut glued_split = build_split(domain, &replicas, &first_replica, with_links(&links));
+        // A piece with nothing drawn may share its cut elements only with others like
+        // it (a crack through the scaffolding beside a fragment that broke off before):
+        // those are glued to the drawn ones first, then it to them, until no piece
+        // with nothing drawn has a neighbour to be glued to.
         let mut surface = std::mem::take(&mut built.surface);
-        for r in &mut surface.vertex_tet {
-            *r = glued_split.merged_of[built.source[*r as usize]];
+        let homes = surface.vertex_tet.clone();
+        let mut late = late;
+        loop {
+            links.extend(late);
+            let mut glued_split = build_split(domain, &replicas, &first_replica, with_links(&links));
+            for (r, &home) in surface.vertex_tet.iter_mut().zip(&homes) {
+                *r = glued_split.merged_of[built.source[home as usize]];
+            }
+            glued_split.surface = surface;
+            glued_split.surface_seconds = built.surface_seconds;
+            late = glued_split.void_links(&glued_split.drawn_fragments());
+            if late.is_empty() {
+                return Ok((glued_split.finish()?, None));
+            }
+            surface = std::mem::take(&mut glued_split.surface);
         }
-        glued_split.surface = surface;
-        glued_split.surface_seconds = built.surface_seconds;
-        return Ok((glued_split.finish()?, None));
     }
 }
 

@@ -661,7 +661,7 @@ fn point_inside(triangles: &[[Vec3; 3]], p: &Vec3) -> bool {
         let size = (t[1] - t[0]).norm_squared().max((t[2] - t[0]).norm_squared());
         let tol = 1e-18 * (d2 + size);
         let tied = match &nearest {
-            Some((best, bd2, _)) if d2 > bd2 + tol => continue,
+            Some((_, bd2, _)) if d2 > bd2 + tol => continue,
             Some((best, bd2, _)) => d2 >= bd2 - tol && (q - best).norm_squared() <= tol,
             None => false,
         };

@@ -725,11 +725,9 @@ fn split_wall(w: &[Vtx; 3], trace: &[Trace]) -> Vec<(Vec<Vtx>, Option<bool>)> {
     }
     let mut parts: Vec<(Vec<Vtx>, Option<bool>)> = vec![(w.to_vec(), None)];
     let mut used = vec![false; trace.len()];
-    for start in 0..trace.len() {
-        if used[start] || has_prev.contains_key(&trace[start].0.key) {
-            continue;
-        }
-        // Walk the chain from its open start.
+    // The chain of segments from `start` on, until it ends or meets a used one: its
+    // vertices, the first segment's start to the last one's end.
+    let walk = |start: usize, used: &mut [bool]| {
         let mut chain = vec![trace[start].0];
         let mut i = start;
         loop {
@@ -740,7 +738,14 @@ fn split_wall(w: &[Vtx; 3], trace: &[Trace]) -> Vec<(Vec<Vtx>, Option<bool>)> {
                 _ => break,
             }
         }
-        split_by_chain(&mut parts, &chain);
+        chain
+    };
+    for start in 0..trace.len() {
+        if !used[start] && !has_prev.contains_key(&trace[start].0.key) {
+            // From its open start.
+            let chain = walk(start, &mut used);
+            split_by_chain(&mut parts, &chain);
+        }
     }
     // What is left are closed loops: the surface dipping through the wall and back
     // without reaching its edges (a dimple across a crack). A loop bounds a disk of
@@ -755,17 +760,9 @@ fn split_wall(w: &[Vtx; 3], trace: &[Trace]) -> Vec<(Vec<Vtx>, Option<bool>)> {
         if used[start] {
             continue;
         }
-        let mut ring = Vec::new();
-        let mut i = start;
-        loop {
-            used[i] = true;
-            ring.push(trace[i].0);
-            match next.get(&trace[i].1.key) {
-                Some(&j) if !used[j] => i = j,
-                _ => break,
-            }
-        }
-        if trace[i].1.key != trace[start].0.key || ring.len() < 3 {
+        let mut ring = walk(start, &mut used);
+        // Closed: it ends where it started (the end is not repeated).
+        if ring.len() < 4 || ring.pop().map(|end| end.key) != Some(ring[0].key) {
             continue;
         }
         let area: Vec3 = (0..ring.len())

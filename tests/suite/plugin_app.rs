@@ -1,6 +1,7 @@
 //! The plugin in a headless Bevy app (`MinimalPlugins`, manual time): bodies are
 //! created by observers, stepped in `FixedUpdate`, written back to their `Mesh`,
-//! frozen with a message when they fail, and removed with their component.
+//! frozen with a message when they fail, and removed with their component; a blast
+//! breaking a body into fragments plays out the same to the bit in two runs.
 
 use std::time::Duration;
 
@@ -505,4 +506,46 @@ fn substeps_split_each_fixed_step_into_that_many_implicit_euler_steps() {
             "{substeps} substeps: fell {fell} m in {k} steps of {h} s, implicit Euler {expected}"
         );
     }
+}
+
+/// A box blown apart in the app at 1 kHz under gravity (its fragments stepped,
+/// touching one another and cracked on rayon's threads): the number of bodies and a
+/// hash of every body's every position and velocity bit, in entity order.
+fn blast_in_the_app() -> (usize, u64) {
+    use std::hash::{Hash, Hasher};
+    let mut app = app();
+    app.insert_resource(Time::<Fixed>::from_hz(1000.0))
+        .insert_resource(TimeUpdateStrategy::ManualDuration(Duration::from_millis(1)));
+    let mesh = box_lattice(SimVec3::zeros(), SimVec3::repeat(0.4), [6, 6, 6]).unwrap();
+    let material = ElasticMaterial::new(1e8, 0.25, 2000.0).with_fracture_stress(1e5);
+    let e = app.world_mut().spawn(FracturableBody::new(mesh, material)).id();
+    app.update();
+    let mass = app.world().get::<SimBody>(e).unwrap().0.total_mass();
+    app.world_mut().write_message(Explode {
+        body: e,
+        center: Vec3::splat(0.2),
+        radius: 0.3,
+        strength: BlastStrength::Impulse(20.0 * mass as f32),
+    });
+    for _ in 0..25 {
+        app.update();
+    }
+    let mut bodies = app.world_mut().query::<(Entity, &SimBody)>();
+    let mut all: Vec<(Entity, &SimBody)> = bodies.iter(app.world()).collect();
+    all.sort_by_key(|(e, _)| e.to_bits());
+    let mut h = std::collections::hash_map::DefaultHasher::new();
+    for (e, sim) in &all {
+        e.to_bits().hash(&mut h);
+        for x in sim.0.positions_flat().iter().chain(sim.0.velocities_flat()) {
+            x.to_bits().hash(&mut h);
+        }
+    }
+    (all.len(), h.finish())
+}
+
+#[test]
+fn two_runs_of_a_blast_in_the_app_give_bit_identical_fragments() {
+    let (a, b) = (blast_in_the_app(), blast_in_the_app());
+    assert!(a.0 >= 4, "the blast breaks the box into fragments ({} bodies)", a.0);
+    assert_eq!(a, b, "the same bodies in the same state, to the bit");
 }

@@ -1206,11 +1206,22 @@ fn fractured_surface(
         // The fine surface clipped at the cracks; its vertices are shared by what they
         // are and the copies of the nodes they lie on, as the crack corners are.
         let mut fine_vertex: HashMap<(GeoKey, [u32; 4]), u32> = HashMap::default();
+        // Vertices named by their element (where a fine edge crosses one of its cone
+        // planes, a cone edge pierces a fine triangle, its centroid) are met only
+        // while that element is clipped, whose polygons come one after another: they
+        // are kept apart, in a small table emptied at each element, rather than at
+        // random places in the large one (a cache miss each).
+        let mut element_vertex: HashMap<(GeoKey, [u32; 4]), u32> = HashMap::default();
+        let mut clipping = u32::MAX;
         let mut fine_first: Vec<Option<([u32; 4], u32)>> = vec![None; fine.positions.len()];
         let mut ids: Vec<u32> = Vec::new();
         let mut emit = |r: usize, poly: &[Vtx], crack: bool| {
             let orig = mesh.tets()[element_origin[r] as usize];
             let t = &tets[r];
+            if element_origin[r] != clipping {
+                clipping = element_origin[r];
+                element_vertex.clear();
+            }
             ids.clear();
             ids.extend(poly.iter().map(|v| {
                 let mut copies = [u32::MAX; 4];
@@ -1228,7 +1239,14 @@ fn fractured_surface(
                 {
                     return id;
                 }
-                let id = *fine_vertex.entry((v.key, copies)).or_insert_with(|| {
+                let table = match v.key {
+                    GeoKey::ClipEdge(..)
+                    | GeoKey::ConeEdge(..)
+                    | GeoKey::Passing(..)
+                    | GeoKey::Corner(fine_clip::GCorner::Centroid(_)) => &mut element_vertex,
+                    _ => &mut fine_vertex,
+                };
+                let id = *table.entry((v.key, copies)).or_insert_with(|| {
                     surface.vertex_tet.push(r as u32);
                     surface.vertex_bary.push(barycentric(x, &orig, &v.pos, v.support));
                     (surface.vertex_tet.len() - 1) as u32

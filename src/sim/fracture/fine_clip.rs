@@ -155,10 +155,15 @@ pub(crate) fn clip(
     cache: &mut ClipCache,
     emit: &mut dyn FnMut(usize, &[Vtx], bool),
 ) {
-    let mut by_element: Vec<Vec<u32>> = vec![Vec::new(); tets.len()];
-    for (i, &e) in fine.element.iter().enumerate() {
-        by_element[e as usize].push(i as u32);
-    }
+    // Each element's fine triangles, in order (one list: a split of a large body
+    // allocated a list per element the surface crosses).
+    let (in_elements, first) = crate::sim::bucket_by(
+        tets.len(),
+        || (0..fine.element.len() as u32).map(|i| (fine.element[i as usize], i)),
+        |&(e, _)| e as usize,
+    );
+    let in_elements: Vec<u32> = in_elements.into_iter().map(|(_, i)| i).collect();
+    let by_element = |e: usize| &in_elements[first[e]..first[e + 1]];
     let fine_vtx = |v: u32, t: &[u32; 4]| Vtx {
         key: GeoKey::Fine(v),
         support: fine_support(&fine.support[v as usize], t),
@@ -172,7 +177,7 @@ pub(crate) fn clip(
         let holding = |mask: u8| replicas.clone().find(|&r| element_piece[r] & mask != 0);
         let cut_here = cuts.pattern(orig).iter().any(|&c| c);
         if !cut_here {
-            for &i in &by_element[e] {
+            for &i in by_element(e) {
                 let poly = fine.triangles[i as usize].map(|v| fine_vtx(v, orig));
                 emit(replicas.start, &poly, false);
             }
@@ -181,11 +186,10 @@ pub(crate) fn clip(
         // The clip depends only on the element's cuts and how its pieces are grouped
         // into replicas: an element clipped by an earlier split of this domain the
         // same way is replayed.
-        let signature = ClipSignature {
-            cuts: TET_EDGES.map(|(a, b)| cuts.get(orig[a], orig[b]).map_or(u64::MAX, Real::to_bits)),
-            masks: replicas.clone().map(|r| element_piece[r]).collect(),
-        };
-        if let Some(kept) = cache.0.get(&(e as u32)).filter(|k| k.signature == signature) {
+        let edge_cuts = TET_EDGES.map(|(a, b)| cuts.get(orig[a], orig[b]).map_or(u64::MAX, Real::to_bits));
+        let masks = || replicas.clone().map(|r| element_piece[r]);
+        let same = |k: &&ClippedElement| k.signature.cuts == edge_cuts && k.signature.masks.iter().copied().eq(masks());
+        if let Some(kept) = cache.0.get(&(e as u32)).filter(same) {
             for (mask, poly, crack) in &kept.emitted {
                 if let Some(r) = replicas.clone().find(|&r| element_piece[r] == *mask) {
                     emit(r, poly, *crack);
@@ -221,7 +225,7 @@ pub(crate) fn clip(
         // Trace of the surface on each wall: (wall's region index, side index) →
         // segments with the surface normal.
         let mut traces: HashMap<(usize, usize), Vec<Trace>> = HashMap::default();
-        for &i in &by_element[e] {
+        for &i in by_element(e) {
             let tri = fine.triangles[i as usize];
             let pts = tri.map(|v| &fine.positions[v as usize]);
             let normal = (pts[1] - pts[0]).cross(&(pts[2] - pts[0]));
@@ -489,8 +493,8 @@ pub(crate) fn clip(
                         Some(inside) => inside,
                         // An element the surface does not pass through is all material
                         // or all void.
-                        None if by_element[e].is_empty() => solid(e),
-                        None => point_inside(&fine_points(fine, &by_element[e]), &centroid_of(&part.0)),
+                        None if by_element(e).is_empty() => solid(e),
+                        None => point_inside(&fine_points(fine, by_element(e)), &centroid_of(&part.0)),
                     };
                     if inside {
                         emit(*r, &part.0, true);
@@ -498,6 +502,10 @@ pub(crate) fn clip(
                 }
             }
         }
+        let signature = ClipSignature {
+            cuts: edge_cuts,
+            masks: masks().collect(),
+        };
         cache.0.insert(e as u32, ClippedElement { signature, emitted });
     }
 }

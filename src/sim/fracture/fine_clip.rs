@@ -190,16 +190,17 @@ pub(crate) fn clip(
         let masks = || replicas.clone().map(|r| element_piece[r]);
         let same = |k: &&ClippedElement| k.signature.cuts == edge_cuts && k.signature.masks.iter().copied().eq(masks());
         if let Some(kept) = cache.0.get(&(e as u32)).filter(same) {
-            for (mask, poly, crack) in &kept.emitted {
-                if let Some(r) = replicas.clone().find(|&r| element_piece[r] == *mask) {
-                    emit(r, poly, *crack);
+            for (mask, crack, poly) in kept.polygons() {
+                if let Some(r) = replicas.clone().find(|&r| element_piece[r] == mask) {
+                    emit(r, poly, crack);
                 }
             }
             continue;
         }
-        let mut emitted: Vec<(u8, Vec<Vtx>, bool)> = Vec::new();
+        let (mut polygons, mut corners) = (Vec::new(), Vec::new());
         let mut emit = |r: usize, poly: &[Vtx], crack: bool| {
-            emitted.push((element_piece[r], poly.to_vec(), crack));
+            polygons.push((element_piece[r], crack, poly.len() as u32));
+            corners.extend_from_slice(poly);
             emit(r, poly, crack);
         };
         // The cones' apex: the centre of a flat crack's cut points, so its walls lie in
@@ -506,7 +507,14 @@ pub(crate) fn clip(
             cuts: edge_cuts,
             masks: masks().collect(),
         };
-        cache.0.insert(e as u32, ClippedElement { signature, emitted });
+        cache.0.insert(
+            e as u32,
+            ClippedElement {
+                signature,
+                polygons,
+                corners,
+            },
+        );
     }
 }
 
@@ -522,7 +530,25 @@ struct ClipSignature {
 #[derive(Debug, Clone)]
 struct ClippedElement {
     signature: ClipSignature,
-    emitted: Vec<(u8, Vec<Vtx>, bool)>,
+    /// Per polygon emitted, in order: the emitting replica's piece, whether it is
+    /// crack, its corner count.
+    polygons: Vec<(u8, bool, u32)>,
+    /// The polygons' corners one after another (one list per element: a list per
+    /// polygon was an allocation and a free each, a large share of a shattering
+    /// body's time as its domain's clips were copied to fragments and dropped).
+    corners: Vec<Vtx>,
+}
+
+impl ClippedElement {
+    /// Each polygon emitted: the piece, whether crack, its corners.
+    fn polygons(&self) -> impl Iterator<Item = (u8, bool, &[Vtx])> {
+        let mut at = 0;
+        self.polygons.iter().map(move |&(mask, crack, n)| {
+            let poly = &self.corners[at..at + n as usize];
+            at += n as usize;
+            (mask, crack, poly)
+        })
+    }
 }
 
 /// The clips of a domain's cut elements from its earlier splits. Clipping the fine
@@ -549,25 +575,23 @@ impl ClipCache {
         let mut out = HashMap::default();
         for (l, e) in elements.iter().enumerate() {
             let Some(kept) = self.0.get(e) else { continue };
-            let emitted: Option<Vec<(u8, Vec<Vtx>, bool)>> = kept
-                .emitted
+            let corners: Option<Vec<Vtx>> = kept
+                .corners
                 .iter()
-                .map(|(mask, poly, crack)| {
-                    let poly: Option<Vec<Vtx>> = poly
-                        .iter()
-                        .map(|v| {
-                            Some(Vtx {
-                                key: renumber_key(&v.key, to)?,
-                                ..*v
-                            })
-                        })
-                        .collect();
-                    Some((*mask, poly?, *crack))
+                .map(|v| {
+                    Some(Vtx {
+                        key: renumber_key(&v.key, to)?,
+                        ..*v
+                    })
                 })
                 .collect();
-            if let Some(emitted) = emitted {
-                let signature = kept.signature.clone();
-                out.insert(l as u32, ClippedElement { signature, emitted });
+            if let Some(corners) = corners {
+                let clipped = ClippedElement {
+                    signature: kept.signature.clone(),
+                    polygons: kept.polygons.clone(),
+                    corners,
+                };
+                out.insert(l as u32, clipped);
             }
         }
         ClipCache(out)

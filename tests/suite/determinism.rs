@@ -1,7 +1,7 @@
 //! Determinism: two runs of the same scene give bit-identical state (a hash of every
 //! position and velocity bit), for each element model and solver.
 
-use std::hash::{Hash, Hasher};
+use std::hash::Hasher;
 
 use bevy_fracture::sim::mesh::{Resolution, torus};
 use bevy_fracture::sim::{Body, BodySettings, ElasticMaterial, ElementModel, LinearSolver, Vec3};
@@ -20,9 +20,7 @@ fn run(model: ElementModel, solver: LinearSolver) -> u64 {
         body.step(1.0 / 60.0).unwrap();
     }
     let mut h = std::collections::hash_map::DefaultHasher::new();
-    for x in body.positions_flat().iter().chain(body.velocities_flat()) {
-        x.to_bits().hash(&mut h);
-    }
+    crate::hash_state(&body, &mut h);
     h.finish()
 }
 

@@ -181,9 +181,7 @@ fn two_runs_of_the_breaking_bar_are_bit_identical() {
         let (set, changes) = run(1.5e6, 60);
         let mut h = std::collections::hash_map::DefaultHasher::new();
         for (body, fracture) in &set.bodies {
-            for x in body.positions_flat().iter().chain(body.velocities_flat()) {
-                x.to_bits().hash(&mut h);
-            }
+            crate::hash_state(body, &mut h);
             (body.mesh().tet_count(), fracture.cuts().len()).hash(&mut h);
         }
         (set.bodies.len(), changes, h.finish())

@@ -47,6 +47,15 @@ pub fn same_surface(a: &bevy_fracture::sim::EmbeddedSurface, b: &bevy_fracture::
     a.triangles == b.triangles && a.crack == b.crack && a.vertex_tet == b.vertex_tet && bits(a) == bits(b)
 }
 
+/// Feeds every bit of `body`'s positions and velocities to `h` (two runs of one scene
+/// hash alike only if they end in the same state, to the bit).
+pub fn hash_state(body: &bevy_fracture::sim::Body, h: &mut impl std::hash::Hasher) {
+    use std::hash::Hash;
+    for x in body.positions_flat().iter().chain(body.velocities_flat()) {
+        x.to_bits().hash(h);
+    }
+}
+
 /// A box mesh `[0, size]` with `cells` cubes along each axis.
 pub fn boxed(size: [f64; 3], cells: [usize; 3]) -> TetMesh {
     box_lattice(Vec3::zeros(), Vec3::from(size), cells).expect("a box lattice is valid")

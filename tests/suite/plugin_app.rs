@@ -536,9 +536,7 @@ fn blast_in_the_app() -> (usize, u64) {
     let mut h = std::collections::hash_map::DefaultHasher::new();
     for (e, sim) in &all {
         e.to_bits().hash(&mut h);
-        for x in sim.0.positions_flat().iter().chain(sim.0.velocities_flat()) {
-            x.to_bits().hash(&mut h);
-        }
+        crate::hash_state(&sim.0, &mut h);
     }
     (all.len(), h.finish())
 }

@@ -146,25 +146,40 @@ impl SceneContact<'_, '_> {
         let mut gathered = Gathered::default();
         let mut reports = vec![ContactReport::default(); bodies.len()];
         let mut node_impulses: Vec<Vec<(usize, SimVec3)>> = vec![Vec::new(); solving.len()];
-        for (k, &i) in solving.iter().enumerate() {
-            let mut query = SceneQuery {
-                rapier: context.as_ref().map(|context| RapierQuery {
-                    context,
-                    candidates: Vec::new(),
-                    this: bodies[i].0,
-                }),
-                bodies: BodyQuery {
-                    contacts: &mut self.bodies,
-                    this: bodies[i].0,
-                    candidates: Vec::new(),
-                    friction: settings.friction,
-                    restitution: settings.restitution,
-                },
-            };
-            let Ok(p) = &predicted[i] else { continue };
-            reports[i] = bodies[i]
-                .1
-                .gather_contacts(k, dt, &p.v, &mut query, settings, &mut gathered);
+        // Each body's contacts are its own to find, against the others' surfaces as
+        // they were at the step's start (their meshes built by whichever body first
+        // comes near): on rayon's threads, then joined in body order, which numbers
+        // the objects touched as one pass in that order would.
+        let (shared, context_ref) = (&*self.bodies, context.as_ref());
+        let found: Vec<(usize, ContactReport, Gathered, Vec<Entity>)> = solving
+            .par_iter()
+            .enumerate()
+            .filter_map(|(k, &i)| {
+                let p = predicted[i].as_ref().ok()?;
+                let mut query = SceneQuery {
+                    rapier: context_ref.map(|context| RapierQuery {
+                        context,
+                        candidates: Vec::new(),
+                        this: bodies[i].0,
+                    }),
+                    bodies: BodyQuery {
+                        contacts: shared,
+                        woken: Vec::new(),
+                        this: bodies[i].0,
+                        candidates: Vec::new(),
+                        friction: settings.friction,
+                        restitution: settings.restitution,
+                    },
+                };
+                let mut own = Gathered::default();
+                let report = bodies[i].1.gather_contacts(k, dt, &p.v, &mut query, settings, &mut own);
+                Some((i, report, own, query.bodies.woken))
+            })
+            .collect();
+        for (i, report, own, woken) in found {
+            reports[i] = report;
+            gathered.append(own);
+            self.bodies.woken.extend(woken);
         }
         let mut held = HeldOff::default();
         self.bodies.sleeper_contacts(dt, settings, &mut gathered, &mut held);
@@ -300,7 +315,7 @@ impl SceneContact<'_, '_> {
     pub(crate) fn refresh(&mut self, bodies: &[(Entity, &mut crate::sim::Body)]) {
         for (entity, body) in bodies {
             if let Some(&s) = self.bodies.index.get(entity) {
-                let cache = self.bodies.snapshots[s].cache.take();
+                let cache = self.bodies.snapshots[s].take_cache();
                 self.bodies.snapshots[s] = Snapshot::of(body, cache);
             }
         }
@@ -659,16 +674,26 @@ pub(crate) struct Snapshot {
     triangles: Vec<[u32; 3]>,
     /// The surface as a parry triangle mesh with pseudo-normals (inside tests), built
     /// when another body first comes near and kept from frame to frame while the
-    /// surface only moves rigidly.
+    /// surface only moves rigidly: last frame's.
     cache: Option<SurfaceMesh>,
-    /// Where the cached mesh is now (resolved when first asked; `Some(None)` when no
-    /// mesh can be built).
-    pose: Option<Option<Pose>>,
+    /// This frame's mesh, resolved when first asked, from whichever thread gathers
+    /// the contacts of a body that comes near (the mesh is the same whichever asks).
+    now: std::sync::OnceLock<NowMesh>,
     /// How far it moves in the step being solved (its mean), m: others sweep
     /// against that.
     shift: SimVec3,
     /// kg.
     mass: Real,
+}
+
+/// A snapshot's mesh for this frame.
+enum NowMesh {
+    /// Last frame's, moved rigidly by this pose.
+    Moved(Pose),
+    /// Built anew from this frame's surface.
+    Built(Box<SurfaceMesh>),
+    /// None can be built (no triangles, or parry refused them).
+    Missing,
 }
 
 /// A body's surface as a parry mesh, in the placement it was built in.
@@ -737,7 +762,7 @@ impl Snapshot {
             elements: body.surface_elements(),
             triangles: body.mesh().surface().triangles.clone(),
             cache,
-            pose: None,
+            now: std::sync::OnceLock::new(),
             shift: SimVec3::zeros(),
             mass: body.total_mass(),
         }
@@ -745,37 +770,46 @@ impl Snapshot {
 
     /// The surface as a parry mesh and where it is: last frame's mesh moved rigidly
     /// when the surface only moved rigidly since, else built anew.
-    fn mesh(&mut self) -> Option<(&TriMesh, Pose)> {
-        if self.pose.is_none() {
+    fn mesh(&self) -> Option<(&TriMesh, Pose)> {
+        let now = self.now.get_or_init(|| {
             let kept = self
                 .cache
                 .as_ref()
                 .filter(|c| c.triangles == self.triangles)
                 .and_then(|c| c.fit(&self.positions));
-            self.pose = Some(match kept {
-                Some(pose) => Some(pose),
-                None => {
-                    let vertices: Vec<Vec3> = self.positions.iter().map(glam).collect();
-                    let built = (!self.triangles.is_empty())
-                        .then(|| {
-                            TriMesh::with_flags(vertices.clone(), self.triangles.clone(), TriMeshFlags::ORIENTED)
-                                .or_else(|_| TriMesh::new(vertices, self.triangles.clone()))
-                                .ok()
-                        })
-                        .flatten();
-                    self.cache = built.map(|mesh| SurfaceMesh {
-                        mesh,
-                        triangles: self.triangles.clone(),
-                        reference: self.positions.clone(),
-                        center: self.positions.iter().sum::<SimVec3>() / self.positions.len().max(1) as Real,
-                    });
-                    self.cache.as_ref().map(|_| Pose::IDENTITY)
-                }
-            });
+            if let Some(pose) = kept {
+                return NowMesh::Moved(pose);
+            }
+            if self.triangles.is_empty() {
+                return NowMesh::Missing;
+            }
+            let vertices: Vec<Vec3> = self.positions.iter().map(glam).collect();
+            let built = TriMesh::with_flags(vertices.clone(), self.triangles.clone(), TriMeshFlags::ORIENTED)
+                .or_else(|_| TriMesh::new(vertices, self.triangles.clone()));
+            match built {
+                Ok(mesh) => NowMesh::Built(Box::new(SurfaceMesh {
+                    mesh,
+                    triangles: self.triangles.clone(),
+                    reference: self.positions.clone(),
+                    center: self.positions.iter().sum::<SimVec3>() / self.positions.len().max(1) as Real,
+                })),
+                Err(_) => NowMesh::Missing,
+            }
+        });
+        match now {
+            NowMesh::Moved(pose) => self.cache.as_ref().map(|c| (&c.mesh, *pose)),
+            NowMesh::Built(built) => Some((&built.mesh, Pose::IDENTITY)),
+            NowMesh::Missing => None,
         }
-        match (self.pose, self.cache.as_ref()) {
-            (Some(Some(pose)), Some(cache)) => Some((&cache.mesh, pose)),
-            _ => None,
+    }
+
+    /// The mesh the next frame may move rather than build: this frame's, or last
+    /// frame's if this frame asked for none.
+    fn take_cache(&mut self) -> Option<SurfaceMesh> {
+        match self.now.take() {
+            None | Some(NowMesh::Moved(_)) => self.cache.take(),
+            Some(NowMesh::Built(built)) => Some(*built),
+            Some(NowMesh::Missing) => None,
         }
     }
 
@@ -1254,7 +1288,7 @@ pub(crate) fn snapshot_bodies(
         .entities
         .drain(..)
         .zip(contacts.snapshots.drain(..))
-        .filter_map(|(e, s)| s.cache.map(|c| (e, c)))
+        .filter_map(|(e, mut s)| s.take_cache().map(|c| (e, c)))
         .collect();
     contacts.index.clear();
     // A lone body touches nothing of ours, and without rapier no collider's corner.
@@ -1283,7 +1317,9 @@ pub(crate) fn snapshot_bodies(
 
 /// A [`ContactQuery`] answered by the other bodies' surfaces.
 struct BodyQuery<'b> {
-    contacts: &'b mut BodyContacts,
+    contacts: &'b BodyContacts,
+    /// Sleeping bodies this body's contacts woke (see [`BodyContacts::woken`]).
+    woken: Vec<Entity>,
     this: Entity,
     /// The bodies whose bounds this body's step may reach (but not those it is
     /// parting from), with their place in the solve if they are in it.
@@ -1295,7 +1331,7 @@ struct BodyQuery<'b> {
 impl ContactQuery for BodyQuery<'_> {
     fn begin(&mut self, min: &SimVec3, max: &SimVec3) -> bool {
         let this = self.contacts.index.get(&self.this).copied();
-        let contacts = &*self.contacts;
+        let contacts = self.contacts;
         // Looked up once per body here, not once per queried point.
         self.candidates = (0..contacts.snapshots.len())
             .filter(|&i| Some(i) != this)
@@ -1313,7 +1349,7 @@ impl ContactQuery for BodyQuery<'_> {
         for &(i, partner) in &self.candidates {
             let entity = self.contacts.entities[i];
             // Swept relative to the other body's own motion this step.
-            let snapshot = &mut self.contacts.snapshots[i];
+            let snapshot = &self.contacts.snapshots[i];
             let to = to - snapshot.shift;
             let reach = (to - from).norm() + margin;
             if (0..3).any(|d| from[d] < snapshot.min[d] - reach || from[d] > snapshot.max[d] + reach) {
@@ -1337,7 +1373,7 @@ impl ContactQuery for BodyQuery<'_> {
             // the overlap (an edge cutting into its face between vertices is not
             // seen): one found inside it wakes it, so both sides are tested.
             if partner.is_none() && -gap > 2.0 * margin {
-                self.contacts.woken.insert(entity);
+                self.woken.push(entity);
             }
             // Where the other surface is touched, as its nodes: the nearest triangle's
             // vertices by barycentric weights. A body in the solve moves with the

@@ -134,6 +134,22 @@ impl Gathered {
         })
     }
 
+    /// Appends the constraints `other` gathered (one body's, say), its other
+    /// objects taking this list's numbers: the same as gathering them here after
+    /// what is here already.
+    pub(crate) fn append(&mut self, other: Gathered) {
+        let number: Vec<usize> = other
+            .keys
+            .iter()
+            .zip(&other.others)
+            .map(|(&key, o)| self.other_keyed(key, o.rigid))
+            .collect();
+        self.constraints.extend(other.constraints.into_iter().map(|mut c| {
+            c.other = number[c.other];
+            c
+        }));
+    }
+
     /// The solved impulses on body `body`'s nodes, N·s: its own constraints' and, as
     /// a partner, the reactions of other bodies' constraints on it.
     pub fn node_impulses(&self, solved: &[Vec3], body: usize) -> Vec<(usize, Vec3)> {
@@ -491,5 +507,66 @@ impl ContactQuery for StaticScene {
                 partner: None,
             });
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A constraint of node `node` of body `body` against other object `other`.
+    fn held(body: usize, node: usize, other: usize) -> NodeConstraint {
+        NodeConstraint {
+            body,
+            node,
+            normal: Vec3::y(),
+            target: 0.0,
+            velocity: Vec3::zeros(),
+            at: None,
+            other,
+            partner: None,
+            mu_static: 0.5,
+            mu_kinetic: 0.4,
+        }
+    }
+
+    /// Body `body` touching the objects of `keys` (caller keys), one node each, into `out`.
+    fn touch(out: &mut Gathered, body: usize, keys: &[u64]) {
+        for (node, &key) in keys.iter().enumerate() {
+            let o = out.other_keyed(key, None);
+            out.constraints.push(held(body, node, o));
+        }
+    }
+
+    /// The bodies' contacts are gathered on threads, each body into its own list, and
+    /// joined in body order: that must number the objects touched and order the
+    /// constraints as one pass over the bodies in that order does.
+    #[test]
+    fn bodies_gathered_apart_and_appended_in_order_are_gathered_as_in_one_pass() {
+        let touched: [&[u64]; 3] = [&[7, 3], &[3, 11, 7], &[2, 11]];
+        let mut one_pass = Gathered::default();
+        let mut joined = Gathered::default();
+        for (body, keys) in touched.iter().enumerate() {
+            touch(&mut one_pass, body, keys);
+            let mut own = Gathered::default();
+            touch(&mut own, body, keys);
+            joined.append(own);
+        }
+        let seen = |g: &Gathered| -> Vec<(usize, usize, u64)> {
+            g.constraints
+                .iter()
+                .map(|c| (c.body, c.node, g.keys[c.other]))
+                .collect()
+        };
+        assert_eq!(joined.keys, one_pass.keys, "the objects in first-touched order");
+        assert_eq!(joined.keys, [7, 3, 11, 2]);
+        assert_eq!(joined.others.len(), joined.keys.len());
+        assert_eq!(
+            seen(&joined),
+            seen(&one_pass),
+            "each constraint against the object it touched"
+        );
+        let numbers: Vec<usize> = joined.constraints.iter().map(|c| c.other).collect();
+        assert_eq!(numbers, [0, 1, 1, 2, 0, 3, 2]);
     }
 }

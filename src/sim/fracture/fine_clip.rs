@@ -831,9 +831,15 @@ fn split_wall(w: &[Vtx; 3], trace: &[Trace]) -> Vec<(Vec<Vtx>, Option<bool>)> {
             }
         }
     }
-    // The wall around a loop is on the other side of the surface from its disk.
-    for (around, disk) in holes {
-        if parts[around].1.is_none() {
+    // The wall around a loop is on the other side of the surface from its disk, when
+    // the loop is outermost: one inside another's disk (the surface folded back
+    // through the wall twice) borders that disk, not the wall, whichever was found
+    // first.
+    for &(around, disk) in &holes {
+        let nested = holes.iter().any(|&(other_around, other)| {
+            other != disk && other_around == around && encloses(&parts[other].0, &parts[disk].0[0].pos, &wall_normal)
+        });
+        if parts[around].1.is_none() && !nested {
             parts[around].1 = parts[disk].1.map(|inside| !inside);
         }
     }
@@ -1027,6 +1033,63 @@ mod tests {
                 );
                 assert!((area - want).abs() < 1e-12, "turned {turned}: area {area}, want {want}");
                 assert_eq!(behind(&parts, a.key, b.key).1, 0, "and never forwards");
+            }
+        }
+    }
+    #[test]
+    fn a_ring_inside_another_rings_disk_parts_the_annulus_from_both_whichever_ring_is_met_first() {
+        // The wall of the test above, crossed by a surface folded twice: an outer
+        // square ring (0.2–0.4, area 0.04) and, inside its disk, an inner one
+        // (0.25–0.35, area 0.01) turned the other way, as one sheet bent back on
+        // itself makes them. Behind the surface (the segments' right): the wall
+        // outside the outer ring and the inner disk, or, turned, the annulus.
+        let w = [
+            vtx(GeoKey::Corner(GCorner::Node(0)), Vec3::new(0.0, 0.0, 0.0)),
+            vtx(GeoKey::Corner(GCorner::Node(1)), Vec3::new(1.0, 0.0, 0.0)),
+            vtx(GeoKey::Corner(GCorner::Node(2)), Vec3::new(0.0, 1.0, 0.0)),
+        ];
+        let square = |lo: Real, hi: Real, first: u32| -> Vec<Vtx> {
+            [(lo, lo), (hi, lo), (hi, hi), (lo, hi)]
+                .iter()
+                .enumerate()
+                .map(|(k, &(x, y))| vtx(GeoKey::Fine(first + k as u32), Vec3::new(x, y, 0.0)))
+                .collect()
+        };
+        let segments = |ring: &[Vtx]| -> Vec<Trace> {
+            (0..ring.len())
+                .map(|k| (ring[k], ring[(k + 1) % ring.len()], Vec3::z()))
+                .collect()
+        };
+        for turned in [false, true] {
+            for inner_first in [false, true] {
+                let mut outer = square(0.2, 0.4, 0);
+                let mut inner = square(0.25, 0.35, 10);
+                inner.reverse();
+                if turned {
+                    outer.reverse();
+                    inner.reverse();
+                }
+                let trace: Vec<Trace> = match inner_first {
+                    false => [segments(&outer), segments(&inner)].concat(),
+                    true => [segments(&inner), segments(&outer)].concat(),
+                };
+                let parts = split_wall(&w, &trace);
+                let case = format!("turned {turned}, inner ring first {inner_first}");
+                assert!(
+                    parts.iter().all(|(_, inside)| inside.is_some()),
+                    "{case}: every part is placed"
+                );
+                let want = if turned { 0.04 - 0.01 } else { 0.5 - 0.04 + 0.01 };
+                for (a, b, _) in &trace {
+                    let (area, runs) = behind(&parts, b.key, a.key);
+                    assert_eq!(
+                        runs, 1,
+                        "{case}: the segment {:?} → {:?} is run back once",
+                        a.key, b.key
+                    );
+                    assert!((area - want).abs() < 1e-12, "{case}: area behind {area}, want {want}");
+                    assert_eq!(behind(&parts, a.key, b.key).1, 0, "{case}: and never forwards");
+                }
             }
         }
     }

@@ -327,6 +327,104 @@ fn a_blast_through_a_knotted_obj_surface_leaves_every_fragment_closed_and_drawn_
     }
 }
 
+/// A closed OBJ surface of a box `size` (m) about the origin, each face cut into
+/// `n` × `n` squares of two triangles, outward.
+fn box_obj(size: [f64; 3], n: usize) -> String {
+    let mut index: std::collections::HashMap<[i64; 3], usize> = Default::default();
+    let (mut vertices, mut faces) = (String::new(), String::new());
+    let mut vertex = |p: [f64; 3]| {
+        let key = p.map(|c| (c * 1e9).round() as i64);
+        let next = index.len() + 1;
+        *index.entry(key).or_insert_with(|| {
+            vertices.push_str(&format!("v {} {} {}\n", p[0], p[1], p[2]));
+            next
+        })
+    };
+    for axis in 0..3 {
+        let (u, w) = ((axis + 1) % 3, (axis + 2) % 3);
+        for sign in [-1.0, 1.0] {
+            for i in 0..n {
+                for j in 0..n {
+                    let at = |a: usize, b: usize| {
+                        let mut p = [0.0; 3];
+                        p[axis] = sign * size[axis] / 2.0;
+                        p[u] = size[u] * (a as f64 / n as f64 - 0.5);
+                        p[w] = size[w] * (b as f64 / n as f64 - 0.5);
+                        p
+                    };
+                    let q = [at(i, j), at(i + 1, j), at(i + 1, j + 1), at(i, j + 1)].map(&mut vertex);
+                    let tris = if sign > 0.0 {
+                        [[q[0], q[1], q[2]], [q[0], q[2], q[3]]]
+                    } else {
+                        [[q[0], q[2], q[1]], [q[0], q[3], q[2]]]
+                    };
+                    for t in tris {
+                        faces.push_str(&format!("f {} {} {}\n", t[0], t[1], t[2]));
+                    }
+                }
+            }
+        }
+    }
+    vertices + &faces
+}
+
+#[test]
+fn a_blast_through_a_plate_whose_flat_faces_run_through_its_elements_centroids_leaves_every_fragment_closed() {
+    // A 1 m × 1 m × 8 cm plate meshed from its OBJ surface: the mesher's lattice lies
+    // symmetric about its faces, so faces run exactly through centroids of the
+    // elements straddling them and through the cut points of edges crossing them, and
+    // the lines from a centroid to a corner can lie in a face. Clipping there made
+    // one point under several names (the line to each corner piercing the face at
+    // the centroid; a fine edge crossing a cone plane where the line to a cut point
+    // pierces it; the surface's own vertex at a cut point met as a cone edge's
+    // crossing) and a crossing that is nowhere (a cone plane meeting an edge that
+    // lies in it): holes in the fragments from the second step on. After every step
+    // every fragment is closed, with positive volume, and drawn.
+    use bevy_fracture::sim::fracture::StrengthSpread;
+    use bevy_fracture::sim::mesh::{Resolution, read_obj_surface, tetrahedralize_surface};
+    let surface = read_obj_surface(box_obj([1.0, 1.0, 0.08], 12).as_bytes()).unwrap();
+    let mesh = tetrahedralize_surface(&surface, Resolution::TargetTets(4_000)).unwrap();
+    let on_face = mesh.tets().iter().any(|t| {
+        let c = t.iter().map(|&n| mesh.nodes()[n as usize]).sum::<Vec3>() / 4.0;
+        c.x.abs() == 0.5 || c.y.abs() == 0.5 || c.z.abs() == 0.04
+    });
+    assert!(on_face, "some element's centroid lies in a face of the plate");
+    let material = ElasticMaterial::new(1e8, 0.25, 2000.0).with_fracture_stress(1e5);
+    let mut body = Body::new(mesh, material, BodySettings::default()).unwrap();
+    let (lo, hi) = body.mesh().bounds();
+    let (center, half) = ((lo + hi) / 2.0, (hi - lo).max() / 2.0);
+    let mass = body.total_mass();
+    body.apply_explosion(center, 20.0 * mass, 1.5 * half);
+    let criterion = CrackCriterion {
+        spread: StrengthSpread::Weibull { modulus: 6.0, seed: 1 },
+        max_cracks_per_step: 256,
+        ..Default::default()
+    };
+    let mut set = FractureSet::new(body, criterion);
+    for step in 0..5 {
+        set.step(1e-3).unwrap();
+        for (k, b) in set.drawn_bodies().enumerate() {
+            let v = b.enclosed_volume();
+            assert!(
+                v.is_ok_and(|v| v > 0.0),
+                "step {step}, fragment {k} of {}: {v:?}",
+                set.bodies.len()
+            );
+        }
+        assert_eq!(
+            set.drawn_bodies().count(),
+            set.bodies.len(),
+            "step {step}: bodies with nothing to draw"
+        );
+    }
+    assert!(
+        set.bodies.len() >= 50,
+        "the blast shatters the plate ({} bodies)",
+        set.bodies.len()
+    );
+    assert!((set.total_mass() - mass).abs() < 1e-12 * mass);
+}
+
 /// The notched bar pulled until its first crack opens at the notch (before it comes
 /// apart): the body, its fracture (every overstressed element cracks in a step, no
 /// per-step limit), and the replicas of the elements the crack split (those holding a

@@ -30,7 +30,7 @@ pub(crate) enum GCorner {
 }
 
 /// What a vertex of the clipped surface is.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub(crate) enum GeoKey {
     /// A corner of the crack geometry.
     Corner(GCorner),
@@ -198,10 +198,11 @@ pub(crate) fn clip(
             continue;
         }
         let (mut polygons, mut corners) = (Vec::new(), Vec::new());
-        let mut emit = |r: usize, poly: &[Vtx], crack: bool| {
+        // The element's polygons are kept, then welded where clipping made one point
+        // twice (`weld_coincident`), then drawn.
+        let mut collect = |r: usize, poly: &[Vtx], crack: bool| {
             polygons.push((element_piece[r], crack, poly.len() as u32));
             corners.extend_from_slice(poly);
-            emit(r, poly, crack);
         };
         // The cones' apex: the centre of a flat crack's cut points, so its walls lie in
         // the crack and tile it; else the element's centroid.
@@ -214,6 +215,11 @@ pub(crate) fn clip(
             }
             None => orig.iter().map(|&n| x[n as usize]).sum::<Vec3>() / 4.0,
         };
+        // The element's extent, m: what is nearer a plane than `SNAP` of it is on it.
+        let size = orig
+            .iter()
+            .map(|&n| (x[n as usize] - x[orig[0] as usize]).norm())
+            .fold(0.0, Real::max);
         // The regions of the element's faces, with their replicas.
         let mut regions: Vec<(u8, Vec<Corner>, usize)> = Vec::new();
         for face in &TET_FACES {
@@ -260,7 +266,11 @@ pub(crate) fn clip(
                     plane: [Vec3; 3],
                     sign: Real,
                     along: u8,
+                    /// The signed volume below which a point is on the plane.
+                    snap: Real,
                 }
+                let snap =
+                    |plane: &[Vec3; 3]| SNAP * size * (plane[1] - plane[0]).cross(&(plane[2] - plane[0])).norm() / 6.0;
                 let sides: Vec<Side> = (0..m)
                     .map(|j| {
                         let (a, b) = (keep[j], keep[(j + 1) % m]);
@@ -276,22 +286,26 @@ pub(crate) fn clip(
                             } else {
                                 -1.0
                             };
+                            let plane = [centroid, pl, ph];
                             Side {
                                 a,
                                 b,
                                 key: (GCorner::Node(lo), GCorner::Node(hi)),
-                                plane: [centroid, pl, ph],
+                                snap: snap(&plane),
+                                plane,
                                 sign,
                                 along,
                             }
                         } else {
                             let (g0, g1) = if gc[a] <= gc[b] { (a, b) } else { (b, a) };
                             let sign = if g0 == a { 1.0 } else { -1.0 };
+                            let plane = [centroid, cp[g0], cp[g1]];
                             Side {
                                 a,
                                 b,
                                 key: (gc[g0], gc[g1]),
-                                plane: [centroid, cp[g0], cp[g1]],
+                                snap: snap(&plane),
+                                plane,
                                 sign,
                                 along: 0,
                             }
@@ -315,7 +329,11 @@ pub(crate) fn clip(
                         if side.along != 0 && c.v.support & !side.along == 0 {
                             return 0.0;
                         }
-                        side.sign * tet_signed_volume(c0, c1, c2, &c.v.pos)
+                        // On the plane up to round-off: a point the plane's line runs
+                        // through in a flat surface (which the line to a corner can lie
+                        // in) counts as on it, not a crossing that is nowhere.
+                        let d = side.sign * tet_signed_volume(c0, c1, c2, &c.v.pos);
+                        if d.abs() <= side.snap { 0.0 } else { d }
                     };
                     let d: Vec<Real> = poly.iter().map(dist).collect();
                     for (c, &dv) in poly.iter_mut().zip(&d) {
@@ -469,7 +487,7 @@ pub(crate) fn clip(
                     }
                 }
                 let poly: Vec<Vtx> = out.iter().map(|c| c.v).collect();
-                emit(*r, &poly, false);
+                collect(*r, &poly, false);
             }
         }
         // The walls, behind the surface.
@@ -498,10 +516,46 @@ pub(crate) fn clip(
                         None => point_inside(&fine_points(fine, by_element(e)), &centroid_of(&part.0)),
                     };
                     if inside {
-                        emit(*r, &part.0, true);
+                        collect(*r, &part.0, true);
                     }
                 }
             }
+        }
+        // The names the element knows for points its polygons may meet again: the
+        // surface's vertices in it, its nodes, its edges' cut points, the centres of
+        // its cut faces.
+        let mut known: Vec<Vtx> = Vec::new();
+        for &i in by_element(e) {
+            known.extend(fine.triangles[i as usize].map(|v| fine_vtx(v, orig)));
+        }
+        let corner = |c: Corner| {
+            let g = global(&c, orig, e as u32);
+            Vtx {
+                key: GeoKey::Corner(g),
+                support: corner_support(&c),
+                pos: corner_pos(x, cuts, &g, &centroid),
+            }
+        };
+        known.extend((0..4).map(|k| corner(Corner::Node(k))));
+        let cut = |a: usize, b: usize| cuts.get(orig[a], orig[b]).is_some();
+        known.extend(
+            TET_EDGES
+                .iter()
+                .filter(|&&(a, b)| cut(a, b))
+                .map(|&(a, b)| corner(Corner::Cut(a, b))),
+        );
+        for face in &TET_FACES {
+            if face.iter().any(|&a| face.iter().any(|&b| a < b && cut(a, b))) {
+                known.push(corner(Corner::FaceCenter(*face)));
+            }
+        }
+        weld_coincident(&mut polygons, &mut corners, &known, SNAP * size);
+        let mut at = 0;
+        for &(mask, crack, n) in &polygons {
+            if let Some(r) = replicas.clone().find(|&r| element_piece[r] == mask) {
+                emit(r, &corners[at..at + n as usize], crack);
+            }
+            at += n as usize;
         }
         let signature = ClipSignature {
             cuts: edge_cuts,
@@ -515,6 +569,183 @@ pub(crate) fn clip(
                 corners,
             },
         );
+    }
+}
+
+/// How widely a vertex is named, most widely first: a vertex of the surface; a corner
+/// of the crack geometry; a crossing on an element face (these three, 0–2, named
+/// alike by every element that meets them); a crossing of a fine edge of this
+/// element (the same from both triangles along it); the element's centroid; a point
+/// of one triangle of this element.
+fn reach(key: &GeoKey) -> u8 {
+    match key {
+        GeoKey::Fine(_) => 0,
+        GeoKey::Corner(GCorner::Centroid(_)) => 4,
+        GeoKey::Corner(_) => 1,
+        GeoKey::FaceCross(..) => 2,
+        GeoKey::ClipEdge(..) => 3,
+        GeoKey::ConeEdge(..) | GeoKey::Passing(..) => 5,
+    }
+}
+
+/// Relative to an element's extent, how near a point to a cone plane is on it, and
+/// how near a point the element alone names is to another for them to be one.
+const SNAP: Real = 1e-9;
+
+/// Relative to their coordinates, how near two points named alike by every element
+/// that meets them (a crack corner, a crossing on a face, a surface vertex) are one:
+/// a bound of the two points alone, so every element decides alike.
+const SHARED_SNAP: Real = 1e-10;
+
+/// Gives one name to the vertices of an element's polygons that clipping made at one
+/// point under different names, and drops the edges and polygons that collapse.
+/// Where a fine edge runs through the line from the centroid to a corner, the point
+/// is a crossing of that edge with a cone side (named by the edge) and the line's
+/// piercing of each of the two triangles along it (named by the triangle); where a
+/// flat surface runs through the centroid, every cone edge pierces it there; where it
+/// runs through a cut point, that corner is a vertex of the surface too, and the
+/// lines to it from the centroids of the elements around its edge pierce the surface
+/// there, each named by its own element. Each polygon met the point under the name
+/// its own clip found first, so the polygons meeting there did not share it (holes in
+/// the fragments of a plate and a star prism). The name kept is the most widely known
+/// (see [`reach`]) among the polygons' and `known`'s (the surface's vertices and the
+/// crack corners the element sees), then the least by order. Names other elements
+/// use too are renamed only to one they know as well, by a rule of the two points
+/// alone ([`SHARED_SNAP`]): a crossing on a face or a crack corner to the surface's
+/// vertex or the corner at its point (the elements across the face, around the edge,
+/// hold triangles of the surface there: it crosses them). The element's own names
+/// are renamed to the best name within `tol` (m).
+fn weld_coincident(polygons: &mut Vec<(u8, bool, u32)>, corners: &mut Vec<Vtx>, known: &[Vtx], tol: Real) {
+    // Points are swept in order along a direction no flat face of a mesh lies across
+    // (along x, a face at constant x would be one long run): any two within `widest`
+    // of each other are within `reach_along` along it.
+    let along = |p: &Vec3| p.x + 0.754_877_666_2 * p.y + 0.569_840_291 * p.z;
+    let widest = tol.max(SHARED_SNAP * corners.iter().chain(known).map(|v| v.pos.amax()).fold(0.0, Real::max));
+    let reach_along = 1.5 * widest;
+    // Most elements have no two names at one point: found by a sweep of the points
+    // alone before anything is keyed.
+    let item = |k: u32| match (k as usize).checked_sub(corners.len()) {
+        None => &corners[k as usize],
+        Some(i) => &known[i],
+    };
+    let mut order: Vec<(Real, u32)> = (0..(corners.len() + known.len()) as u32)
+        .map(|k| (along(&item(k).pos), k))
+        .collect();
+    order.sort_unstable_by(|a, b| a.0.total_cmp(&b.0));
+    let any_near = (0..order.len()).any(|i| {
+        order[i + 1..]
+            .iter()
+            .take_while(|o| o.0 - order[i].0 <= reach_along)
+            .any(|o| {
+                let (a, b) = (item(order[i].1), item(o.1));
+                a.key != b.key && (reach(&a.key) > 0 || reach(&b.key) > 0) && (a.pos - b.pos).norm() <= widest
+            })
+    });
+    if !any_near {
+        return;
+    }
+    // Each name once (a name is one point), in order along the sweep.
+    let mut named: Vec<Vtx> = corners.iter().chain(known).copied().collect();
+    named.sort_unstable_by_key(|v| v.key);
+    named.dedup_by(|a, b| a.key == b.key);
+    named.sort_unstable_by(|a, b| along(&a.pos).total_cmp(&along(&b.pos)).then(a.key.cmp(&b.key)));
+    let rank = |i: usize| (reach(&named[i].key), named[i].key);
+    let shared = |i: usize| reach(&named[i].key) <= 2;
+    fn root(parent: &mut [usize], mut i: usize) -> usize {
+        while parent[i] != i {
+            parent[i] = parent[parent[i]];
+            i = parent[i];
+        }
+        i
+    }
+    // Pairs near enough to be one: shared names among themselves by their own rule,
+    // the element's own names with any name within `tol`.
+    let (mut among_shared, mut own) = (Vec::new(), Vec::new());
+    for i in 0..named.len() {
+        for j in i + 1..named.len() {
+            if along(&named[j].pos) - along(&named[i].pos) > reach_along {
+                break;
+            }
+            let (p, q) = (&named[i].pos, &named[j].pos);
+            let d = (p - q).norm();
+            if shared(i) && shared(j) {
+                if d <= SHARED_SNAP * p.amax().max(q.amax()) {
+                    among_shared.push((i, j));
+                }
+            } else if d <= tol {
+                own.push((i, j));
+            }
+        }
+    }
+    if among_shared.is_empty() && own.is_empty() {
+        return;
+    }
+    // Shared names: one per group, the best.
+    let mut parent: Vec<usize> = (0..named.len()).collect();
+    for &(i, j) in &among_shared {
+        let (a, b) = (root(&mut parent, i), root(&mut parent, j));
+        if a != b {
+            let (keep, join) = if rank(a) <= rank(b) { (a, b) } else { (b, a) };
+            parent[join] = keep;
+        }
+    }
+    let shared_name: Vec<usize> = (0..named.len()).map(|i| root(&mut parent, i)).collect();
+    // The element's own names: grouped with one another, each group taking the best of
+    // its own names and of the shared names near any of them.
+    let mut parent: Vec<usize> = (0..named.len()).collect();
+    for &(i, j) in own.iter().filter(|&&(i, j)| !shared(i) && !shared(j)) {
+        let (a, b) = (root(&mut parent, i), root(&mut parent, j));
+        parent[a.max(b)] = a.min(b);
+    }
+    let mut group_best: HashMap<usize, usize> = HashMap::default();
+    let offer = |group: usize, candidate: usize, group_best: &mut HashMap<usize, usize>| {
+        let b = group_best.entry(group).or_insert(candidate);
+        if rank(candidate) < rank(*b) {
+            *b = candidate;
+        }
+    };
+    for i in (0..named.len()).filter(|&i| !shared(i)) {
+        let g = root(&mut parent, i);
+        offer(g, i, &mut group_best);
+    }
+    for &(i, j) in &own {
+        let (mine, other) = if shared(i) { (j, i) } else { (i, j) };
+        if shared(other) {
+            let g = root(&mut parent, mine);
+            offer(g, shared_name[other], &mut group_best);
+        }
+    }
+    // Renamed, a vertex takes its name's position and the nodes it lies on. The
+    // surface's own vertices keep theirs.
+    let mut rename: HashMap<GeoKey, Vtx> = HashMap::default();
+    for i in 0..named.len() {
+        let to = match shared(i) {
+            true => shared_name[i],
+            false => group_best[&root(&mut parent, i)],
+        };
+        if to != i && reach(&named[i].key) > 0 {
+            rename.insert(named[i].key, named[to]);
+        }
+    }
+    if rename.is_empty() {
+        return;
+    }
+    let (old_polygons, old_corners) = (std::mem::take(polygons), std::mem::take(corners));
+    let mut at = 0;
+    for (mask, crack, n) in old_polygons {
+        let mut poly: Vec<Vtx> = old_corners[at..at + n as usize]
+            .iter()
+            .map(|v| rename.get(&v.key).copied().unwrap_or(*v))
+            .collect();
+        at += n as usize;
+        poly.dedup_by(|p, q| p.key == q.key);
+        while poly.len() > 1 && poly[0].key == poly[poly.len() - 1].key {
+            poly.pop();
+        }
+        if poly.len() >= 3 {
+            polygons.push((mask, crack, poly.len() as u32));
+            corners.extend(poly);
+        }
     }
 }
 
@@ -1036,6 +1267,80 @@ mod tests {
             }
         }
     }
+    /// Whether every directed edge of `polygons` (over `corners`) from or to a point
+    /// near the origin is met once the other way: the fan about it closes.
+    fn paired(polygons: &[(u8, bool, u32)], corners: &[Vtx]) -> bool {
+        let mut edges: Vec<(GeoKey, GeoKey, bool)> = Vec::new();
+        let mut at = 0;
+        for &(_, _, n) in polygons {
+            let poly = &corners[at..at + n as usize];
+            at += n as usize;
+            edges.extend((0..poly.len()).map(|k| {
+                let (p, q) = (&poly[k], &poly[(k + 1) % poly.len()]);
+                (p.key, q.key, p.pos.norm() < 1e-9 || q.pos.norm() < 1e-9)
+            }));
+        }
+        edges
+            .iter()
+            .filter(|e| e.2)
+            .all(|&(a, b, _)| edges.iter().filter(|e| (e.0, e.1) == (b, a)).count() == 1)
+    }
+
+    #[test]
+    fn a_point_clipping_named_twice_gets_one_name_and_a_surface_vertex_keeps_its_own() {
+        // Four triangles of one element fanned about a point: two name it as a fine
+        // edge's crossing with a cone plane, two as where the line to a cut point
+        // pierces their triangle, a rounding error apart. The fan is open until the
+        // names are one: the crossing's, known to both triangles along that edge.
+        let cone = GeoKey::ConeEdge(7, 0, GCorner::Cut(0, 1));
+        let crossing = GeoKey::ClipEdge((3, 4), 0, GCorner::Node(0), GCorner::Node(1));
+        let ring = [(1.0, 0.0), (0.0, 1.0), (-1.0, 0.0), (0.0, -1.0)].map(|(x, y)| Vec3::new(x, y, 0.0));
+        let centre = |k: usize| match k % 2 {
+            0 => vtx(crossing, Vec3::zeros()),
+            _ => vtx(cone, Vec3::new(1e-16, -1e-16, 0.0)),
+        };
+        let fan = || {
+            let mut polygons = Vec::new();
+            let mut corners = Vec::new();
+            for k in 0..4 {
+                corners.push(centre(k));
+                corners.push(vtx(GeoKey::Fine(k as u32), ring[k]));
+                corners.push(vtx(GeoKey::Fine(((k + 1) % 4) as u32), ring[(k + 1) % 4]));
+                polygons.push((0b1111, false, 3));
+            }
+            (polygons, corners)
+        };
+        let (mut polygons, mut corners) = fan();
+        assert!(
+            !paired(&polygons, &corners),
+            "two names for the centre leave the fan open"
+        );
+        weld_coincident(&mut polygons, &mut corners, &[], 1e-12);
+        assert!(paired(&polygons, &corners), "one name closes it");
+        assert!(corners.iter().all(|v| v.key != cone), "the crossing's name is kept");
+        // A surface vertex at the point: every other name takes the surface's, which
+        // the elements around it use for it, and it keeps its own.
+        let (mut polygons, mut corners) = fan();
+        let surface = vtx(GeoKey::Fine(9), Vec3::new(-1e-16, 0.0, 0.0));
+        weld_coincident(&mut polygons, &mut corners, &[surface], 1e-12);
+        assert!(paired(&polygons, &corners));
+        let centres: Vec<GeoKey> = corners.iter().filter(|v| v.pos.norm() < 1e-9).map(|v| v.key).collect();
+        assert!(
+            centres.len() == 4 && centres.iter().all(|&k| k == GeoKey::Fine(9)),
+            "{centres:?}"
+        );
+        // Farther apart than the tolerance, points stay apart.
+        let (mut polygons, mut corners) = fan();
+        for v in corners.iter_mut().filter(|v| v.key == cone) {
+            v.pos = Vec3::new(1e-6, 0.0, 0.0);
+        }
+        weld_coincident(&mut polygons, &mut corners, &[], 1e-12);
+        assert!(
+            corners.iter().any(|v| v.key == cone),
+            "a point 1 µm away is another point"
+        );
+    }
+
     #[test]
     fn a_ring_inside_another_rings_disk_parts_the_annulus_from_both_whichever_ring_is_met_first() {
         // The wall of the test above, crossed by a surface folded twice: an outer

@@ -284,47 +284,59 @@ fn a_blast_through_a_knotted_obj_surface_leaves_every_fragment_closed_and_drawn_
     // split the wall nowhere, left another; and at 5,000 with another seed a crack
     // through the scaffolding beside a fragment that had broken off made two pieces
     // with nothing drawn that shared their cut elements only with each other.
-    use bevy_fracture::sim::fracture::StrengthSpread;
     use bevy_fracture::sim::mesh::{Resolution, read_obj_surface, tetrahedralize_surface};
     let bytes = std::fs::read(concat!(env!("CARGO_MANIFEST_DIR"), "/assets/trefoil.obj")).unwrap();
     let surface = read_obj_surface(&bytes).unwrap();
     for (tets, seed) in [(3_000, 4), (5_000, 6), (5_000, 5)] {
         let mesh = tetrahedralize_surface(&surface, Resolution::TargetTets(tets)).unwrap();
-        let material = ElasticMaterial::new(1e8, 0.25, 2000.0).with_fracture_stress(1e5);
-        let mut body = Body::new(mesh, material, BodySettings::default()).unwrap();
-        let (lo, hi) = body.mesh().bounds();
-        let (center, half) = ((lo + hi) / 2.0, (hi - lo).max() / 2.0);
-        let mass = body.total_mass();
-        body.apply_explosion(center, 20.0 * mass, 1.5 * half);
-        let criterion = CrackCriterion {
-            spread: StrengthSpread::Weibull { modulus: 6.0, seed },
-            max_cracks_per_step: 256,
-            ..Default::default()
-        };
-        let mut set = FractureSet::new(body, criterion);
-        for step in 0..7 {
-            set.step(1e-3).unwrap();
-            for (k, b) in set.drawn_bodies().enumerate() {
-                let v = b.enclosed_volume();
-                assert!(
-                    v.is_ok_and(|v| v > 0.0),
-                    "{tets} elements, step {step}, fragment {k} of {}: {v:?}",
-                    set.bodies.len()
-                );
-            }
-            assert_eq!(
-                set.drawn_bodies().count(),
-                set.bodies.len(),
-                "{tets} elements, seed {seed}, step {step}: bodies with nothing to draw"
+        let bodies = blast_keeping_every_fragment_closed(mesh, seed, 7, &format!("{tets} elements, seed {seed}"));
+        assert!(bodies >= 50, "the blast shatters the knot ({bodies} bodies)");
+    }
+}
+
+/// Blasts `mesh` from its centre (20 m/s × its mass over 1.5 × its half-size,
+/// Weibull strengths of modulus 6 from `seed`, at most 256 cracks per step) for
+/// `steps` 1 ms steps, asserting after each that every fragment's surface is closed
+/// with a positive volume and that every body has one, and at the end that the mass
+/// is conserved to 1e-12; returns how many bodies there are then. `case` names the
+/// run in the messages.
+fn blast_keeping_every_fragment_closed(
+    mesh: bevy_fracture::sim::mesh::TetMesh,
+    seed: u64,
+    steps: usize,
+    case: &str,
+) -> usize {
+    use bevy_fracture::sim::fracture::StrengthSpread;
+    let material = ElasticMaterial::new(1e8, 0.25, 2000.0).with_fracture_stress(1e5);
+    let mut body = Body::new(mesh, material, BodySettings::default()).unwrap();
+    let (lo, hi) = body.mesh().bounds();
+    let (center, half) = ((lo + hi) / 2.0, (hi - lo).max() / 2.0);
+    let mass = body.total_mass();
+    body.apply_explosion(center, 20.0 * mass, 1.5 * half);
+    let criterion = CrackCriterion {
+        spread: StrengthSpread::Weibull { modulus: 6.0, seed },
+        max_cracks_per_step: 256,
+        ..Default::default()
+    };
+    let mut set = FractureSet::new(body, criterion);
+    for step in 0..steps {
+        set.step(1e-3).unwrap();
+        for (k, b) in set.drawn_bodies().enumerate() {
+            let v = b.enclosed_volume();
+            assert!(
+                v.is_ok_and(|v| v > 0.0),
+                "{case}, step {step}, fragment {k} of {}: {v:?}",
+                set.bodies.len()
             );
         }
-        assert!(
-            set.bodies.len() >= 50,
-            "the blast shatters the knot ({} bodies)",
-            set.bodies.len()
+        assert_eq!(
+            set.drawn_bodies().count(),
+            set.bodies.len(),
+            "{case}, step {step}: bodies with nothing to draw"
         );
-        assert!((set.total_mass() - mass).abs() < 1e-12 * mass);
     }
+    assert!((set.total_mass() - mass).abs() < 1e-12 * mass);
+    set.bodies.len()
 }
 
 /// A closed OBJ surface of a box `size` (m) about the origin, each face cut into
@@ -380,7 +392,6 @@ fn a_blast_through_a_plate_whose_flat_faces_run_through_its_elements_centroids_l
     // crossing) and a crossing that is nowhere (a cone plane meeting an edge that
     // lies in it): holes in the fragments from the second step on. After every step
     // every fragment is closed, with positive volume, and drawn.
-    use bevy_fracture::sim::fracture::StrengthSpread;
     use bevy_fracture::sim::mesh::{Resolution, read_obj_surface, tetrahedralize_surface};
     let surface = read_obj_surface(box_obj([1.0, 1.0, 0.08], 12).as_bytes()).unwrap();
     let mesh = tetrahedralize_surface(&surface, Resolution::TargetTets(4_000)).unwrap();
@@ -389,40 +400,8 @@ fn a_blast_through_a_plate_whose_flat_faces_run_through_its_elements_centroids_l
         c.x.abs() == 0.5 || c.y.abs() == 0.5 || c.z.abs() == 0.04
     });
     assert!(on_face, "some element's centroid lies in a face of the plate");
-    let material = ElasticMaterial::new(1e8, 0.25, 2000.0).with_fracture_stress(1e5);
-    let mut body = Body::new(mesh, material, BodySettings::default()).unwrap();
-    let (lo, hi) = body.mesh().bounds();
-    let (center, half) = ((lo + hi) / 2.0, (hi - lo).max() / 2.0);
-    let mass = body.total_mass();
-    body.apply_explosion(center, 20.0 * mass, 1.5 * half);
-    let criterion = CrackCriterion {
-        spread: StrengthSpread::Weibull { modulus: 6.0, seed: 1 },
-        max_cracks_per_step: 256,
-        ..Default::default()
-    };
-    let mut set = FractureSet::new(body, criterion);
-    for step in 0..5 {
-        set.step(1e-3).unwrap();
-        for (k, b) in set.drawn_bodies().enumerate() {
-            let v = b.enclosed_volume();
-            assert!(
-                v.is_ok_and(|v| v > 0.0),
-                "step {step}, fragment {k} of {}: {v:?}",
-                set.bodies.len()
-            );
-        }
-        assert_eq!(
-            set.drawn_bodies().count(),
-            set.bodies.len(),
-            "step {step}: bodies with nothing to draw"
-        );
-    }
-    assert!(
-        set.bodies.len() >= 50,
-        "the blast shatters the plate ({} bodies)",
-        set.bodies.len()
-    );
-    assert!((set.total_mass() - mass).abs() < 1e-12 * mass);
+    let bodies = blast_keeping_every_fragment_closed(mesh, 1, 5, "the plate");
+    assert!(bodies >= 50, "the blast shatters the plate ({bodies} bodies)");
 }
 
 /// The notched bar pulled until its first crack opens at the notch (before it comes

@@ -1227,15 +1227,36 @@ mod tests {
         (area, runs)
     }
 
+    /// A wall turned towards +z, area 1/2.
+    fn wall() -> [Vtx; 3] {
+        [
+            vtx(GeoKey::Corner(GCorner::Node(0)), Vec3::new(0.0, 0.0, 0.0)),
+            vtx(GeoKey::Corner(GCorner::Node(1)), Vec3::new(1.0, 0.0, 0.0)),
+            vtx(GeoKey::Corner(GCorner::Node(2)), Vec3::new(0.0, 1.0, 0.0)),
+        ]
+    }
+
+    /// The parts behind the surface run each trace segment once, backwards (with the
+    /// surface's own piece, every edge of a ring is in two polygons, once each way),
+    /// never forwards, and cover `want` of the wall.
+    fn behind_is(parts: &[(Vec<Vtx>, Option<bool>)], trace: &[Trace], want: Real, case: &str) {
+        for (a, b, _) in trace {
+            let (area, runs) = behind(parts, b.key, a.key);
+            assert_eq!(
+                runs, 1,
+                "{case}: the segment {:?} → {:?} is run back once",
+                a.key, b.key
+            );
+            assert!((area - want).abs() < 1e-12, "{case}: area behind {area}, want {want}");
+            assert_eq!(behind(parts, a.key, b.key).1, 0, "{case}: and never forwards");
+        }
+    }
+
     #[test]
     fn a_surface_dipping_through_a_wall_and_back_parts_the_disk_it_rings_from_the_wall_around_it() {
         // A wall turned towards +z (area 1/2), and the trace of a surface crossing it
         // in a closed square ring (area 1/100) that never reaches its edges.
-        let w = [
-            vtx(GeoKey::Corner(GCorner::Node(0)), Vec3::new(0.0, 0.0, 0.0)),
-            vtx(GeoKey::Corner(GCorner::Node(1)), Vec3::new(1.0, 0.0, 0.0)),
-            vtx(GeoKey::Corner(GCorner::Node(2)), Vec3::new(0.0, 1.0, 0.0)),
-        ];
+        let w = wall();
         let ring: Vec<Vtx> = [(0.2, 0.2), (0.3, 0.2), (0.3, 0.3), (0.2, 0.3)]
             .iter()
             .enumerate()
@@ -1249,24 +1270,13 @@ mod tests {
             let trace: Vec<Trace> = (0..4).map(|k| (ring[k], ring[(k + 1) % 4], Vec3::z())).collect();
             let parts = split_wall(&w, &trace);
             assert!(parts.iter().all(|(_, inside)| inside.is_some()), "every part is placed");
-            // The parts behind run each trace segment once, backwards (with the
-            // surface's own piece, every edge of the ring is in two polygons, once
-            // each way), and cover the wall behind the surface: the ring's disk when
-            // the ring runs clockwise round it (the disk lies on the segments'
-            // right), else the wall around it.
+            // Behind the surface: the ring's disk when the ring runs clockwise round
+            // it (the disk lies on the segments' right), else the wall around it.
             let want = if turned { 0.01 } else { 0.5 - 0.01 };
-            for (a, b, _) in &trace {
-                let (area, runs) = behind(&parts, b.key, a.key);
-                assert_eq!(
-                    runs, 1,
-                    "turned {turned}: the segment {:?} → {:?} is run back once",
-                    a.key, b.key
-                );
-                assert!((area - want).abs() < 1e-12, "turned {turned}: area {area}, want {want}");
-                assert_eq!(behind(&parts, a.key, b.key).1, 0, "and never forwards");
-            }
+            behind_is(&parts, &trace, want, &format!("turned {turned}"));
         }
     }
+
     /// Whether every directed edge of `polygons` (over `corners`) from or to a point
     /// near the origin is met once the other way: the fan about it closes.
     fn paired(polygons: &[(u8, bool, u32)], corners: &[Vtx]) -> bool {
@@ -1348,11 +1358,7 @@ mod tests {
         // (0.25–0.35, area 0.01) turned the other way, as one sheet bent back on
         // itself makes them. Behind the surface (the segments' right): the wall
         // outside the outer ring and the inner disk, or, turned, the annulus.
-        let w = [
-            vtx(GeoKey::Corner(GCorner::Node(0)), Vec3::new(0.0, 0.0, 0.0)),
-            vtx(GeoKey::Corner(GCorner::Node(1)), Vec3::new(1.0, 0.0, 0.0)),
-            vtx(GeoKey::Corner(GCorner::Node(2)), Vec3::new(0.0, 1.0, 0.0)),
-        ];
+        let w = wall();
         let square = |lo: Real, hi: Real, first: u32| -> Vec<Vtx> {
             [(lo, lo), (hi, lo), (hi, hi), (lo, hi)]
                 .iter()
@@ -1385,16 +1391,7 @@ mod tests {
                     "{case}: every part is placed"
                 );
                 let want = if turned { 0.04 - 0.01 } else { 0.5 - 0.04 + 0.01 };
-                for (a, b, _) in &trace {
-                    let (area, runs) = behind(&parts, b.key, a.key);
-                    assert_eq!(
-                        runs, 1,
-                        "{case}: the segment {:?} → {:?} is run back once",
-                        a.key, b.key
-                    );
-                    assert!((area - want).abs() < 1e-12, "{case}: area behind {area}, want {want}");
-                    assert_eq!(behind(&parts, a.key, b.key).1, 0, "{case}: and never forwards");
-                }
+                behind_is(&parts, &trace, want, &case);
             }
         }
     }

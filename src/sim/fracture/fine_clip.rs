@@ -15,6 +15,7 @@
 use rustc_hash::FxHashMap as HashMap;
 
 use super::fine_surface::{FineSurface, Support};
+use super::virtual_nodes::{find, union};
 use super::{Corner, EdgeCuts, TET_EDGES, TET_FACES};
 use crate::sim::mesh::tet_signed_volume;
 use crate::sim::{Real, Vec3};
@@ -651,13 +652,6 @@ fn weld_coincident(polygons: &mut Vec<(u8, bool, u32)>, corners: &mut Vec<Vtx>, 
     named.sort_unstable_by(|a, b| along(&a.pos).total_cmp(&along(&b.pos)).then(a.key.cmp(&b.key)));
     let rank = |i: usize| (reach(&named[i].key), named[i].key);
     let shared = |i: usize| reach(&named[i].key) <= 2;
-    fn root(parent: &mut [usize], mut i: usize) -> usize {
-        while parent[i] != i {
-            parent[i] = parent[parent[i]];
-            i = parent[i];
-        }
-        i
-    }
     // Pairs near enough to be one: shared names among themselves by their own rule,
     // the element's own names with any name within `tol`.
     let (mut among_shared, mut own) = (Vec::new(), Vec::new());
@@ -670,63 +664,62 @@ fn weld_coincident(polygons: &mut Vec<(u8, bool, u32)>, corners: &mut Vec<Vtx>, 
             let d = (p - q).norm();
             if shared(i) && shared(j) {
                 if d <= SHARED_SNAP * p.amax().max(q.amax()) {
-                    among_shared.push((i, j));
+                    among_shared.push((i as u32, j as u32));
                 }
             } else if d <= tol {
-                own.push((i, j));
+                own.push((i as u32, j as u32));
             }
         }
     }
-    if among_shared.is_empty() && own.is_empty() {
-        return;
-    }
-    // Shared names: one per group, the best.
-    let mut parent: Vec<usize> = (0..named.len()).collect();
-    for &(i, j) in &among_shared {
-        let (a, b) = (root(&mut parent, i), root(&mut parent, j));
-        if a != b {
-            let (keep, join) = if rank(a) <= rank(b) { (a, b) } else { (b, a) };
-            parent[join] = keep;
-        }
-    }
-    let shared_name: Vec<usize> = (0..named.len()).map(|i| root(&mut parent, i)).collect();
-    // The element's own names: grouped with one another, each group taking the best of
-    // its own names and of the shared names near any of them.
-    let mut parent: Vec<usize> = (0..named.len()).collect();
-    for &(i, j) in own.iter().filter(|&&(i, j)| !shared(i) && !shared(j)) {
-        let (a, b) = (root(&mut parent, i), root(&mut parent, j));
-        parent[a.max(b)] = a.min(b);
-    }
-    let mut group_best: HashMap<usize, usize> = HashMap::default();
-    let offer = |group: usize, candidate: usize, group_best: &mut HashMap<usize, usize>| {
-        let b = group_best.entry(group).or_insert(candidate);
-        if rank(candidate) < rank(*b) {
-            *b = candidate;
+    // Each group's best name (by its root), the members offering theirs.
+    let best_of = |groups: &mut Vec<u32>, best: &mut Vec<usize>, i: usize, candidate: usize| {
+        let r = find(groups, i as u32) as usize;
+        if rank(candidate) < rank(best[r]) {
+            best[r] = candidate;
         }
     };
+    // Shared names: one per group, the best.
+    let mut shared_groups: Vec<u32> = (0..named.len() as u32).collect();
+    for &(i, j) in &among_shared {
+        union(&mut shared_groups, i, j);
+    }
+    let mut shared_best: Vec<usize> = (0..named.len()).collect();
+    for i in 0..named.len() {
+        best_of(&mut shared_groups, &mut shared_best, i, i);
+    }
+    let mut shared_name: Vec<usize> = (0..named.len())
+        .map(|i| shared_best[find(&mut shared_groups, i as u32) as usize])
+        .collect();
+    // The element's own names: grouped with one another, each group taking the best of
+    // its own names and of the shared names near any of them.
+    let mut own_groups: Vec<u32> = (0..named.len() as u32).collect();
+    for &(i, j) in own.iter().filter(|&&(i, j)| !shared(i as usize) && !shared(j as usize)) {
+        union(&mut own_groups, i, j);
+    }
+    let mut own_best: Vec<usize> = (0..named.len()).collect();
     for i in (0..named.len()).filter(|&i| !shared(i)) {
-        let g = root(&mut parent, i);
-        offer(g, i, &mut group_best);
+        best_of(&mut own_groups, &mut own_best, i, i);
     }
     for &(i, j) in &own {
-        let (mine, other) = if shared(i) { (j, i) } else { (i, j) };
-        if shared(other) {
-            let g = root(&mut parent, mine);
-            offer(g, shared_name[other], &mut group_best);
+        let (mine, other) = if shared(i as usize) { (j, i) } else { (i, j) };
+        if shared(other as usize) {
+            best_of(
+                &mut own_groups,
+                &mut own_best,
+                mine as usize,
+                shared_name[other as usize],
+            );
         }
+    }
+    for i in (0..named.len()).filter(|&i| !shared(i)) {
+        shared_name[i] = own_best[find(&mut own_groups, i as u32) as usize];
     }
     // Renamed, a vertex takes its name's position and the nodes it lies on. The
     // surface's own vertices keep theirs.
-    let mut rename: HashMap<GeoKey, Vtx> = HashMap::default();
-    for i in 0..named.len() {
-        let to = match shared(i) {
-            true => shared_name[i],
-            false => group_best[&root(&mut parent, i)],
-        };
-        if to != i && reach(&named[i].key) > 0 {
-            rename.insert(named[i].key, named[to]);
-        }
-    }
+    let rename: HashMap<GeoKey, Vtx> = (0..named.len())
+        .filter(|&i| shared_name[i] != i && reach(&named[i].key) > 0)
+        .map(|i| (named[i].key, named[shared_name[i]]))
+        .collect();
     if rename.is_empty() {
         return;
     }

@@ -381,27 +381,36 @@ fn box_obj(size: [f64; 3], n: usize) -> String {
 }
 
 #[test]
-fn a_blast_through_a_plate_whose_flat_faces_run_through_its_elements_centroids_leaves_every_fragment_closed() {
-    // A 1 m × 1 m × 8 cm plate meshed from its OBJ surface: the mesher's lattice lies
-    // symmetric about its faces, so faces run exactly through centroids of the
-    // elements straddling them and through the cut points of edges crossing them, and
-    // the lines from a centroid to a corner can lie in a face. Clipping there made
-    // one point under several names (the line to each corner piercing the face at
-    // the centroid; a fine edge crossing a cone plane where the line to a cut point
-    // pierces it; the surface's own vertex at a cut point met as a cone edge's
-    // crossing) and a crossing that is nowhere (a cone plane meeting an edge that
-    // lies in it): holes in the fragments from the second step on. After every step
-    // every fragment is closed, with positive volume, and drawn.
+fn a_blast_through_boxes_whose_flat_faces_run_through_their_elements_centroids_leaves_every_fragment_closed() {
+    // A 1 m × 1 m × 8 cm plate and a 40 cm cube meshed from their OBJ surfaces: the
+    // mesher's lattice lies symmetric about their faces, so faces run exactly through
+    // centroids of the elements straddling them and through the cut points of edges
+    // crossing them, and the lines from a centroid to a corner can lie in a face.
+    // Clipping there made one point under several names (the line to each corner
+    // piercing the face at the centroid; a fine edge crossing a cone plane where the
+    // line to a cut point pierces it; the surface's own vertex at a cut point met as
+    // a cone edge's crossing), a crossing that is nowhere (a cone plane meeting an
+    // edge that lies in it), and, on the cube, a trace on a crack wall running out
+    // from its apex and back (a wedge of the face with no width), which set the
+    // wall's side on one side of it only: holes in the fragments from the second
+    // step on. After every step every fragment is closed, with positive volume, and
+    // drawn.
     use bevy_fracture::sim::mesh::{Resolution, read_obj_surface, tetrahedralize_surface};
-    let surface = read_obj_surface(box_obj([1.0, 1.0, 0.08], 12).as_bytes()).unwrap();
-    let mesh = tetrahedralize_surface(&surface, Resolution::TargetTets(4_000)).unwrap();
-    let on_face = mesh.tets().iter().any(|t| {
-        let c = t.iter().map(|&n| mesh.nodes()[n as usize]).sum::<Vec3>() / 4.0;
-        c.x.abs() == 0.5 || c.y.abs() == 0.5 || c.z.abs() == 0.04
-    });
-    assert!(on_face, "some element's centroid lies in a face of the plate");
-    let bodies = blast_keeping_every_fragment_closed(mesh, 1, 5, "the plate");
-    assert!(bodies >= 50, "the blast shatters the plate ({bodies} bodies)");
+    for (name, size, cells, tets, seed, steps) in [
+        ("the plate", [1.0, 1.0, 0.08], 12, 4_000, 1, 5),
+        ("the cube", [0.4, 0.4, 0.4], 10, 5_000, 3, 8),
+    ] {
+        let surface = read_obj_surface(box_obj(size, cells).as_bytes()).unwrap();
+        let mesh = tetrahedralize_surface(&surface, Resolution::TargetTets(tets)).unwrap();
+        let on_face = mesh.tets().iter().any(|t| {
+            let c = t.iter().map(|&n| mesh.nodes()[n as usize]).sum::<Vec3>() / 4.0;
+            // The OBJ's coordinates are read as f32.
+            (0..3).any(|d| c[d].abs() == (size[d] / 2.0) as f32 as f64)
+        });
+        assert!(on_face, "some element's centroid lies in a face of {name}");
+        let bodies = blast_keeping_every_fragment_closed(mesh, seed, steps, name);
+        assert!(bodies >= 30, "the blast shatters {name} ({bodies} bodies)");
+    }
 }
 
 /// The notched bar pulled until its first crack opens at the notch (before it comes

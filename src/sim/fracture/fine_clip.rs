@@ -477,9 +477,31 @@ pub(crate) fn clip(
                     }
                 }
                 let out = with_cuts;
-                // Edges on a wall of this region: the surface's trace there.
+                // Edges on a wall of this region: the surface's trace there. A flat
+                // surface through the apex meets it under the names clipping gave it
+                // there: the trace takes the apex's own, and an edge that is the apex
+                // alone is none (it parts nothing).
+                let apex = Vtx {
+                    key: GeoKey::Corner(GCorner::Centroid(e as u32)),
+                    support: 0b1111,
+                    pos: centroid,
+                };
+                let traced = |c: &Clip| match (c.v.pos - centroid).norm() <= SNAP * size {
+                    true => apex,
+                    false => c.v,
+                };
                 for k in 0..out.len() {
-                    let (p, q) = (&out[k], &out[(k + 1) % out.len()]);
+                    let (p, q) = (traced(&out[k]), traced(&out[(k + 1) % out.len()]));
+                    if p.key == q.key {
+                        continue;
+                    }
+                    let (p, q) = (
+                        &Clip { v: p, ..out[k] },
+                        &Clip {
+                            v: q,
+                            ..out[(k + 1) % out.len()]
+                        },
+                    );
                     let on = p.planes & q.planes;
                     for (j, side) in sides.iter().enumerate() {
                         if on & (1 << j) != 0 && is_wall(&regions[ri], side.a, &holding) {
@@ -489,6 +511,22 @@ pub(crate) fn clip(
                 }
                 let poly: Vec<Vtx> = out.iter().map(|c| c.v).collect();
                 collect(*r, &poly, false);
+            }
+        }
+        // A trace that runs a segment and back (the surface touching a wall along a
+        // line through the apex, from a wedge of it with no width) crosses nothing
+        // there: both go.
+        for trace in traces.values_mut() {
+            let mut k = 0;
+            while k < trace.len() {
+                let (a, b) = (trace[k].0.key, trace[k].1.key);
+                match (k + 1..trace.len()).find(|&j| trace[j].0.key == b && trace[j].1.key == a) {
+                    Some(j) => {
+                        trace.remove(j);
+                        trace.remove(k);
+                    }
+                    None => k += 1,
+                }
             }
         }
         // The walls, behind the surface.

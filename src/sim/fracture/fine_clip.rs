@@ -221,6 +221,16 @@ pub(crate) fn clip(
             .iter()
             .map(|&n| (x[n as usize] - x[orig[0] as usize]).norm())
             .fold(0.0, Real::max);
+        // A corner of the crack geometry as a vertex, and the cones' apex.
+        let corner = |c: Corner| {
+            let g = global(&c, orig, e as u32);
+            Vtx {
+                key: GeoKey::Corner(g),
+                support: corner_support(&c),
+                pos: corner_pos(x, cuts, &g, &centroid),
+            }
+        };
+        let apex = corner(Corner::Centroid);
         // The regions of the element's faces, with their replicas.
         let mut regions: Vec<(u8, Vec<Corner>, usize)> = Vec::new();
         for face in &TET_FACES {
@@ -481,31 +491,20 @@ pub(crate) fn clip(
                 // surface through the apex meets it under the names clipping gave it
                 // there: the trace takes the apex's own, and an edge that is the apex
                 // alone is none (it parts nothing).
-                let apex = Vtx {
-                    key: GeoKey::Corner(GCorner::Centroid(e as u32)),
-                    support: 0b1111,
-                    pos: centroid,
-                };
                 let traced = |c: &Clip| match (c.v.pos - centroid).norm() <= SNAP * size {
                     true => apex,
                     false => c.v,
                 };
                 for k in 0..out.len() {
-                    let (p, q) = (traced(&out[k]), traced(&out[(k + 1) % out.len()]));
+                    let (a, b) = (&out[k], &out[(k + 1) % out.len()]);
+                    let (p, q) = (traced(a), traced(b));
                     if p.key == q.key {
                         continue;
                     }
-                    let (p, q) = (
-                        &Clip { v: p, ..out[k] },
-                        &Clip {
-                            v: q,
-                            ..out[(k + 1) % out.len()]
-                        },
-                    );
-                    let on = p.planes & q.planes;
+                    let on = a.planes & b.planes;
                     for (j, side) in sides.iter().enumerate() {
                         if on & (1 << j) != 0 && is_wall(&regions[ri], side.a, &holding) {
-                            traces.entry((ri, side.a)).or_default().push((p.v, q.v, normal));
+                            traces.entry((ri, side.a)).or_default().push((p, q, normal));
                         }
                     }
                 }
@@ -537,14 +536,7 @@ pub(crate) fn clip(
                     continue;
                 }
                 let (a, b) = (corners[side], corners[(side + 1) % n]);
-                let w = [b, a, Corner::Centroid].map(|c| {
-                    let g = global(&c, orig, e as u32);
-                    Vtx {
-                        key: GeoKey::Corner(g),
-                        support: corner_support(&c),
-                        pos: corner_pos(x, cuts, &g, &centroid),
-                    }
-                });
+                let w = [b, a, Corner::Centroid].map(corner);
                 let trace = traces.get(&(ri, side)).map(Vec::as_slice).unwrap_or(&[]);
                 for part in split_wall(&w, trace) {
                     let inside = match part.1 {
@@ -567,14 +559,6 @@ pub(crate) fn clip(
         for &i in by_element(e) {
             known.extend(fine.triangles[i as usize].map(|v| fine_vtx(v, orig)));
         }
-        let corner = |c: Corner| {
-            let g = global(&c, orig, e as u32);
-            Vtx {
-                key: GeoKey::Corner(g),
-                support: corner_support(&c),
-                pos: corner_pos(x, cuts, &g, &centroid),
-            }
-        };
         known.extend((0..4).map(|k| corner(Corner::Node(k))));
         let cut = |a: usize, b: usize| cuts.get(orig[a], orig[b]).is_some();
         known.extend(

@@ -1793,21 +1793,41 @@ impl Body {
     pub fn element_stress(&self, e: usize) -> Mat3 {
         let impact = self.impact.as_ref().map_or(Mat3::zeros(), |s| s[e]);
         let own = match self.settings.model {
-            ElementModel::Linear => {
-                // `corotated_stress` with R = I, without the products by it (the
-                // fracture criterion asks this of every element every step).
-                let (lambda, mu) = (self.material.lambda(), self.material.mu());
-                let mut grad_u = Mat3::zeros();
-                for (a, &i) in self.mesh.tets()[e].iter().enumerate() {
-                    let i = i as usize;
-                    grad_u += (vec3(&self.positions, i) - vec3(&self.rest, i)) * self.shapes[e].grads[a].transpose();
-                }
-                let eps = (grad_u + grad_u.transpose()) * 0.5;
-                Mat3::identity() * (lambda * eps.trace()) + eps * (2.0 * mu)
-            }
+            ElementModel::Linear => self.linear_stress(e, self.material.lambda(), self.material.mu()),
             ElementModel::Corotational => self.corotated().stresses[e],
         };
         own + impact
+    }
+
+    /// Every element's [`Body::element_stress`], Pa, in element order, handed to
+    /// `f`: the same values, with the Lamé parameters found once rather than per
+    /// element (the fracture criterion asks this of every element every step).
+    pub(crate) fn for_each_element_stress(&self, mut f: impl FnMut(Mat3)) {
+        let n = self.mesh.tet_count();
+        let impact = |e: usize| self.impact.as_ref().map_or(Mat3::zeros(), |s| s[e]);
+        match self.settings.model {
+            ElementModel::Linear => {
+                let (lambda, mu) = (self.material.lambda(), self.material.mu());
+                (0..n).for_each(|e| f(self.linear_stress(e, lambda, mu) + impact(e)));
+            }
+            ElementModel::Corotational => {
+                let stresses = &self.corotated().stresses;
+                (0..n).for_each(|e| f(stresses[e] + impact(e)));
+            }
+        }
+    }
+
+    /// The linear element `e`'s stress: `corotated_stress` with R = I, without the
+    /// products by it.
+    #[inline]
+    fn linear_stress(&self, e: usize, lambda: Real, mu: Real) -> Mat3 {
+        let mut grad_u = Mat3::zeros();
+        for (a, &i) in self.mesh.tets()[e].iter().enumerate() {
+            let i = i as usize;
+            grad_u += (vec3(&self.positions, i) - vec3(&self.rest, i)) * self.shapes[e].grads[a].transpose();
+        }
+        let eps = (grad_u + grad_u.transpose()) * 0.5;
+        Mat3::identity() * (lambda * eps.trace()) + eps * (2.0 * mu)
     }
 
     /// Largest principal stress τ_max of element `e`, Pa, and its direction n_max

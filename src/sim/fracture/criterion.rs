@@ -144,9 +144,9 @@ pub struct StressField {
     weakest: Real,
     /// Per element, the summed `volumes` of its face neighbours, m³.
     neighbour_volume: Vec<Real>,
-    smoothed: Option<Vec<Mat3>>,
+    smoothed: Option<Vec<Sym3>>,
     /// Each step's raw stresses and their norms (kept to reuse the memory).
-    raw: Vec<Mat3>,
+    raw: Vec<Sym3>,
     norms: Vec<Real>,
 }
 
@@ -204,7 +204,7 @@ impl StressField {
     /// [`CrackCriterion::temporal_smoothing`] is 0 (nothing is averaged) and before
     /// the first update.
     pub fn smoothed_stress(&self, e: usize) -> Option<Mat3> {
-        self.smoothed.as_ref().map(|s| s[e])
+        self.smoothed.as_ref().map(|s| s[e].to_mat())
     }
 
     /// Carries the time average over a topology change: element `e` of this field
@@ -236,14 +236,18 @@ impl StressField {
         body: &Body,
         compared: impl Fn(usize, &Mat3) -> Option<Mat3>,
     ) -> Vec<CrackCandidate> {
-        let n = body.mesh().tet_count();
         let mut raw = std::mem::take(&mut self.raw);
         raw.clear();
-        raw.extend((0..n).map(|e| body.element_stress(e)));
+        raw.reserve(body.mesh().tet_count());
+        body.for_each_element_stress(|m| raw.push(Sym3::from_mat(&m)));
         let mut norms = std::mem::take(&mut self.norms);
         norms.clear();
-        norms.extend(raw.iter().map(|s| s.norm()));
         let a = self.criterion.temporal_smoothing.clamp(0.0, 0.999);
+        // The norms bound the blend without it (below); the time average blends
+        // every element.
+        if a == 0.0 {
+            norms.extend(raw.iter().map(|s| s.norm()));
+        }
         // The spatial blend is a convex combination of elements' stresses, so no
         // element's is above the largest raw one (|λ| ≤ ‖σ‖_F): when that is below
         // every strength and no earlier stress is blended in, nothing cracks, and
@@ -266,7 +270,7 @@ impl StressField {
     /// The elements whose smoothed stress passes their strength, in element order.
     fn candidates(
         &mut self,
-        raw: &[Mat3],
+        raw: &[Sym3],
         norms: &[Real],
         a: Real,
         compared: impl Fn(usize, &Mat3) -> Option<Mat3>,
@@ -275,23 +279,30 @@ impl StressField {
         let (neighbours, volumes, around, strength) =
             (&self.neighbours, &self.volumes, &self.neighbour_volume, &self.strength);
         // Own stress blended with the face neighbours' volume-weighted mean.
-        let blended = |e: usize| -> Mat3 {
+        let blended = |e: usize| -> Sym3 {
             let nb = neighbours.of(e);
             if nb.is_empty() || around[e] <= 0.0 || w == 0.0 {
                 return raw[e];
             }
-            let mean = nb.iter().map(|&n| raw[n as usize] * volumes[n as usize]).sum::<Mat3>() / around[e];
-            raw[e] * (1.0 - w) + mean * w
+            let mean = nb
+                .iter()
+                .fold(Sym3::ZERO, |m, &n| m.add(&raw[n as usize].scale(volumes[n as usize])))
+                .div(around[e]);
+            raw[e].scale(1.0 - w).add(&mean.scale(w))
         };
-        let candidate = |e: usize, s: &Mat3| -> Option<CrackCandidate> {
+        let candidate = |e: usize, s: &Sym3| -> Option<CrackCandidate> {
             // Most elements are far below their strength, or compressed, and the
             // eigen-decomposition is skipped for them (and `compared`: a
             // projection's largest eigenvalue is at most the larger of σ's and 0,
             // and strengths are positive); it runs for the elements that crack.
-            if below_strength(s, strength[e]) {
+            if s.norm() <= strength[e] {
                 return None;
             }
-            let s = compared(e, s)?;
+            let s = s.to_mat();
+            if below_strength(&s, strength[e]) {
+                return None;
+            }
+            let s = compared(e, &s)?;
             if below_strength(&s, strength[e]) {
                 return None;
             }
@@ -305,17 +316,23 @@ impl StressField {
         };
         if a > 0.0 {
             // The time average needs every element's smoothed stress, kept for the
-            // next step.
-            let spatial = (0..raw.len()).map(blended);
-            let smoothed: Vec<Mat3> = match self.smoothed.take() {
-                Some(prev) => spatial.zip(&prev).map(|(s, p)| s * (1.0 - a) + p * a).collect(),
-                None => spatial.collect(),
+            // next step: updated in place (the blend reads only raw stresses), each
+            // element tested as it is.
+            let mut out = Vec::new();
+            let smoothed = match self.smoothed.take().filter(|p| p.len() == raw.len()) {
+                Some(mut prev) => {
+                    for (e, p) in prev.iter_mut().enumerate() {
+                        *p = blended(e).scale(1.0 - a).add(&p.scale(a));
+                        out.extend(candidate(e, p));
+                    }
+                    prev
+                }
+                None => {
+                    let spatial: Vec<Sym3> = (0..raw.len()).map(blended).collect();
+                    out.extend(spatial.iter().enumerate().filter_map(|(e, s)| candidate(e, s)));
+                    spatial
+                }
             };
-            let out = smoothed
-                .iter()
-                .enumerate()
-                .filter_map(|(e, s)| candidate(e, s))
-                .collect();
             self.smoothed = Some(smoothed);
             return out;
         }
@@ -340,6 +357,52 @@ impl StressField {
             })
             .filter_map(|e| candidate(e, &blended(e)))
             .collect()
+    }
+}
+
+/// A symmetric 3 × 3 matrix by its six entries `[xx, yy, zz, xy, xz, yz]`: the
+/// criterion's stresses, which it blends and averages every element every step (a
+/// shattered body's hundreds of thousands). Its arithmetic is entry by entry, as
+/// [`Mat3`]'s, so every entry and the norm come out as they would on the full
+/// matrix, bit for bit; two thirds of the reads, writes and products.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Sym3([Real; 6]);
+
+impl Sym3 {
+    const ZERO: Self = Self([0.0; 6]);
+
+    /// The symmetric part of `m` (`m` itself when it is symmetric, to the bit).
+    fn from_mat(m: &Mat3) -> Self {
+        let off = |i: usize, j: usize| (m[(i, j)] + m[(j, i)]) * 0.5;
+        Self([m[(0, 0)], m[(1, 1)], m[(2, 2)], off(0, 1), off(0, 2), off(1, 2)])
+    }
+
+    fn to_mat(self) -> Mat3 {
+        let [xx, yy, zz, xy, xz, yz] = self.0;
+        Mat3::new(xx, xy, xz, xy, yy, yz, xz, yz, zz)
+    }
+
+    fn map2(&self, other: &Self, f: impl Fn(Real, Real) -> Real) -> Self {
+        Self(std::array::from_fn(|k| f(self.0[k], other.0[k])))
+    }
+
+    fn add(&self, other: &Self) -> Self {
+        self.map2(other, |a, b| a + b)
+    }
+
+    fn scale(&self, x: Real) -> Self {
+        Self(self.0.map(|a| a * x))
+    }
+
+    fn div(&self, x: Real) -> Self {
+        Self(self.0.map(|a| a / x))
+    }
+
+    /// The Frobenius norm, summed as [`Mat3::norm`] sums it (column by column).
+    fn norm(&self) -> Real {
+        let [xx, yy, zz, xy, xz, yz] = self.0;
+        let column = |a: Real, b: Real, c: Real| a * a + b * b + c * c;
+        (0.0 + column(xx, xy, xz) + column(xy, yy, yz) + column(xz, yz, zz)).sqrt()
     }
 }
 
@@ -458,6 +521,47 @@ mod tests {
             }
         }
         assert!(above > 1000 && below > 1000, "{above} above, {below} below");
+    }
+
+    #[test]
+    fn symmetric_stresses_blend_and_measure_as_full_matrices_to_the_bit() {
+        // The criterion keeps six entries a stress; what it compares must be what the
+        // full matrices give (the same cracks), so the blend, the time average and
+        // the norm are checked bit for bit on random symmetric stresses.
+        let mut z = 0x9E37_79B9_7F4A_7C15u64;
+        let mut next = || {
+            z ^= z << 13;
+            z ^= z >> 7;
+            z ^= z << 17;
+            ((z >> 11) as Real / (1u64 << 53) as Real * 4.0 - 2.0) * 1e6
+        };
+        for _ in 0..20_000 {
+            let mut sym = || {
+                let a = Mat3::from_fn(|_, _| next());
+                a + a.transpose()
+            };
+            let (own, n1, n2, n3, prev) = (sym(), sym(), sym(), sym(), sym());
+            let (v, w, a) = ([next().abs(), next().abs(), next().abs()], 0.5, 0.3);
+            let around = v[0] + v[1] + v[2];
+            let full = {
+                let mean = [n1, n2, n3].iter().zip(v).map(|(n, v)| n * v).sum::<Mat3>() / around;
+                (own * (1.0 - w) + mean * w) * (1.0 - a) + prev * a
+            };
+            let s = |m: &Mat3| Sym3::from_mat(m);
+            let mean = [s(&n1), s(&n2), s(&n3)]
+                .iter()
+                .zip(v)
+                .fold(Sym3::ZERO, |m, (n, v)| m.add(&n.scale(v)))
+                .div(around);
+            let six = s(&own)
+                .scale(1.0 - w)
+                .add(&mean.scale(w))
+                .scale(1.0 - a)
+                .add(&s(&prev).scale(a));
+            assert_eq!(six.to_mat(), full);
+            assert_eq!(six.norm().to_bits(), full.norm().to_bits());
+            assert_eq!(s(&own).norm().to_bits(), own.norm().to_bits());
+        }
     }
 
     #[test]

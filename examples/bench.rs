@@ -329,10 +329,12 @@ fn break_figures(set: &bevy_fracture::sim::fracture::FractureSet, run: &BreakRun
     // Bodies with nothing to draw ("void"; fracture glues pieces of the mesher's
     // scaffolding alone back to their material, so this should read 0), counted apart.
     let surfaced: Vec<&Body> = set.drawn_bodies().collect();
-    let watertight = surfaced
-        .iter()
-        .filter(|b| b.enclosed_volume().is_ok_and(|v| v > 0.0))
-        .count();
+    let volumes: Vec<_> = surfaced.iter().map(|b| b.enclosed_volume()).collect();
+    let watertight = volumes.iter().filter(|v| v.as_ref().is_ok_and(|&v| v > 0.0)).count();
+    // Of the others, those with an open edge, and those closed but turned inside out
+    // (enclosing no positive volume: elements inverted, as a blast far past what one
+    // step resolves leaves linear ones).
+    let open = volumes.iter().filter(|v| v.is_err()).count();
     // Once the fragments exist: the steps after the last topology change.
     let settled: Vec<f64> = match run.changes.last() {
         Some(&last) if last + 1 < run.total_ms.len() => run.total_ms[last + 1..].to_vec(),
@@ -359,6 +361,7 @@ fn break_figures(set: &bevy_fracture::sim::fracture::FractureSet, run: &BreakRun
         "cracked_elements": run.cracked.len(), "topology_changes": run.changes.len(),
         "fragments": surfaced.len(), "fragments_total": set.bodies.len(), "watertight_fragments": watertight,
         "void_fragments": set.bodies.len() - surfaced.len(),
+        "open_fragments": open, "inside_out_fragments": surfaced.len() - watertight - open,
         "largest_fragment_tets": set.bodies.iter().map(|(b, _)| b.mesh().tet_count()).max().unwrap_or(0),
         "ms_per_step": median(settled), "ms_per_step_all": median(run.total_ms.clone()),
         "fracture_ms": run.fracture_ms.iter().sum::<f64>() / steps,

@@ -306,13 +306,27 @@ fn blast_keeping_every_fragment_closed(
     steps: usize,
     case: &str,
 ) -> usize {
+    blast_keeping_every_surface_closed(mesh, seed, steps, None, true, case)
+}
+
+/// [`blast_keeping_every_fragment_closed`] with an `impulse` (N·s; `None`: 20 m/s ×
+/// the mass) and, unless `positive`, fragments allowed to enclose a negative volume
+/// (a blast one step cannot resolve turns linear elements inside out), only closed.
+fn blast_keeping_every_surface_closed(
+    mesh: bevy_fracture::sim::mesh::TetMesh,
+    seed: u64,
+    steps: usize,
+    impulse: Option<f64>,
+    positive: bool,
+    case: &str,
+) -> usize {
     use bevy_fracture::sim::fracture::StrengthSpread;
     let material = ElasticMaterial::new(1e8, 0.25, 2000.0).with_fracture_stress(1e5);
     let mut body = Body::new(mesh, material, BodySettings::default()).unwrap();
     let (lo, hi) = body.mesh().bounds();
     let (center, half) = ((lo + hi) / 2.0, (hi - lo).max() / 2.0);
     let mass = body.total_mass();
-    body.apply_explosion(center, 20.0 * mass, 1.5 * half);
+    body.apply_explosion(center, impulse.unwrap_or(20.0 * mass), 1.5 * half);
     let criterion = CrackCriterion {
         spread: StrengthSpread::Weibull { modulus: 6.0, seed },
         max_cracks_per_step: 256,
@@ -324,7 +338,7 @@ fn blast_keeping_every_fragment_closed(
         for (k, b) in set.drawn_bodies().enumerate() {
             let v = b.enclosed_volume();
             assert!(
-                v.is_ok_and(|v| v > 0.0),
+                v.is_ok_and(|v| v > 0.0 || !positive),
                 "{case}, step {step}, fragment {k} of {}: {v:?}",
                 set.bodies.len()
             );
@@ -411,6 +425,24 @@ fn a_blast_through_boxes_whose_flat_faces_run_through_their_elements_centroids_l
         let bodies = blast_keeping_every_fragment_closed(mesh, seed, steps, name);
         assert!(bodies >= 30, "the blast shatters {name} ({bodies} bodies)");
     }
+}
+
+#[test]
+fn a_blast_that_turns_a_plate_inside_out_leaves_every_fragment_closed_where_a_crack_line_lies_in_its_face() {
+    // The plate of the test above blasted 94 times as hard (3e5 N·s on its 160 kg,
+    // nodes at ~1,100 m/s in a 1 ms step), which can turn linear elements inside out
+    // in one step; its cracks then meet its face x = -0.5 m where the face runs
+    // through an element's centroid and through the cut point of one of its edges,
+    // cut at its middle: the line from the centroid to that point lies in the face,
+    // and pierces it nowhere in particular. A vertex placed there (far outside the
+    // element) and a crossing found where the clipped face ran along that line by
+    // round-off left an edge in three triangles from the fourth step on. Every
+    // fragment stays closed.
+    use bevy_fracture::sim::mesh::{Resolution, read_obj_surface, tetrahedralize_surface};
+    let surface = read_obj_surface(box_obj([1.0, 1.0, 0.08], 12).as_bytes()).unwrap();
+    let mesh = tetrahedralize_surface(&surface, Resolution::TargetTets(9_000)).unwrap();
+    let bodies = blast_keeping_every_surface_closed(mesh, 5, 5, Some(3e5), false, "the plate");
+    assert!(bodies >= 30, "the blast shatters the plate ({bodies} bodies)");
 }
 
 /// The notched bar pulled until its first crack opens at the notch (before it comes

@@ -45,7 +45,10 @@ pub(crate) enum GeoKey {
     FaceCross((u32, u32), GCorner, GCorner),
     /// Where the line from element `e`'s centroid to a corner pierces a fine triangle.
     ConeEdge(u32, u32, GCorner),
-    /// A crossing that a consistent clip later cuts away again.
+    /// A crossing one fine triangle's clip in one region names alone (triangle,
+    /// region, side, edge; the edge's bit 31 set for the line to a cut point): one
+    /// that a later side cuts away again, or one on a cone edge lying in the
+    /// surface, which the weld joins to what meets it.
     Passing(u32, u32, u32, u32),
 }
 
@@ -132,12 +135,17 @@ fn segment_line_parameter(a: &Vec3, b: &Vec3, p: &Vec3, q: &Vec3, n: &Vec3) -> R
     if da == db { 0.5 } else { da / (da - db) }
 }
 
-/// Where the line from `c` through `r` pierces the plane of triangle `tri`.
-fn line_plane(c: &Vec3, r: &Vec3, tri: [&Vec3; 3]) -> Vec3 {
+/// Where the line from `c` through `r` pierces the plane of triangle `tri`; `None`
+/// where the line runs along the plane (within [`SNAP`] of its direction), as a line
+/// from a centroid lying in a flat surface to a cut point lying in it too does: it
+/// pierces the plane nowhere in particular.
+fn line_plane(c: &Vec3, r: &Vec3, tri: [&Vec3; 3]) -> Option<Vec3> {
     let n = (tri[1] - tri[0]).cross(&(tri[2] - tri[0]));
     let (dc, dr) = (n.dot(&(c - tri[0])), n.dot(&(r - tri[0])));
-    let t = if dc == dr { 0.5 } else { dc / (dc - dr) };
-    c + (r - c) * t
+    if (dc - dr).abs() <= SNAP * n.norm() * (r - c).norm() {
+        return None;
+    }
+    Some(c + (r - c) * (dc / (dc - dr)))
 }
 
 /// The parts of the fine surface each replica of a split holds, clipped at the
@@ -424,8 +432,14 @@ pub(crate) fn clip(
                                         None
                                     };
                                     if let Some(cr) = corner {
-                                        c.v.key = GeoKey::ConeEdge(i, e as u32, gc[cr]);
-                                        c.v.pos = line_plane(&centroid, &cp[cr], pts);
+                                        // A cone edge lying in the surface names no
+                                        // one point: the crossing keeps its own name
+                                        // and place, and the weld joins it to what
+                                        // meets it there.
+                                        if let Some(pos) = line_plane(&centroid, &cp[cr], pts) {
+                                            c.v.key = GeoKey::ConeEdge(i, e as u32, gc[cr]);
+                                            c.v.pos = pos;
+                                        }
                                         c.planes |= 1 << o;
                                     }
                                 }
@@ -470,14 +484,33 @@ pub(crate) fn clip(
                         let cpos = corner_pos(x, cuts, &g, &centroid);
                         let [c0, c1, c2] = &side.plane;
                         let nplane = (c1 - c0).cross(&(c2 - c0));
-                        let lside = |y: &Vec3| (cpos - c0).cross(&(y - c0)).dot(&nplane);
+                        // Which side of the line from the centroid to the cut point, in
+                        // the side's plane; within `SNAP` of the element's size, on it
+                        // (an edge running along the line, as where the surface holds
+                        // the line, crosses it nowhere).
+                        let on_line = SNAP * size * (cpos - c0).norm() * nplane.norm();
+                        let lside = |y: &Vec3| {
+                            let l = (cpos - c0).cross(&(y - c0)).dot(&nplane);
+                            if l.abs() <= on_line { 0.0 } else { l }
+                        };
                         let (sp, sq) = (lside(&p.v.pos), lside(&q.v.pos));
                         if (sp > 0.0 && sq < 0.0) || (sp < 0.0 && sq > 0.0) {
+                            // Where the surface lies in the side's plane the line
+                            // crosses the edge inside it: there, under a name of its
+                            // own (the line may cross the polygon twice), welded to
+                            // what meets it.
+                            let (key, pos) = match line_plane(&centroid, &cpos, pts) {
+                                Some(pos) => (GeoKey::ConeEdge(i, e as u32, g), pos),
+                                None => (
+                                    GeoKey::Passing(i, ri as u32, j as u32, k as u32 | 1 << 31),
+                                    p.v.pos + (q.v.pos - p.v.pos) * (sp / (sp - sq)),
+                                ),
+                            };
                             with_cuts.push(Clip {
                                 v: Vtx {
-                                    key: GeoKey::ConeEdge(i, e as u32, g),
+                                    key,
                                     support: 0b1111,
-                                    pos: line_plane(&centroid, &cpos, pts),
+                                    pos,
                                 },
                                 fine_edge: None,
                                 fine_edge2: None,

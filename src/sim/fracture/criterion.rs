@@ -494,18 +494,23 @@ fn gamma(x: Real) -> Real {
 mod tests {
     use super::*;
 
+    /// A fixed sequence (xorshift from `seed`) uniform in [−2, 2).
+    fn uniform(seed: u64) -> impl FnMut() -> Real {
+        let mut z = seed;
+        move || {
+            z ^= z << 13;
+            z ^= z >> 7;
+            z ^= z << 17;
+            (z >> 11) as Real / (1u64 << 53) as Real * 4.0 - 2.0
+        }
+    }
+
     #[test]
     fn below_strength_agrees_with_the_largest_eigenvalue() {
         // Symmetric stresses of every kind (tension along any axis, compression,
         // shear), from a fixed sequence; near the strength only a 1e-9 band may
         // differ, and there below_strength must say "no" (never skip a candidate).
-        let mut z = 0x2545_F491_4F6C_DD1Du64;
-        let mut next = || {
-            z ^= z << 13;
-            z ^= z >> 7;
-            z ^= z << 17;
-            (z >> 11) as Real / (1u64 << 53) as Real * 4.0 - 2.0
-        };
+        let mut next = uniform(0x2545_F491_4F6C_DD1D);
         let (mut above, mut below) = (0, 0);
         for _ in 0..20_000 {
             let a = Mat3::from_fn(|_, _| next());
@@ -528,13 +533,8 @@ mod tests {
         // The criterion keeps six entries a stress; what it compares must be what the
         // full matrices give (the same cracks), so the blend, the time average and
         // the norm are checked bit for bit on random symmetric stresses.
-        let mut z = 0x9E37_79B9_7F4A_7C15u64;
-        let mut next = || {
-            z ^= z << 13;
-            z ^= z >> 7;
-            z ^= z << 17;
-            ((z >> 11) as Real / (1u64 << 53) as Real * 4.0 - 2.0) * 1e6
-        };
+        let mut uniform = uniform(0x9E37_79B9_7F4A_7C15);
+        let mut next = || uniform() * 1e6;
         for _ in 0..20_000 {
             let mut sym = || {
                 let a = Mat3::from_fn(|_, _| next());

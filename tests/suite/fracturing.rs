@@ -428,7 +428,7 @@ fn a_blast_through_boxes_whose_flat_faces_run_through_their_elements_centroids_l
 }
 
 #[test]
-fn a_blast_that_turns_a_plate_inside_out_leaves_every_fragment_closed_where_a_crack_line_lies_in_its_face() {
+fn a_blast_94_times_as_hard_leaves_every_fragment_of_a_plate_closed_where_a_crack_line_lies_in_its_face() {
     // The plate of the test above blasted 94 times as hard (3e5 N·s on its 160 kg,
     // nodes at ~1,100 m/s in a 1 ms step), which can turn linear elements inside out
     // in one step; its cracks then meet its face x = -0.5 m where the face runs

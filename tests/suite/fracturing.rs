@@ -445,6 +445,53 @@ fn a_blast_94_times_as_hard_leaves_every_fragment_of_a_plate_closed_where_a_crac
     assert!(bodies >= 30, "the blast shatters the plate ({bodies} bodies)");
 }
 
+#[test]
+fn a_blast_past_a_sharp_tip_leaves_every_fragment_closed_where_the_tips_faces_lie_in_other_elements() {
+    // A five-pointed star prism blasted 94 times as hard as the other blasts. An
+    // element straddling a point's thin tip (the ridge x = 0.6 m, y = 0) is cut
+    // twice; which of its crack walls lie in the material was judged by the
+    // surface's part in that element alone, by its point nearest the wall. For a
+    // wall past the tip that point was a corner of that part on an element face,
+    // where the element held one triangle of one of the tip's faces and two of the
+    // other's: their pseudonormal leant to the second face and put the wall inside,
+    // its neighbour across an edge outside, and from the 30th step the fragment
+    // holding it was open there. The whole surface, where it is closed, decides.
+    use bevy_fracture::sim::mesh::{Resolution, read_obj_surface, tetrahedralize_surface};
+    let surface = read_obj_surface(star_obj().as_bytes()).unwrap();
+    let mesh = tetrahedralize_surface(&surface, Resolution::TargetTets(15_000)).unwrap();
+    let bodies = blast_keeping_every_surface_closed(mesh, 88, 30, Some(3e5), false, "the star");
+    assert!(bodies >= 100, "the blast shatters the star ({bodies} bodies)");
+}
+
+/// A closed OBJ surface of a five-pointed star prism: points 0.6 m and notches
+/// 0.22 m from its axis (z), the first point on +x, 0.3 m thick about z = 0, its
+/// sides in six rows of quads and its ends fanned from their centres, outward.
+fn star_obj() -> String {
+    let mut obj = String::new();
+    for layer in 0..7 {
+        for k in 0..10 {
+            let (r, angle) = (
+                if k % 2 == 0 { 0.6 } else { 0.22 },
+                k as f64 * std::f64::consts::PI / 5.0,
+            );
+            let z = -0.15 + 0.05 * layer as f64;
+            obj.push_str(&format!("v {:.9} {:.9} {z:.9}\n", r * angle.cos(), r * angle.sin()));
+        }
+    }
+    obj.push_str("v 0 0 -0.15\nv 0 0 0.15\n");
+    for layer in 0..6 {
+        for k in 0..10 {
+            let (a, b) = (layer * 10 + k + 1, layer * 10 + (k + 1) % 10 + 1);
+            obj.push_str(&format!("f {a} {b} {}\nf {a} {} {}\n", b + 10, b + 10, a + 10));
+        }
+    }
+    for k in 0..10 {
+        let next = (k + 1) % 10;
+        obj.push_str(&format!("f 71 {} {}\nf 72 {} {}\n", next + 1, k + 1, 61 + k, 61 + next));
+    }
+    obj
+}
+
 /// The notched bar pulled until its first crack opens at the notch (before it comes
 /// apart): the body, its fracture (every overstressed element cracks in a step, no
 /// per-step limit), and the replicas of the elements the crack split (those holding a

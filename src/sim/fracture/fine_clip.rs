@@ -17,6 +17,7 @@ use rustc_hash::FxHashMap as HashMap;
 use super::fine_surface::{FineSurface, Support};
 use super::virtual_nodes::{find, union};
 use super::{Corner, EdgeCuts, TET_EDGES, TET_FACES};
+use crate::sim::mesh::solid::Solid;
 use crate::sim::mesh::tet_signed_volume;
 use crate::sim::{Real, Vec3};
 
@@ -161,6 +162,7 @@ pub(crate) fn clip(
     element_piece: &[u8],
     first_replica: &[u32],
     solid: &dyn Fn(usize) -> bool,
+    enclosed: Option<&Solid>,
     cache: &mut ClipCache,
     emit: &mut dyn FnMut(usize, &[Vtx], bool),
 ) {
@@ -577,7 +579,16 @@ pub(crate) fn clip(
                         // An element the surface does not pass through is all material
                         // or all void.
                         None if by_element(e).is_empty() => solid(e),
-                        None => point_inside(&fine_points(fine, by_element(e)), &centroid_of(&part.0)),
+                        // Else the whole surface tells, where it is closed and the
+                        // point is clearly off it: the element's part of it alone
+                        // misjudged a point past a sharp tip whose faces' fans the
+                        // element's faces cut (`point_inside`).
+                        None => {
+                            let p = centroid_of(&part.0);
+                            enclosed
+                                .and_then(|s| s.decides(&p, SNAP * size))
+                                .unwrap_or_else(|| point_inside(&fine_points(fine, by_element(e)), &p))
+                        }
                     };
                     if inside {
                         collect(*r, &part.0, true);
@@ -960,7 +971,10 @@ fn centroid_of(poly: &[Vtx]) -> Vec3 {
 /// (the first of those tied) is not enough there: past a ridge sharper than a right
 /// angle the two faces' normals put `p` on opposite sides, and a wall in a sliver of
 /// material across a crease came out inside on one side of an element face and
-/// outside on the other, a hole in the fragment's surface.
+/// outside on the other, a hole in the fragment's surface. Where the element's faces
+/// cut such a fan (the other triangles in a neighbour) the partial pseudonormal can
+/// lean either way, so this is what a wall is judged by only where the whole surface
+/// cannot tell (it is not closed, or the point is on it).
 fn point_inside(triangles: &[[Vec3; 3]], p: &Vec3) -> bool {
     // The nearest point so far, its squared distance, the pseudonormal of the
     // triangles tied there. Tied up to round-off: the nearest points of triangles

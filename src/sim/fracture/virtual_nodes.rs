@@ -21,6 +21,7 @@ use super::fine_clip::{self, GeoKey, Vtx};
 use super::fine_surface::{FineSurface, Support};
 use super::{EdgeCuts, TET_EDGES, TET_FACES};
 use crate::sim::mesh::EmbeddedSurface;
+use crate::sim::mesh::solid::Solid;
 use crate::sim::{MeshError, Real, TetMesh, Vec3};
 
 /// Why a mesh could not be split.
@@ -307,6 +308,11 @@ pub struct Domain {
     /// Otherwise its fine surface, cut along the element faces (the part on this
     /// domain's elements).
     fine: Option<FineSurface>,
+    /// And the root mesh's whole surface at rest, if it is closed, for telling which
+    /// side of it a point is on where the part of it in one element cannot: near a
+    /// sharp edge whose other face lies in a neighbour (shared by every fragment's
+    /// domain).
+    enclosed: Option<std::sync::Arc<Solid>>,
     /// For each node, the root mesh's node it is.
     root_node: Vec<u32>,
     /// For each element, the root mesh's element it is.
@@ -420,10 +426,18 @@ impl Domain {
             .collect();
         let boundary_drawn = mesh.surface_is_boundary();
         let fine = (!boundary_drawn).then(|| FineSurface::cut(&mesh, &adjacent));
+        let enclosed = fine.as_ref().and_then(|_| {
+            let s = mesh.surface();
+            let at_rest = s.positions(mesh.tets(), mesh.nodes());
+            s.enclosed_volume(&at_rest)
+                .is_ok()
+                .then(|| std::sync::Arc::new(Solid::around(at_rest, s.triangles.clone())))
+        });
         Self {
             owned: vec![0b1111; n],
             share: vec![1.0; n],
             fine,
+            enclosed,
             boundary,
             adjacent,
             boundary_drawn,
@@ -650,6 +664,7 @@ impl Domain {
                     .collect(),
                 boundary_drawn: self.boundary_drawn,
                 fine,
+                enclosed: self.enclosed.clone(),
                 root_node,
                 root_element: elements.iter().map(|&e| self.root_element[e as usize]).collect(),
                 clips: Kept(std::sync::Mutex::new(clips)),
@@ -1277,6 +1292,7 @@ fn fractured_surface(
             element_piece,
             first_replica,
             &solid,
+            domain.enclosed.as_deref(),
             &mut domain.clips.lock().unwrap_or_else(|e| e.into_inner()),
             &mut emit,
         );

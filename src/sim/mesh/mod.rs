@@ -3,6 +3,7 @@
 mod builders;
 mod embedded;
 mod readers;
+pub(crate) mod solid;
 mod surface_to_tets;
 mod tet_mesh;
 

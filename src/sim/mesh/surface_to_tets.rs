@@ -326,7 +326,7 @@ fn tetrahedralize_at(surface: &TriSurface, resolution: Resolution) -> Result<Tet
 
     // 4. Material fractions of the elements in cut (or filled-in) cells, by testing
     //    35 fixed interior points of each against the surface.
-    let columns = Columns::new(surface, origin, h, ny, nz);
+    let columns = super::solid::Solid::new(surface.vertices.clone(), surface.triangles.clone(), origin, h, ny, nz);
     let mut fraction = vec![1.0; tets.len()];
     for (c, &f) in first_tet.iter().enumerate() {
         // Whole cells (centre inside, no triangle through them) keep fraction 1.
@@ -413,74 +413,6 @@ const fn sample_points() -> [[Real; 4]; 35] {
         i += 1;
     }
     out
-}
-
-/// Triangles binned by the lattice column (y, z cell) their projection overlaps, for
-/// point-in-solid tests by the winding number of a ray along +x.
-struct Columns<'a> {
-    surface: &'a TriSurface,
-    origin: Vec3,
-    h: Real,
-    ny: usize,
-    nz: usize,
-    bins: Vec<Vec<u32>>,
-}
-
-impl<'a> Columns<'a> {
-    fn new(surface: &'a TriSurface, origin: Vec3, h: Real, ny: usize, nz: usize) -> Self {
-        let mut bins = vec![Vec::new(); ny * nz];
-        let col = |x: Real, o: Real, n: usize| (((x - o) / h).floor().max(0.0) as usize).min(n - 1);
-        for (ti, t) in surface.triangles.iter().enumerate() {
-            let [a, b, c] = t.map(|i| surface.vertices[i as usize]);
-            let (j0, j1) = (
-                col(a.y.min(b.y).min(c.y), origin.y, ny),
-                col(a.y.max(b.y).max(c.y), origin.y, ny),
-            );
-            let (k0, k1) = (
-                col(a.z.min(b.z).min(c.z), origin.z, nz),
-                col(a.z.max(b.z).max(c.z), origin.z, nz),
-            );
-            for k in k0..=k1 {
-                for j in j0..=j1 {
-                    bins[j + ny * k].push(ti as u32);
-                }
-            }
-        }
-        Self {
-            surface,
-            origin,
-            h,
-            ny,
-            nz,
-            bins,
-        }
-    }
-
-    /// Whether `p` is inside the surface (non-zero winding number).
-    fn contains(&self, p: &Vec3) -> bool {
-        let j = ((p.y - self.origin.y) / self.h).floor();
-        let k = ((p.z - self.origin.z) / self.h).floor();
-        if j < 0.0 || k < 0.0 || j as usize >= self.ny || k as usize >= self.nz {
-            return false;
-        }
-        let mut winding = 0;
-        for &ti in &self.bins[j as usize + self.ny * k as usize] {
-            let [a, b, c] = self.surface.triangles[ti as usize].map(|i| self.surface.vertices[i as usize]);
-            let d = (b.y - a.y) * (c.z - a.z) - (c.y - a.y) * (b.z - a.z);
-            if d == 0.0 {
-                continue;
-            }
-            let u = ((p.y - a.y) * (c.z - a.z) - (c.y - a.y) * (p.z - a.z)) / d;
-            let v = ((b.y - a.y) * (p.z - a.z) - (p.y - a.y) * (b.z - a.z)) / d;
-            if u < 0.0 || v < 0.0 || u + v > 1.0 {
-                continue;
-            }
-            if a.x + u * (b.x - a.x) + v * (c.x - a.x) > p.x {
-                winding += if d > 0.0 { 1 } else { -1 };
-            }
-        }
-        winding != 0
-    }
 }
 
 /// Barycentric coordinates of `p` in the tetrahedron `x`.

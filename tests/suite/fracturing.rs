@@ -463,31 +463,107 @@ fn a_blast_past_a_sharp_tip_leaves_every_fragment_closed_where_the_tips_faces_li
     assert!(bodies >= 100, "the blast shatters the star ({bodies} bodies)");
 }
 
+#[test]
+fn a_blast_where_a_crack_runs_in_a_flat_face_through_elements_centroids_leaves_every_fragment_closed() {
+    // An L-shaped prism whose face x = 0 runs, like the plate's, through the
+    // centroids of the elements straddling it and the middles of their edges across
+    // it, under a blast 94 times as hard. Cracks there cut those edges at their
+    // middles, in the face: the cones from such an element's centroid over the
+    // regions of its faces then had sides lying in the surface, and the surface's
+    // polygons there went to the cones on both sides: the same replica drew one
+    // twice, an open edge from the third step on. The cones' apex is now moved off the surface, by 1e-3 of the
+    // element's size.
+    use bevy_fracture::sim::mesh::{Resolution, read_obj_surface, tetrahedralize_surface};
+    let outline = [
+        [0.0, 0.0],
+        [0.15, 0.0],
+        [0.3, 0.0],
+        [0.45, 0.0],
+        [0.6, 0.0],
+        [0.6, 0.05],
+        [0.6, 0.1],
+        [0.6, 0.15],
+        [0.6, 0.2],
+        [0.5, 0.2],
+        [0.4, 0.2],
+        [0.3, 0.2],
+        [0.2, 0.2],
+        [0.2, 0.3],
+        [0.2, 0.4],
+        [0.2, 0.5],
+        [0.2, 0.6],
+        [0.15, 0.6],
+        [0.1, 0.6],
+        [0.05, 0.6],
+        [0.0, 0.6],
+        [0.0, 0.45],
+        [0.0, 0.3],
+        [0.0, 0.15],
+    ];
+    let obj = prism_obj(&outline, [0.1, 0.1], &[-0.1, -0.05, 0.0, 0.05, 0.1]);
+    let mesh = tetrahedralize_surface(
+        &read_obj_surface(obj.as_bytes()).unwrap(),
+        Resolution::TargetTets(6_000),
+    )
+    .unwrap();
+    let on_face = mesh.tets().iter().any(|t| {
+        let c = t.iter().map(|&n| mesh.nodes()[n as usize]).sum::<Vec3>() / 4.0;
+        c.x.abs() < 1e-12
+    });
+    assert!(on_face, "the face x = 0 runs through elements' centroids");
+    let bodies = blast_keeping_every_surface_closed(mesh, 209, 4, Some(3e5), false, "the L prism");
+    assert!(bodies >= 10, "the blast breaks the prism ({bodies} bodies)");
+}
+
 /// A closed OBJ surface of a five-pointed star prism: points 0.6 m and notches
-/// 0.22 m from its axis (z), the first point on +x, 0.3 m thick about z = 0, its
-/// sides in six rows of quads and its ends fanned from their centres, outward.
+/// 0.22 m from its axis (z), the first point on +x, 0.3 m thick about z = 0.
 fn star_obj() -> String {
-    let mut obj = String::new();
-    for layer in 0..7 {
-        for k in 0..10 {
+    let outline: Vec<[f64; 2]> = (0..10)
+        .map(|k| {
             let (r, angle) = (
                 if k % 2 == 0 { 0.6 } else { 0.22 },
                 k as f64 * std::f64::consts::PI / 5.0,
             );
-            let z = -0.15 + 0.05 * layer as f64;
-            obj.push_str(&format!("v {:.9} {:.9} {z:.9}\n", r * angle.cos(), r * angle.sin()));
+            [r * angle.cos(), r * angle.sin()].map(|c| format!("{c:.9}").parse().unwrap())
+        })
+        .collect();
+    let layers: Vec<f64> = (0..7)
+        .map(|l| format!("{:.9}", -0.15 + 0.05 * l as f64).parse().unwrap())
+        .collect();
+    prism_obj(&outline, [0.0, 0.0], &layers)
+}
+
+/// A closed OBJ surface of the polygon `outline` (x, y, counter-clockwise; star-shaped
+/// about `centre`) extruded through the heights `layers` (z, rising): its sides in
+/// rows of quads between the layers, its ends fanned from `centre`, outward.
+fn prism_obj(outline: &[[f64; 2]], centre: [f64; 2], layers: &[f64]) -> String {
+    let (n, top) = (outline.len(), layers.len() - 1);
+    let mut obj = String::new();
+    for z in layers {
+        for [x, y] in outline {
+            obj.push_str(&format!("v {x} {y} {z}\n"));
         }
     }
-    obj.push_str("v 0 0 -0.15\nv 0 0 0.15\n");
-    for layer in 0..6 {
-        for k in 0..10 {
-            let (a, b) = (layer * 10 + k + 1, layer * 10 + (k + 1) % 10 + 1);
-            obj.push_str(&format!("f {a} {b} {}\nf {a} {} {}\n", b + 10, b + 10, a + 10));
+    let (bottom, up) = (layers.len() * n + 1, layers.len() * n + 2);
+    obj.push_str(&format!(
+        "v {} {} {}\nv {} {} {}\n",
+        centre[0], centre[1], layers[0], centre[0], centre[1], layers[top]
+    ));
+    for layer in 0..top {
+        for k in 0..n {
+            let (a, b) = (layer * n + k + 1, layer * n + (k + 1) % n + 1);
+            obj.push_str(&format!("f {a} {b} {}\nf {a} {} {}\n", b + n, b + n, a + n));
         }
     }
-    for k in 0..10 {
-        let next = (k + 1) % 10;
-        obj.push_str(&format!("f 71 {} {}\nf 72 {} {}\n", next + 1, k + 1, 61 + k, 61 + next));
+    for k in 0..n {
+        let next = (k + 1) % n;
+        obj.push_str(&format!(
+            "f {bottom} {} {}\nf {up} {} {}\n",
+            next + 1,
+            k + 1,
+            top * n + k + 1,
+            top * n + next + 1
+        ));
     }
     obj
 }

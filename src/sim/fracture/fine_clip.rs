@@ -231,6 +231,11 @@ pub(crate) fn clip(
             .iter()
             .map(|&n| (x[n as usize] - x[orig[0] as usize]).norm())
             .fold(0.0, Real::max);
+        // An apex on the surface (a flat face through the element's centroid, where
+        // the mesher's lattice is symmetric about it) puts cone sides in the surface,
+        // and the surface's polygons there on the cones either side of them both:
+        // moved off it, by far more than round-off and too little to see.
+        let centroid = off_surface(fine, by_element(e), centroid, size);
         // A corner of the crack geometry as a vertex, and the cones' apex.
         let corner = |c: Corner| {
             let g = global(&c, orig, e as u32);
@@ -957,6 +962,30 @@ fn fine_points(fine: &FineSurface, triangles: &[u32]) -> Vec<[Vec3; 3]> {
         .iter()
         .map(|&i| fine.triangles[i as usize].map(|v| fine.positions[v as usize]))
         .collect()
+}
+
+/// `p` (the cones' apex), moved off the surface's `triangles` if it is within 1e-6 of
+/// `size` (m) of it (on it but for round-off, as where the lattice is symmetric about
+/// a flat face): to 1e-3 of `size` behind the nearest triangle's plane. (Moved to 1e-6,
+/// the cone sides' crossings of the surface beside the apex were too close together
+/// for the clip's 1e-9 snap to tell their sides apart, and a blast left a hole there.)
+fn off_surface(fine: &FineSurface, triangles: &[u32], p: Vec3, size: Real) -> Vec3 {
+    let (near, step) = (1e-6 * size, 1e-3 * size);
+    let mut nearest: Option<(Real, Vec3, Vec3)> = None;
+    for &i in triangles {
+        let t = &fine.triangles[i as usize].map(|v| fine.positions[v as usize]);
+        let d = (closest_on_triangle(t, &p) - p).norm();
+        if d <= near
+            && nearest.is_none_or(|(bd, _, _)| d < bd)
+            && let Some(n) = (t[1] - t[0]).cross(&(t[2] - t[0])).try_normalize(0.0)
+        {
+            nearest = Some((d, n, t[0]));
+        }
+    }
+    match nearest {
+        Some((_, n, a)) => p - n * (n.dot(&(p - a)) + step),
+        None => p,
+    }
 }
 
 fn centroid_of(poly: &[Vtx]) -> Vec3 {

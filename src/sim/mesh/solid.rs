@@ -109,9 +109,9 @@ impl Solid {
         if !(j >= 0.0 && k >= 0.0 && (j as usize) < self.ny && (k as usize) < self.nz) {
             return Some(0);
         }
-        let c = j as usize + self.ny * k as usize;
+        let column = j as usize + self.ny * k as usize;
         let mut winding = 0;
-        for &ti in &self.binned[self.first[c]..self.first[c + 1]] {
+        for &ti in &self.binned[self.first[column]..self.first[column + 1]] {
             let [a, b, c] = self.triangles[ti as usize].map(|i| self.vertices[i as usize]);
             let d = (b.y - a.y) * (c.z - a.z) - (c.y - a.y) * (b.z - a.z);
             if d == 0.0 {

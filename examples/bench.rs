@@ -7,7 +7,7 @@
 //! - `step --shape box|torus|sphere --tets N --model … --solver … --steps K [--spin W]`
 //! - `mesh --surface FILE.obj --tets N` (or `--shape torus|sphere` for a built-in surface)
 //! - `notched_bar --res N --load F`, `wall --res N --load P`, `explode --shape S | --surface
-//!   FILE --tets N --impulse J`: fracture (cracked elements, fragments, watertight
+//!   FILE --tets N --impulse J [--beta S]`: fracture (cracked elements, fragments, watertight
 //!   fragments, time per step and where it went, mass and volume error)
 //! - `render --scene shattered|balls --width W --height H --spp N --dt D --dmax M --ps P
 //!   --gather θ --device cpu|gpu [--sweep]`: the ray tracer (frame time, rays per
@@ -521,7 +521,8 @@ fn wall(a: &Args) -> Value {
 /// A body blown apart from its centre (the paper's Figs. 4–7): `--shape
 /// sphere|torus|box` or `--surface FILE.obj`, `--tets N`, `--impulse` (N·s, total, over
 /// a blast radius of 1.5 × the body's half-size), a Weibull strength spread
-/// (`--weibull`, default 6), free fall without ground.
+/// (`--weibull`, default 6), stiffness-proportional damping `--beta` (s, default 0),
+/// free fall without ground.
 fn explode(a: &Args) -> Value {
     use bevy_fracture::sim::fracture::FractureSet;
     let tets: usize = num(a, "tets", 10_000);
@@ -545,7 +546,10 @@ fn explode(a: &Args) -> Value {
     let (lo, hi) = mesh.bounds();
     let center = (lo + hi) / 2.0;
     let half = (hi - lo).max() / 2.0;
-    let material = ElasticMaterial::new(young, 0.25, 2000.0).with_fracture_stress(d_max);
+    let beta: f64 = num(a, "beta", 0.0);
+    let material = ElasticMaterial::new(young, 0.25, 2000.0)
+        .with_fracture_stress(d_max)
+        .with_damping(bevy_fracture::sim::Damping::Rayleigh { alpha: 0.0, beta });
     let settings = BodySettings {
         model: model(a),
         ..Default::default()
@@ -558,7 +562,7 @@ fn explode(a: &Args) -> Value {
     merge(
         json!({
             "scenario": "explode", "shape": name, "impulse_ns": impulse, "blast_energy_j": energy,
-            "young_pa": young, "dmax_pa": d_max, "dt_s": dt, "steps": steps, "model": name_of(settings.model),
+            "young_pa": young, "dmax_pa": d_max, "dt_s": dt, "steps": steps, "model": name_of(settings.model), "beta_s": beta,
             "peak_rss_mb": peak_rss_mb(),
         }),
         break_figures(&set, &run, n),

@@ -389,24 +389,7 @@ mod tests {
     fn the_surface_cut_along_element_faces_is_closed_and_encloses_the_same_volume() {
         // A cube whose faces lie on lattice planes: surface vertices on element faces,
         // edges and nodes — the degenerate cases.
-        let cube = {
-            let v: Vec<Vec3> = (0..8)
-                .map(|i| Vec3::new((i & 1) as Real, ((i >> 1) & 1) as Real, ((i >> 2) & 1) as Real))
-                .collect();
-            let q = [
-                [0, 2, 3, 1],
-                [4, 5, 7, 6],
-                [0, 1, 5, 4],
-                [2, 6, 7, 3],
-                [0, 4, 6, 2],
-                [1, 3, 7, 5],
-            ];
-            let triangles = q
-                .iter()
-                .flat_map(|f| [[f[0], f[1], f[2]], [f[0], f[2], f[3]]])
-                .collect();
-            TriSurface { vertices: v, triangles }
-        };
+        let cube = TriSurface::unit_cube();
         let trefoil = read_obj_surface(include_bytes!("../../../assets/trefoil.obj")).unwrap();
         for mesh in [
             torus(0.5, 0.2, Resolution::TargetTets(3_000)).unwrap(),

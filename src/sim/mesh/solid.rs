@@ -142,30 +142,10 @@ impl Solid {
 mod tests {
     use super::*;
 
-    /// The unit cube's surface, outward, with corners at 0 and 1.
-    fn cube() -> (Vec<Vec3>, Vec<[u32; 3]>) {
-        let v = (0..8)
-            .map(|b| Vec3::new((b & 1) as Real, ((b >> 1) & 1) as Real, ((b >> 2) & 1) as Real))
-            .collect();
-        let quads = [
-            [0, 2, 3, 1],
-            [4, 5, 7, 6],
-            [0, 1, 5, 4],
-            [2, 6, 7, 3],
-            [0, 4, 6, 2],
-            [1, 3, 7, 5],
-        ];
-        let t = quads
-            .iter()
-            .flat_map(|q| [[q[0], q[1], q[2]], [q[0], q[2], q[3]]])
-            .collect();
-        (v, t)
-    }
-
     #[test]
     fn a_point_is_inside_a_cube_exactly_when_its_coordinates_are_between_its_faces() {
-        let (v, t) = cube();
-        let solid = Solid::around(v, t);
+        let cube = crate::sim::mesh::TriSurface::unit_cube();
+        let solid = Solid::around(cube.vertices, cube.triangles);
         let mut seed = 7u64;
         let mut next = || {
             seed ^= seed << 13;

@@ -415,6 +415,29 @@ const fn sample_points() -> [[Real; 4]; 35] {
     out
 }
 
+#[cfg(test)]
+impl TriSurface {
+    /// The unit cube's surface (corners at 0 and 1), outward, two triangles a face.
+    pub(crate) fn unit_cube() -> Self {
+        let vertices = (0..8)
+            .map(|i| Vec3::new((i & 1) as Real, ((i >> 1) & 1) as Real, ((i >> 2) & 1) as Real))
+            .collect();
+        let quads = [
+            [0, 2, 3, 1],
+            [4, 5, 7, 6],
+            [0, 1, 5, 4],
+            [2, 6, 7, 3],
+            [0, 4, 6, 2],
+            [1, 3, 7, 5],
+        ];
+        let triangles = quads
+            .iter()
+            .flat_map(|f| [[f[0], f[1], f[2]], [f[0], f[2], f[3]]])
+            .collect();
+        Self { vertices, triangles }
+    }
+}
+
 /// Barycentric coordinates of `p` in the tetrahedron `x`.
 pub(crate) fn barycentric(x: &[Vec3; 4], p: &Vec3) -> [Real; 4] {
     let m = crate::sim::Mat3::from_columns(&[x[1] - x[0], x[2] - x[0], x[3] - x[0]]);

@@ -416,11 +416,8 @@ fn a_blast_through_boxes_whose_flat_faces_run_through_their_elements_centroids_l
     ] {
         let surface = read_obj_surface(box_obj(size, cells).as_bytes()).unwrap();
         let mesh = tetrahedralize_surface(&surface, Resolution::TargetTets(tets)).unwrap();
-        let on_face = mesh.tets().iter().any(|t| {
-            let c = t.iter().map(|&n| mesh.nodes()[n as usize]).sum::<Vec3>() / 4.0;
-            // The OBJ's coordinates are read as f32.
-            (0..3).any(|d| c[d].abs() == (size[d] / 2.0) as f32 as f64)
-        });
+        // The OBJ's coordinates are read as f32.
+        let on_face = some_centroid(&mesh, |c| (0..3).any(|d| c[d].abs() == (size[d] / 2.0) as f32 as f64));
         assert!(on_face, "some element's centroid lies in a face of {name}");
         let bodies = blast_keeping_every_fragment_closed(mesh, seed, steps, name);
         assert!(bodies >= 30, "the blast shatters {name} ({bodies} bodies)");
@@ -471,8 +468,8 @@ fn a_blast_where_a_crack_runs_in_a_flat_face_through_elements_centroids_leaves_e
     // middles, in the face: the cones from such an element's centroid over the
     // regions of its faces then had sides lying in the surface, and the surface's
     // polygons there went to the cones on both sides: the same replica drew one
-    // twice, an open edge from the third step on. The cones' apex is now moved off the surface, by 1e-3 of the
-    // element's size.
+    // twice, an open edge from the third step on. The cones' apex is now moved off
+    // the surface, by 1e-3 of the element's size.
     use bevy_fracture::sim::mesh::{Resolution, read_obj_surface, tetrahedralize_surface};
     let outline = [
         [0.0, 0.0],
@@ -506,17 +503,16 @@ fn a_blast_where_a_crack_runs_in_a_flat_face_through_elements_centroids_leaves_e
         Resolution::TargetTets(6_000),
     )
     .unwrap();
-    let on_face = mesh.tets().iter().any(|t| {
-        let c = t.iter().map(|&n| mesh.nodes()[n as usize]).sum::<Vec3>() / 4.0;
-        c.x.abs() < 1e-12
-    });
+    let on_face = some_centroid(&mesh, |c| c.x.abs() < 1e-12);
     assert!(on_face, "the face x = 0 runs through elements' centroids");
     let bodies = blast_keeping_every_surface_closed(mesh, 209, 4, Some(3e5), false, "the L prism");
     assert!(bodies >= 10, "the blast breaks the prism ({bodies} bodies)");
 }
 
 /// A closed OBJ surface of a five-pointed star prism: points 0.6 m and notches
-/// 0.22 m from its axis (z), the first point on +x, 0.3 m thick about z = 0.
+/// 0.22 m from its axis (z), the first point on +x, 0.3 m thick about z = 0; its
+/// coordinates rounded to 9 decimals, as in the OBJ the sweep that found the hole
+/// blasted.
 fn star_obj() -> String {
     let outline: Vec<[f64; 2]> = (0..10)
         .map(|k| {
@@ -531,6 +527,13 @@ fn star_obj() -> String {
         .map(|l| format!("{:.9}", -0.15 + 0.05 * l as f64).parse().unwrap())
         .collect();
     prism_obj(&outline, [0.0, 0.0], &layers)
+}
+
+/// Whether the centroid of some element of `mesh` (at rest) satisfies `on`.
+fn some_centroid(mesh: &bevy_fracture::sim::mesh::TetMesh, on: impl Fn(&Vec3) -> bool) -> bool {
+    mesh.tets()
+        .iter()
+        .any(|t| on(&(t.iter().map(|&n| mesh.nodes()[n as usize]).sum::<Vec3>() / 4.0)))
 }
 
 /// A closed OBJ surface of the polygon `outline` (x, y, counter-clockwise; star-shaped

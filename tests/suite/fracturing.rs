@@ -608,6 +608,60 @@ fn stretch(body: &mut Body, axis: Vec3, strain: f64) {
 }
 
 #[test]
+fn a_fragment_cut_out_of_cracked_elements_alone_says_it_can_crack_no_more_and_stays_whole() {
+    // After a blast most fragments are made of pieces of cracked elements only: each
+    // a piece of one node, or of an element shared with another fragment, which the
+    // criterion never takes (the crack bounding it carries no traction; the element's
+    // material is fixed in shape). Each body says whether it can crack again by exactly
+    // that rule. One that cannot, stretched to ten times the fracture stress, stays
+    // as it is; the same stretch cracks a body that can.
+    use bevy_fracture::sim::fracture::StrengthSpread;
+    use bevy_fracture::sim::mesh::box_lattice;
+    let mesh = box_lattice(Vec3::zeros(), Vec3::new(2.0, 1.0, 1.0), [16, 8, 8]).unwrap();
+    let d_max = 1e5;
+    let material = ElasticMaterial::new(1e8, 0.25, 2000.0).with_fracture_stress(d_max);
+    let mut body = Body::new(mesh, material, BodySettings::default()).unwrap();
+    let mass = body.total_mass();
+    body.apply_explosion(Vec3::new(1.0, 0.5, 0.5), 20.0 * mass, 1.5);
+    let criterion = CrackCriterion {
+        spread: StrengthSpread::Weibull { modulus: 6.0, seed: 3 },
+        max_cracks_per_step: 256,
+        ..Default::default()
+    };
+    let mut set = FractureSet::new(body, criterion);
+    for _ in 0..12 {
+        set.step(1e-3).unwrap();
+    }
+    let (mut spent, mut cracked_again, mut able) = (0, 0, 0);
+    for (k, (b, fracture)) in set.bodies.iter_mut().enumerate() {
+        let split = fracture.split().expect("every body of the blast is cut");
+        let may = (0..b.mesh().tet_count()).any(|r| {
+            let piece = split.element_piece[r];
+            let owned = fracture.domain().owned(split.element_origin[r] as usize);
+            piece == 0b1111 || (piece.count_ones() >= 2 && owned == 0b1111)
+        });
+        assert_eq!(fracture.can_crack(), may, "body {k}");
+        stretch(b, Vec3::x(), 10.0 * d_max / 1e8);
+        let events = fracture.step(b).unwrap();
+        if may {
+            able += 1;
+            cracked_again += !events.cracked_elements.is_empty() as usize;
+        } else {
+            spent += 1;
+            assert!(
+                events.cracked_elements.is_empty() && !events.topology_changed,
+                "body {k} cannot crack, yet cracked"
+            );
+        }
+    }
+    assert!(spent >= 10 && able >= 1, "{spent} bodies spent, {able} able to crack");
+    assert!(
+        cracked_again >= 1,
+        "the stretch cracks none of the {able} bodies that can crack"
+    );
+}
+
+#[test]
 fn a_piece_of_a_cut_element_cracks_again_along_its_crack_but_not_across_it() {
     // A crack face carries no traction, so a piece of a cut element bears no stress
     // across the crack that made it: pulled across (along the bar, the first crack's

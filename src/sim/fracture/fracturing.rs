@@ -74,6 +74,25 @@ pub struct Fracturing {
     current: Option<SplitMesh>,
     field: StressField,
     broken_off: Vec<Fragment>,
+    /// Whether any element may crack again ([`Fracturing::can_crack`]).
+    may_crack: bool,
+}
+
+/// Whether an element holding the piece `piece` (its local nodes as bits) of a domain
+/// element this body owns `owned` of (bits) may crack again: a whole element, or a
+/// piece of two nodes or more of an element owned whole (see [`Fracturing::step`]).
+fn may_crack_again(piece: u8, owned: u8) -> bool {
+    piece == 0b1111 || (piece.count_ones() >= 2 && owned == 0b1111)
+}
+
+/// Whether any element of `split` (the whole domain while `None`) may crack again.
+fn any_may_crack(split: Option<&SplitMesh>, domain: &Domain) -> bool {
+    split.is_none_or(|s| {
+        s.element_piece
+            .iter()
+            .zip(&s.element_origin)
+            .any(|(&piece, &e)| may_crack_again(piece, domain.owned(e as usize)))
+    })
 }
 
 impl Fracturing {
@@ -88,7 +107,17 @@ impl Fracturing {
             current: None,
             field: StressField::new(body, criterion),
             broken_off: Vec::new(),
+            may_crack: true,
         }
+    }
+
+    /// Whether the body may crack again: false once every element is a piece of one
+    /// node or a piece of an element shared with another fragment (a small fragment
+    /// cut out of cracked elements), none of which the criterion takes. Such a body
+    /// never changes topology again, and its criterion is not run (after 100 steps of
+    /// the 100K explode, 3,743 of its 3,834 bodies, with 119K of its 289K elements).
+    pub fn can_crack(&self) -> bool {
+        self.may_crack
     }
 
     /// The rest mesh and the material of it this body owns, which the cuts refer to.
@@ -102,7 +131,8 @@ impl Fracturing {
     }
 
     /// The criterion's state: strengths and, with temporal smoothing, each element's
-    /// time-averaged stress (carried over to the new elements at a topology change).
+    /// time-averaged stress (carried over to the new elements at a topology change;
+    /// not updated while the body cannot crack, [`Fracturing::can_crack`]).
     pub fn field(&self) -> &StressField {
         &self.field
     }
@@ -145,6 +175,9 @@ impl Fracturing {
     /// material came apart, `body` keeps the largest fragment (by volume) and the
     /// others wait in [`Fracturing::take_fragments`].
     pub fn step(&mut self, body: &mut Body) -> Result<FractureEvents, FractureError> {
+        if !self.may_crack {
+            return Ok(FractureEvents::default());
+        }
         let current = &self.current;
         let started = std::time::Instant::now();
         // An element is a candidate while its piece of material (the whole element, or
@@ -163,8 +196,7 @@ impl Fracturing {
         let (cuts, domain) = (&self.cuts, &self.domain);
         let candidates = self.field.update_where(body, |r, sigma| match (piece_of(r), current) {
             (0b1111, _) | (_, None) => Some(*sigma),
-            (piece, _) if piece.count_ones() < 2 => None,
-            (_, Some(split)) if domain.owned(split.element_origin[r] as usize) != 0b1111 => None,
+            (piece, Some(split)) if !may_crack_again(piece, domain.owned(split.element_origin[r] as usize)) => None,
             (piece, Some(split)) => {
                 let (t, orig) = (tets[r], domain_tets[split.element_origin[r] as usize]);
                 let inside = |k: usize| piece & (1 << k) != 0;
@@ -290,6 +322,7 @@ impl Fracturing {
                 std::mem::replace(&mut self.field, field),
             );
             let old_split = self.current.replace(next);
+            self.may_crack = any_may_crack(self.current.as_ref(), &self.domain);
             if large {
                 // What a large body was is freed on another thread: milliseconds the
                 // step need not wait for.
@@ -340,6 +373,7 @@ impl Fracturing {
             let mut field = field;
             self.carry_smoothed(&mut field, &old_replica, |r| replica_in_next[r] as usize);
             let fracture = Fracturing {
+                may_crack: any_may_crack(Some(&split), &domain),
                 node_elements: domain.node_elements(),
                 field,
                 domain,

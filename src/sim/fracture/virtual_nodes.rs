@@ -1123,15 +1123,19 @@ fn fractured_surface(
     let mut drawn_by: Vec<u32> = Vec::new();
     // A node copy's vertex and a replica's centroid are looked up by index (most
     // corners are boundary faces' nodes); a cut point and a face centre by their
-    // lowest copy, in a list of the points on that copy's edges and faces: a map keyed
-    // by the copies put each of these at a random place in a table larger than the
-    // caches, where the lists are read in about the order they were made.
+    // lowest copy, in a list of the points on that copy's edges (cut points) or one of
+    // those on its faces (face centres): a map keyed by the copies put each of these
+    // at a random place in a table larger than the caches, where the lists are read
+    // in about the order they were made. Kept apart, a look-up reads half as many:
+    // a 56K-replica remnant's 2.8 points a look-up against 6.0 in one list a copy.
     let copies = tets.iter().flatten().max().map_or(0, |&n| n as usize + 1);
     let mut node_vertex = vec![u32::MAX; copies];
     let mut centroid_vertex = vec![u32::MAX; tets.len()];
-    let mut first_point = vec![u32::MAX; copies];
+    // The first point of each list: copy `n`'s cut points at `2 n`, its face centres
+    // at `2 n + 1`.
+    let mut first_point = vec![u32::MAX; 2 * copies];
     // (the other copies — a cut point's second `u32::MAX` —, vertex, the next point
-    // of the lowest copy); splits of blasted boxes and notched bars drew 0.4–2.1
+    // of its list); splits of blasted boxes and notched bars drew 0.4–2.1
     // vertices per replica: sized so the list grows once at most, not step by step.
     let mut points: Vec<([u32; 2], u32, u32)> = Vec::with_capacity(tets.len());
     let mut vertex =
@@ -1160,7 +1164,8 @@ fn fractured_surface(
                     (k[0], [k[1], k[2]])
                 }
             };
-            let mut i = first_point[lowest as usize];
+            let head = 2 * lowest as usize + (others[1] != u32::MAX) as usize;
+            let mut i = first_point[head];
             while i != u32::MAX {
                 let (key, id, next) = points[i as usize];
                 if key == others {
@@ -1169,8 +1174,8 @@ fn fractured_surface(
                 i = next;
             }
             let id = make(surface);
-            points.push((others, id, first_point[lowest as usize]));
-            first_point[lowest as usize] = (points.len() - 1) as u32;
+            points.push((others, id, first_point[head]));
+            first_point[head] = (points.len() - 1) as u32;
             id
         };
     let fan = |surface: &mut EmbeddedSurface, drawn_by: &mut Vec<u32>, r: usize, v: &[u32], crack: bool| {
@@ -1208,13 +1213,19 @@ fn fractured_surface(
             }
             pieces.get_or_draw(mask, |out| draw_piece(out, cuts, x, &orig, mask, boundary))
         };
+        // A replica's corner is one vertex wherever its polygons meet it: each is looked
+        // up once a replica (a 56K-replica remnant's 282K triangles looked cut points
+        // and face centres up 444K times rather than 565K).
+        let mut known = [u32::MAX; 25];
         for (crack, corners) in polygons(drawing) {
             ids.clear();
-            ids.extend(
-                corners
-                    .iter()
-                    .map(|&c| vertex(&mut surface, r, &orig, &signature, corner_of(c))),
-            );
+            ids.extend(corners.iter().map(|&c| {
+                let slot = &mut known[c as usize];
+                if *slot == u32::MAX {
+                    *slot = vertex(&mut surface, r, &orig, &signature, corner_of(c));
+                }
+                *slot
+            }));
             fan(&mut surface, &mut drawn_by, r, &ids, crack);
         }
     }

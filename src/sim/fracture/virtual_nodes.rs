@@ -326,6 +326,32 @@ pub struct Domain {
     /// What the pieces of cut elements drew in earlier splits, with the cuts on the
     /// element's edges they were drawn for (see [`fractured_surface`]).
     drawings: Kept<Drawings>,
+    /// The mesh's edges, numbered, made at the first split ([`Domain::cut_signatures`]).
+    edges: std::sync::OnceLock<Edges>,
+}
+
+/// A mesh's edges: each element's six ([`TET_EDGES`] order) as numbers, and each
+/// edge's number by its nodes (lower first).
+#[derive(Debug, Clone)]
+struct Edges {
+    of_element: Vec<[u32; 6]>,
+    number: HashMap<(u32, u32), u32>,
+}
+
+impl Edges {
+    fn of(tets: &[[u32; 4]]) -> Self {
+        let mut number: HashMap<(u32, u32), u32> = HashMap::default();
+        let of_element = tets
+            .iter()
+            .map(|t| {
+                TET_EDGES.map(|(i, j)| {
+                    let next = number.len() as u32;
+                    *number.entry((t[i].min(t[j]), t[i].max(t[j]))).or_insert(next)
+                })
+            })
+            .collect();
+        Self { of_element, number }
+    }
 }
 
 /// Per cut element, the cut parameters on its six edges ([`cut_signature`]) and, per
@@ -446,8 +472,29 @@ impl Domain {
             clips: Kept::default(),
             volumes: Kept::default(),
             drawings: Kept::default(),
+            edges: Default::default(),
             mesh,
         }
+    }
+
+    /// Every element's [`cut_signature`] under `cuts`, to the bit: the cut edges are
+    /// set in a table by edge number, which the elements then read, rather than each
+    /// element looking its six edges up among the cuts (six hashed look-ups an element
+    /// at every split: a 33K-element remnant's split spent 10–14 ms making its
+    /// replicas, most of it there).
+    fn cut_signatures(&self, cuts: &EdgeCuts) -> Vec<[u64; 6]> {
+        let edges = self.edges.get_or_init(|| Edges::of(self.mesh.tets()));
+        let mut table = vec![UNCUT; edges.number.len()];
+        for ((a, b), t) in cuts.iter() {
+            if let Some(&k) = edges.number.get(&(a, b)) {
+                table[k as usize] = t.to_bits();
+            }
+        }
+        edges
+            .of_element
+            .iter()
+            .map(|ks| ks.map(|k| table[k as usize]))
+            .collect()
     }
 
     /// The rest mesh the cuts refer to.
@@ -670,6 +717,7 @@ impl Domain {
                 clips: Kept(std::sync::Mutex::new(clips)),
                 volumes: kept_volumes,
                 drawings: kept_drawings,
+                edges: Default::default(),
                 mesh,
             };
             // Reset the scratch maps for the next fragment.
@@ -715,14 +763,13 @@ pub(crate) fn split_domain_with<R: Send, S: Send>(
     // newly cut elements spent most of this step looking its cuts up again.
     let mut kept = domain.volumes.lock().unwrap_or_else(|e| e.into_inner());
     // Each element's signature, which the drawing reads too.
-    let mut signatures: Vec<[u64; 6]> = Vec::with_capacity(tets.len());
+    let signatures = domain.cut_signatures(cuts);
     for (e, t) in tets.iter().enumerate() {
         first_replica.push(replicas.len());
         let own = domain.owned[e];
         let base = mesh.material_fraction(e);
         let share = base * domain.share[e];
-        let signature = cut_signature(cuts, t);
-        signatures.push(signature);
+        let signature = signatures[e];
         let (masks, count) = super::cuts::piece_masks(&signature.map(|s| s != UNCUT));
         if count == 1 {
             replicas.push((e, 0b1111, share));

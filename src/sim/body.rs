@@ -453,12 +453,17 @@ impl Body {
         for (e, t) in self.mesh.tets().iter().enumerate() {
             grads(e, &mut g);
             let v = self.shapes[e].volume;
+            // Block (b, a) is block (a, b) transposed, to the bit (each entry is the
+            // same products, taken the other way round), so only a ≥ b are made.
             for b in 0..4 {
-                for a in 0..4 {
+                for a in b..4 {
                     let (ga, gb) = (&g[a], &g[b]);
                     let block = (ga * gb.transpose() * lambda + gb * ga.transpose() * mu) * v
                         + Mat3::identity() * (mu * v * ga.dot(gb));
                     k.add_block(t[b], self.slots[e][4 * b + a], &block);
+                    if a != b {
+                        k.add_block(t[a], self.slots[e][4 * a + b], &block.transpose());
+                    }
                 }
             }
         }

@@ -454,17 +454,20 @@ impl Body {
             grads(e, &mut g);
             let v = self.shapes[e].volume;
             // Block (b, a) is block (a, b) transposed, to the bit (each entry is the
-            // same products, taken the other way round), so only a ≥ b are made.
+            // same products, taken the other way round), so only a ≥ b are made; they
+            // are added column by column, each node's three columns at once.
+            let mut blocks = [Mat3::zeros(); 16];
             for b in 0..4 {
                 for a in b..4 {
                     let (ga, gb) = (&g[a], &g[b]);
                     let block = (ga * gb.transpose() * lambda + gb * ga.transpose() * mu) * v
                         + Mat3::identity() * (mu * v * ga.dot(gb));
-                    k.add_block(t[b], self.slots[e][4 * b + a], &block);
-                    if a != b {
-                        k.add_block(t[a], self.slots[e][4 * a + b], &block.transpose());
-                    }
+                    blocks[4 * a + b] = block.transpose();
+                    blocks[4 * b + a] = block;
                 }
+            }
+            for (slot, (block, &at)) in blocks.iter().zip(&self.slots[e]).enumerate() {
+                k.add_block(t[slot / 4], at, block);
             }
         }
         k

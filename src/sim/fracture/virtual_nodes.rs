@@ -480,8 +480,8 @@ impl Domain {
     /// Every element's [`cut_signature`] under `cuts`, to the bit: the cut edges are
     /// set in a table by edge number, which the elements then read, rather than each
     /// element looking its six edges up among the cuts (six hashed look-ups an element
-    /// at every split: a 33K-element remnant's split spent 10–14 ms making its
-    /// replicas, most of it there).
+    /// at every split: a 33K-element remnant's split made its replicas in 9.8 ms,
+    /// median, against 7.6 from the table).
     fn cut_signatures(&self, cuts: &EdgeCuts) -> Vec<[u64; 6]> {
         let edges = self.edges.get_or_init(|| Edges::of(self.mesh.tets()));
         let mut table = vec![UNCUT; edges.number.len()];

@@ -320,19 +320,7 @@ fn blast_keeping_every_surface_closed(
     positive: bool,
     case: &str,
 ) -> usize {
-    use bevy_fracture::sim::fracture::StrengthSpread;
-    let material = ElasticMaterial::new(1e8, 0.25, 2000.0).with_fracture_stress(1e5);
-    let mut body = Body::new(mesh, material, BodySettings::default()).unwrap();
-    let (lo, hi) = body.mesh().bounds();
-    let (center, half) = ((lo + hi) / 2.0, (hi - lo).max() / 2.0);
-    let mass = body.total_mass();
-    body.apply_explosion(center, impulse.unwrap_or(20.0 * mass), 1.5 * half);
-    let criterion = CrackCriterion {
-        spread: StrengthSpread::Weibull { modulus: 6.0, seed },
-        max_cracks_per_step: 256,
-        ..Default::default()
-    };
-    let mut set = FractureSet::new(body, criterion);
+    let (mut set, mass) = blast_set(mesh, seed, impulse);
     for step in 0..steps {
         set.step(1e-3).unwrap();
         for (k, b) in set.drawn_bodies().enumerate() {
@@ -351,6 +339,26 @@ fn blast_keeping_every_surface_closed(
     }
     assert!((set.total_mass() - mass).abs() < 1e-12 * mass);
     set.bodies.len()
+}
+
+/// `mesh` (E = 100 MPa, ν = 0.25, 2000 kg/m³, fracture stress 100 kPa) blasted from
+/// its centre with `impulse` (N·s; `None`: 20 m/s × its mass) over 1.5 × its
+/// half-size, breaking with Weibull strengths of modulus 6 from `seed` and at most
+/// 256 cracks per step; with its mass, kg.
+fn blast_set(mesh: bevy_fracture::sim::mesh::TetMesh, seed: u64, impulse: Option<f64>) -> (FractureSet, f64) {
+    use bevy_fracture::sim::fracture::StrengthSpread;
+    let material = ElasticMaterial::new(1e8, 0.25, 2000.0).with_fracture_stress(1e5);
+    let mut body = Body::new(mesh, material, BodySettings::default()).unwrap();
+    let (lo, hi) = body.mesh().bounds();
+    let (center, half) = ((lo + hi) / 2.0, (hi - lo).max() / 2.0);
+    let mass = body.total_mass();
+    body.apply_explosion(center, impulse.unwrap_or(20.0 * mass), 1.5 * half);
+    let criterion = CrackCriterion {
+        spread: StrengthSpread::Weibull { modulus: 6.0, seed },
+        max_cracks_per_step: 256,
+        ..Default::default()
+    };
+    (FractureSet::new(body, criterion), mass)
 }
 
 /// A closed OBJ surface of a box `size` (m) about the origin, each face cut into
@@ -615,20 +623,10 @@ fn a_fragment_cut_out_of_cracked_elements_alone_says_it_can_crack_no_more_and_st
     // material is fixed in shape). Each body says whether it can crack again by exactly
     // that rule. One that cannot, stretched to ten times the fracture stress, stays
     // as it is; the same stretch cracks a body that can.
-    use bevy_fracture::sim::fracture::StrengthSpread;
     use bevy_fracture::sim::mesh::box_lattice;
     let mesh = box_lattice(Vec3::zeros(), Vec3::new(2.0, 1.0, 1.0), [16, 8, 8]).unwrap();
-    let d_max = 1e5;
-    let material = ElasticMaterial::new(1e8, 0.25, 2000.0).with_fracture_stress(d_max);
-    let mut body = Body::new(mesh, material, BodySettings::default()).unwrap();
-    let mass = body.total_mass();
-    body.apply_explosion(Vec3::new(1.0, 0.5, 0.5), 20.0 * mass, 1.5);
-    let criterion = CrackCriterion {
-        spread: StrengthSpread::Weibull { modulus: 6.0, seed: 3 },
-        max_cracks_per_step: 256,
-        ..Default::default()
-    };
-    let mut set = FractureSet::new(body, criterion);
+    let (mut set, _) = blast_set(mesh, 3, None);
+    let d_max = set.bodies[0].0.material().fracture_stress;
     for _ in 0..12 {
         set.step(1e-3).unwrap();
     }

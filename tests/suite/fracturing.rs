@@ -626,7 +626,8 @@ fn a_fragment_cut_out_of_cracked_elements_alone_says_it_can_crack_no_more_and_st
     use bevy_fracture::sim::mesh::box_lattice;
     let mesh = box_lattice(Vec3::zeros(), Vec3::new(2.0, 1.0, 1.0), [16, 8, 8]).unwrap();
     let (mut set, _) = blast_set(mesh, 3, None);
-    let d_max = set.bodies[0].0.material().fracture_stress;
+    let material = *set.bodies[0].0.material();
+    let strain = 10.0 * material.fracture_stress / material.youngs_modulus;
     for _ in 0..12 {
         set.step(1e-3).unwrap();
     }
@@ -639,7 +640,7 @@ fn a_fragment_cut_out_of_cracked_elements_alone_says_it_can_crack_no_more_and_st
             piece == 0b1111 || (piece.count_ones() >= 2 && owned == 0b1111)
         });
         assert_eq!(fracture.can_crack(), may, "body {k}");
-        stretch(b, Vec3::x(), 10.0 * d_max / 1e8);
+        stretch(b, Vec3::x(), strain);
         let events = fracture.step(b).unwrap();
         if may {
             able += 1;

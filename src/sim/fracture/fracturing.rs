@@ -85,14 +85,13 @@ fn may_crack_again(piece: u8, owned: u8) -> bool {
     piece == 0b1111 || (piece.count_ones() >= 2 && owned == 0b1111)
 }
 
-/// Whether any element of `split` (the whole domain while `None`) may crack again.
-fn any_may_crack(split: Option<&SplitMesh>, domain: &Domain) -> bool {
-    split.is_none_or(|s| {
-        s.element_piece
-            .iter()
-            .zip(&s.element_origin)
-            .any(|(&piece, &e)| may_crack_again(piece, domain.owned(e as usize)))
-    })
+/// Whether any element of `split` (of `domain`) may crack again.
+fn any_may_crack(split: &SplitMesh, domain: &Domain) -> bool {
+    split
+        .element_piece
+        .iter()
+        .zip(&split.element_origin)
+        .any(|(&piece, &e)| may_crack_again(piece, domain.owned(e as usize)))
 }
 
 impl Fracturing {
@@ -321,8 +320,8 @@ impl Fracturing {
                 std::mem::replace(body, rebuilt),
                 std::mem::replace(&mut self.field, field),
             );
+            self.may_crack = any_may_crack(&next, &self.domain);
             let old_split = self.current.replace(next);
-            self.may_crack = any_may_crack(self.current.as_ref(), &self.domain);
             if large {
                 // What a large body was is freed on another thread: milliseconds the
                 // step need not wait for.
@@ -373,7 +372,7 @@ impl Fracturing {
             let mut field = field;
             self.carry_smoothed(&mut field, &old_replica, |r| replica_in_next[r] as usize);
             let fracture = Fracturing {
-                may_crack: any_may_crack(Some(&split), &domain),
+                may_crack: any_may_crack(&split, &domain),
                 node_elements: domain.node_elements(),
                 field,
                 domain,

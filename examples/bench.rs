@@ -394,7 +394,7 @@ fn criterion_of(a: &Args, default_weibull: Option<f64>) -> bevy_fracture::sim::f
     let weibull = a.get("weibull").and_then(|m| m.parse::<f64>().ok()).or(default_weibull);
     CrackCriterion {
         spatial_smoothing: num(a, "smoothing", 0.5),
-        temporal_smoothing: num(a, "temporal", 0.0),
+        stress_time_constant: num(a, "temporal", 0.0),
         spread: match weibull {
             Some(modulus) if modulus > 0.0 => StrengthSpread::Weibull {
                 modulus,
@@ -459,7 +459,7 @@ fn notched_bar(a: &Args) -> Value {
         json!({
             "scenario": "notched_bar", "res": res, "load_n": load, "dmax_pa": d_max, "steps": steps,
             "model": name_of(settings.model),
-            "spatial_smoothing": criterion.spatial_smoothing, "temporal_smoothing": criterion.temporal_smoothing,
+            "spatial_smoothing": criterion.spatial_smoothing, "stress_time_constant_s": criterion.stress_time_constant,
             "weibull_modulus": a.get("weibull").and_then(|m| m.parse::<f64>().ok()),
             "crack_mean_x_m": mean_x, "crack_spread_x_m": spread_x,
         }),

@@ -2,7 +2,8 @@
 //! stress or without stress; a notched bar in tension cracks at the notch, normal to
 //! the load; Weibull strengths have the stated mean and spread; the per-step bound
 //! holds; the candidates are those of the stated blend, shortcuts and all; temporal
-//! smoothing is the moving average it says.
+//! smoothing is the moving average it says, with a time constant independent of the
+//! step.
 
 use bevy_fracture::sim::fem::principal_stress;
 use bevy_fracture::sim::fracture::{CrackCriterion, StrengthSpread, StressField, element_neighbours};
@@ -241,44 +242,72 @@ fn the_candidates_are_those_of_blending_every_element_with_its_neighbours() {
     );
 }
 
-/// Temporal smoothing is an exponential moving average: with weight `a` on the last
-/// smoothed stress, a stress `σ` held from some update on reads `σ (1 − aⁿ)` at its
-/// n-th update, so an element held at 1.5 × its strength cracks at the second update
-/// with `a = 0.5` (0.75, then 1.125 × the strength) and at 1.2 × at the third (0.6,
-/// 0.9, 1.05), where without smoothing it cracks at the first.
+/// Temporal smoothing is an exponential moving average with a time constant τ: a
+/// stress `σ` applied at time 0 to a body at rest reads `σ (1 − exp(−t/τ))` at time
+/// `t`, whatever the step, so an element held at 1.5 × its strength cracks at the
+/// first update past `t = τ ln 3` (≈ 1.10 τ: the 11th at Δt = τ/10, the 4th at τ/3),
+/// at 1.2 × past `τ ln 6` (≈ 1.79 τ: the 18th, the 6th), where without smoothing it
+/// cracks at the first. A weight per update (what this setting was) would crack at
+/// the same update count at either step, three times later at the smaller one.
+/// Updates without the time advancing leave the average as it was.
 #[test]
-fn temporal_smoothing_delays_a_crack_by_the_moving_average_it_is() {
+fn temporal_smoothing_delays_a_crack_by_its_time_constant_whatever_the_step() {
     let d_max = 1e5;
     let material = ElasticMaterial::new(1e6, 0.0, 1000.0).with_fracture_stress(d_max);
     let settings = BodySettings {
         gravity: Vec3::zeros(),
         ..Default::default()
     };
-    for (over, a, first) in [(1.5, 0.0, 1), (1.5, 0.5, 2), (1.2, 0.5, 3)] {
+    let tau = 0.01;
+    for (over, tau, dt, first) in [
+        (1.5, 0.0, tau / 10.0, 1),
+        (1.5, tau, tau / 10.0, 11),
+        (1.5, tau, tau / 3.0, 4),
+        (1.2, tau, tau / 10.0, 18),
+        (1.2, tau, tau / 3.0, 6),
+    ] {
         let mut body = Body::new(boxed([1.0, 0.5, 0.5], [4, 2, 2]), material, settings).unwrap();
         let criterion = CrackCriterion {
-            temporal_smoothing: a,
+            stress_time_constant: tau,
             max_cracks_per_step: usize::MAX,
             ..Default::default()
         };
         let mut field = StressField::new(&body, criterion);
         assert!(field.update(&body).is_empty(), "unstressed, nothing cracks");
-        // A uniaxial stretch ε along x: σ_xx = E ε with ν = 0, the only stress.
+        // A uniaxial stretch ε along x: σ_xx = E ε with ν = 0, the only stress, held
+        // by pinning every node where it is while the time advances.
         let strain = over * d_max / 1e6;
         body.set_positions(|_, x| Vec3::new(x.x * (1.0 + strain), x.y, x.z));
+        body.pin_where(|_| true);
         let mut n = 0;
         let cracks = loop {
             n += 1;
+            body.step(dt).unwrap();
             let cracks = field.update(&body);
-            if !cracks.is_empty() || n > 10 {
+            if tau > 0.0 && cracks.is_empty() {
+                let before = field.smoothed_stress(0).unwrap();
+                assert!(field.update(&body).is_empty(), "no time passed: no crack");
+                assert_eq!(
+                    field.smoothed_stress(0).unwrap(),
+                    before,
+                    "no time passed: the same average"
+                );
+            }
+            if !cracks.is_empty() || n > 30 {
                 break cracks;
             }
         };
         assert_eq!(
             n, first,
-            "{over} × the strength with smoothing {a}: cracks at update {n}"
+            "{over} × the strength with τ = {tau} s at Δt = {dt} s: cracks at update {n}"
         );
-        let expected = over * d_max * (1.0 - a.powi(n));
+        let t = body.time();
+        assert!((t - n as f64 * dt).abs() < 1e-12, "the body's time is {t} s");
+        let expected = if tau > 0.0 {
+            over * d_max * (1.0 - (-t / tau).exp())
+        } else {
+            over * d_max
+        };
         assert_eq!(
             cracks.len(),
             body.mesh().tet_count(),
@@ -287,7 +316,7 @@ fn temporal_smoothing_delays_a_crack_by_the_moving_average_it_is() {
         for c in &cracks {
             assert!(
                 (c.tau_max - expected).abs() < 1e-9 * expected,
-                "smoothed τ_max {} against σ (1 − aⁿ) = {expected}",
+                "smoothed τ_max {} against σ (1 − exp(−t/τ)) = {expected}",
                 c.tau_max
             );
         }

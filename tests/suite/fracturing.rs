@@ -1005,7 +1005,8 @@ fn the_time_averaged_stress_survives_each_topology_change_in_the_replicas_holdin
     // comes apart (and a split body's averages are carried again).
     for (mut body, max_cracks_per_step) in [(notched_bar(1.5e6), 64), (large_bar().0, 4096)] {
         let criterion = CrackCriterion {
-            temporal_smoothing: 0.5,
+            // Half the weight to the last average at each 1 ms step.
+            stress_time_constant: 1e-3 / std::f64::consts::LN_2,
             max_cracks_per_step,
             spread: bevy_fracture::sim::fracture::StrengthSpread::Weibull { modulus: 6.0, seed: 5 },
             ..Default::default()
@@ -1015,6 +1016,8 @@ fn the_time_averaged_stress_survives_each_topology_change_in_the_replicas_holdin
         body.step(1e-3).unwrap();
         let (mut changes, mut broken_off) = (0, 0);
         for _ in 0..12 {
+            // A step for the average's time to pass, then the stretch it cracks under.
+            body.step(1e-3).unwrap();
             stretch(&mut body, Vec3::x(), 3.0 * 1.5e6 / 1e8);
             // The average this step makes, on the elements as they are.
             let mut averaged = fracture.field().clone();

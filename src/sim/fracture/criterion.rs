@@ -5,9 +5,10 @@
 //! mesh-dependent, arbitrary cracks (Bao et al. 2007 average it over time for this
 //! reason), so the stress compared is smoothed: in space, a blend of the element's own
 //! and its face neighbours' volume-weighted mean; in time, an exponential moving
-//! average over steps. Each element's strength is `d_max`, or drawn from a Weibull
-//! distribution with mean `d_max` (brittle materials fail at their weakest flaw), from
-//! a seed and the element index so runs are reproducible. An element cracks when its
+//! average with a time constant in seconds (so it means the same at any time
+//! step). Each element's strength is `d_max`, or drawn from a Weibull distribution
+//! with mean `d_max` (brittle materials fail at their weakest flaw), from a seed and
+//! the element index so runs are reproducible. An element cracks when its
 //! smoothed τ_max exceeds its strength; at most `max_cracks_per_step` do per step, the
 //! most overstressed first, normal to the smoothed stress's principal direction n_max.
 
@@ -36,11 +37,16 @@ pub struct CrackCriterion {
     /// Weight of the face neighbours' mean stress in the compared stress, in [0, 1].
     /// 0 = the element's own stress; default 0.5.
     pub spatial_smoothing: Real,
-    /// Weight of the previous step's smoothed stress, in [0, 1): 0 = none (default);
-    /// 0.5 averages over about two steps. The average follows the material through
-    /// cracks: each element of a split body (or fragment) carries the average of the
-    /// element that held its material.
-    pub temporal_smoothing: Real,
+    /// Time constant τ of the moving average of each element's stress, s; 0 = none
+    /// (default). The first update starts the average at the stress it finds; at
+    /// each later one the last average keeps the weight exp(−Δt/τ), Δt the body time
+    /// since the last update, so a stress σ applied at time 0 to a body at rest reads
+    /// σ (1 − exp(−t/τ)) at time t whatever the step (an element held at 1.5 × its
+    /// strength cracks once t > τ ln 3). An update without the body's time advancing
+    /// leaves the average as it was. The average follows the material through cracks:
+    /// each element of a split body (or fragment) carries the average of the element
+    /// that held its material, and the time it was last updated.
+    pub stress_time_constant: Real,
     /// Strength spread. Default none.
     pub spread: StrengthSpread,
     /// At most this many elements crack per step (the most overstressed). Default 64.
@@ -51,7 +57,7 @@ impl Default for CrackCriterion {
     fn default() -> Self {
         Self {
             spatial_smoothing: 0.5,
-            temporal_smoothing: 0.0,
+            stress_time_constant: 0.0,
             spread: StrengthSpread::None,
             max_cracks_per_step: 64,
         }
@@ -145,6 +151,8 @@ pub struct StressField {
     /// Per element, the summed `volumes` of its face neighbours, m³.
     neighbour_volume: Vec<Real>,
     smoothed: Option<Vec<Sym3>>,
+    /// The body's time at the update that made `smoothed`, s.
+    smoothed_at: Real,
     /// Each step's raw stresses and their norms (kept to reuse the memory).
     raw: Vec<Sym3>,
     norms: Vec<Real>,
@@ -190,6 +198,7 @@ impl StressField {
             volumes,
             strength,
             smoothed: None,
+            smoothed_at: 0.0,
             raw: Vec::new(),
             norms: Vec::new(),
         }
@@ -201,7 +210,7 @@ impl StressField {
     }
 
     /// Element `e`'s time-smoothed stress after the last update, Pa: `None` while
-    /// [`CrackCriterion::temporal_smoothing`] is 0 (nothing is averaged) and before
+    /// [`CrackCriterion::stress_time_constant`] is 0 (nothing is averaged) and before
     /// the first update.
     pub fn smoothed_stress(&self, e: usize) -> Option<Mat3> {
         self.smoothed.as_ref().map(|s| s[e].to_mat())
@@ -217,6 +226,7 @@ impl StressField {
             .smoothed
             .as_ref()
             .map(|s| (0..self.strength.len()).map(|e| s[from(e)]).collect());
+        self.smoothed_at = old.smoothed_at;
     }
 
     /// Updates the smoothed stress from the body's current state and returns the
@@ -242,10 +252,15 @@ impl StressField {
         body.for_each_element_stress(|m| raw.push(Sym3::from_mat(&m)));
         let mut norms = std::mem::take(&mut self.norms);
         norms.clear();
-        let a = self.criterion.temporal_smoothing.clamp(0.0, 0.999);
+        let tau = self.criterion.stress_time_constant;
+        let averaged = tau > 0.0;
+        // The weight the last average keeps: exp(−Δt/τ) for the body time Δt since
+        // it was made (none has passed if the time went back).
+        let now = body.time();
+        let a = (-(now - self.smoothed_at).max(0.0) / tau).exp();
         // The norms bound the blend without it (below); the time average blends
         // every element.
-        if a == 0.0 {
+        if !averaged {
             norms.extend(raw.iter().map(|s| s.norm()));
         }
         // The spatial blend is a convex combination of elements' stresses, so no
@@ -253,12 +268,16 @@ impl StressField {
         // every strength and no earlier stress is blended in, nothing cracks, and
         // the smoothing is skipped.
         let largest = norms.iter().copied().fold(0.0, Real::max);
-        let out = if a == 0.0 && largest <= self.weakest {
+        let out = if !averaged && largest <= self.weakest {
             self.smoothed = None;
             Vec::new()
         } else {
+            let average = averaged.then_some(a);
+            if averaged {
+                self.smoothed_at = now;
+            }
             ranked(
-                self.candidates(&raw, &norms, a, compared),
+                self.candidates(&raw, &norms, average, compared),
                 self.criterion.max_cracks_per_step,
             )
         };
@@ -267,12 +286,13 @@ impl StressField {
         out
     }
 
-    /// The elements whose smoothed stress passes their strength, in element order.
+    /// The elements whose smoothed stress passes their strength, in element order;
+    /// `average`: the weight the last time average keeps, if one is kept.
     fn candidates(
         &mut self,
         raw: &[Sym3],
         norms: &[Real],
-        a: Real,
+        average: Option<Real>,
         compared: impl Fn(usize, &Mat3) -> Option<Mat3>,
     ) -> Vec<CrackCandidate> {
         let w = self.criterion.spatial_smoothing.clamp(0.0, 1.0);
@@ -314,7 +334,7 @@ impl StressField {
                 normal,
             })
         };
-        if a > 0.0 {
+        if let Some(a) = average {
             // The time average needs every element's smoothed stress, kept for the
             // next step: updated in place (the blend reads only raw stresses), each
             // element tested as it is.

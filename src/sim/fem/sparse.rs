@@ -27,7 +27,10 @@ impl BlockPattern {
     /// The pattern of node pairs that share an element.
     pub fn from_elements(nodes: usize, tets: &[[u32; 4]]) -> Self {
         // Each column node's rows (with repeats), bucketed by a counting sort, then
-        // each column's few sorted and deduplicated in place.
+        // each column's distinct rows kept (marked by the column they were last met
+        // in) and sorted: a neighbour is met once for each element the two share, so
+        // most rows are repeats (sorting them all took 6.3 ms against 2.2 on a 61K-
+        // element remnant of the 100K explode, 6.5 against 1.5 on the 96K lattice).
         let mut start = vec![0usize; nodes + 1];
         for t in tets {
             for &b in t {
@@ -48,16 +51,16 @@ impl BlockPattern {
         }
         let mut adj_ptr = vec![0usize; nodes + 1];
         let mut adj: Vec<u32> = Vec::with_capacity(rows.len() / 2);
+        let mut met_in = vec![u32::MAX; nodes];
         for j in 0..nodes {
-            let column = &mut rows[start[j]..start[j + 1]];
-            column.sort_unstable();
-            let mut last = None;
-            for &i in column.iter() {
-                if last != Some(i) {
+            let first = adj.len();
+            for &i in &rows[start[j]..start[j + 1]] {
+                if met_in[i as usize] != j as u32 {
+                    met_in[i as usize] = j as u32;
                     adj.push(i);
-                    last = Some(i);
                 }
             }
+            adj[first..].sort_unstable();
             adj_ptr[j + 1] = adj.len();
         }
         let mut col_ptr = Vec::with_capacity(3 * nodes + 1);

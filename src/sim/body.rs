@@ -362,7 +362,8 @@ impl Body {
     pub fn new(mesh: TetMesh, material: ElasticMaterial, settings: BodySettings) -> Result<Self, BodyError> {
         material.validate()?;
         let nodes = mesh.node_count();
-        let pattern = Arc::new(BlockPattern::from_elements(nodes, mesh.tets()));
+        let (pattern, slots) = BlockPattern::with_element_slots(nodes, mesh.tets());
+        let pattern = Arc::new(pattern);
         // Each element's volume is weighted by its material fraction, so mass,
         // stiffness, forces and energies all see only the material it holds.
         let shapes: Vec<ElementShape> = mesh
@@ -375,7 +376,6 @@ impl Body {
                 shape
             })
             .collect();
-        let slots = mesh.tets().iter().map(|t| pattern.element_slots(t)).collect();
         let rest = to_flat(mesh.nodes());
         let mut body = Self {
             positions: rest.clone(),

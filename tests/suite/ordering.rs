@@ -2,7 +2,8 @@
 //! fill predicts the scalar factor's exactly, minimum degree on nodes fills the
 //! factor as little as on the scalar matrix, nested dissection numbers every node
 //! once and fills a 3D lattice's factor well below minimum degree, and `Auto` keeps
-//! the smaller of the two orders.
+//! the smaller of the two orders. The pattern they order is each node's neighbours,
+//! once each, and the block slots assembly adds into name them.
 
 use bevy_fracture::sim::fem::{
     BlockPattern, FillOrdering, analyse, block_fill, dof_permutation, minimum_degree, nested_dissection,
@@ -190,4 +191,50 @@ fn an_order_that_is_not_a_permutation_or_a_matrix_on_another_pattern_is_a_typed_
         SystemSolver::new(&a, LinearSolver::Direct, Some(&analysis)),
         Err(SolveError::Factorization(_))
     ));
+}
+
+/// The pattern every matrix of a body is assembled on: each node's column lists, in
+/// increasing order and once each, exactly the nodes it shares an element with, and
+/// the block slots found while the pattern is built (where assembly adds an
+/// element's sixteen blocks) name, for each of an element's node pairs, the row node
+/// in the column node's list — the slots a search of each list finds. On a lattice
+/// and on a split mesh, whose node copies share elements in fewer ways.
+#[test]
+fn each_elements_block_slots_name_its_nodes_in_the_pattern_it_is_assembled_on() {
+    use bevy_fracture::sim::fracture::split;
+    let lattice = box_lattice(Vec3::zeros(), Vec3::new(1.0, 1.0, 1.0), [4, 4, 4]).unwrap();
+    let n = Vec3::new(1.0, -0.2, -0.1).normalize();
+    let plane = |p: &Vec3| p.x - 0.335 - 0.2 * p.y - 0.1 * p.z;
+    let mut cuts = crate::seed_crack(&lattice, plane, &n);
+    cuts.cut_through(&lattice, &n);
+    let cracked = split(&lattice, &cuts).unwrap().mesh;
+    assert!(
+        cracked.node_count() > lattice.node_count(),
+        "the crack made node copies"
+    );
+    for (name, mesh) in [("lattice", &lattice), ("split", &cracked)] {
+        let (pattern, slots) = BlockPattern::with_element_slots(mesh.node_count(), mesh.tets());
+        let mut near = vec![std::collections::BTreeSet::new(); mesh.node_count()];
+        for t in mesh.tets() {
+            for &a in t {
+                near[a as usize].extend(t.iter().copied());
+            }
+        }
+        for (j, expected) in near.iter().enumerate() {
+            let list = pattern.neighbours(j as u32);
+            assert!(
+                list.iter().copied().eq(expected.iter().copied()),
+                "{name}: node {j}'s column"
+            );
+        }
+        assert_eq!(slots.len(), mesh.tet_count());
+        for (t, s) in mesh.tets().iter().zip(&slots) {
+            assert_eq!(*s, pattern.element_slots(t), "{name}: the searched slots");
+            for b in 0..4 {
+                for a in 0..4 {
+                    assert_eq!(pattern.neighbours(t[b])[s[4 * b + a] as usize], t[a], "{name}");
+                }
+            }
+        }
+    }
 }

@@ -55,13 +55,13 @@ impl BlockPattern {
         let mut fill = start.clone();
         let mut rows = vec![0u32; start[nodes]];
         // With the slots: where each element's four groups of rows are, one a node.
-        let mut groups = vec![[0u32; 4]; if slots { tets.len() } else { 0 }];
+        let mut groups = vec![[0usize; 4]; if slots { tets.len() } else { 0 }];
         for (e, t) in tets.iter().enumerate() {
             for (b, &n) in t.iter().enumerate() {
                 let at = &mut fill[n as usize];
                 rows[*at..*at + 4].copy_from_slice(t);
                 if slots {
-                    groups[e][b] = *at as u32;
+                    groups[e][b] = *at;
                 }
                 *at += 4;
             }
@@ -96,7 +96,7 @@ impl BlockPattern {
             .map(|g| {
                 let mut s = [0u32; 16];
                 for (b, &at) in g.iter().enumerate() {
-                    s[4 * b..4 * b + 4].copy_from_slice(&rows[at as usize..at as usize + 4]);
+                    s[4 * b..4 * b + 4].copy_from_slice(&rows[at..at + 4]);
                 }
                 s
             })

@@ -38,7 +38,7 @@ pub struct CrackCriterion {
     /// 0 = the element's own stress; default 0.5.
     pub spatial_smoothing: Real,
     /// Time constant τ of the moving average of each element's stress, s; 0 = none
-    /// (default). The first update starts the average at the stress it finds; at
+    /// (default; so is a negative τ). The first update starts the average at the stress it finds; at
     /// each later one the last average keeps the weight exp(−Δt/τ), Δt the body time
     /// since the last update, so a stress σ applied at time 0 to a body at rest reads
     /// σ (1 − exp(−t/τ)) at time t whatever the step (an element held at 1.5 × its
@@ -253,11 +253,11 @@ impl StressField {
         let mut norms = std::mem::take(&mut self.norms);
         norms.clear();
         let tau = self.criterion.stress_time_constant;
-        let averaged = tau > 0.0;
-        // The weight the last average keeps: exp(−Δt/τ) for the body time Δt since
-        // it was made (none has passed if the time went back).
+        // With a time average, the weight the last one keeps: exp(−Δt/τ) for the
+        // body time Δt since it was made (none has passed if the time went back).
         let now = body.time();
-        let a = (-(now - self.smoothed_at).max(0.0) / tau).exp();
+        let average = (tau > 0.0).then(|| (-(now - self.smoothed_at).max(0.0) / tau).exp());
+        let averaged = average.is_some();
         // The norms bound the blend without it (below); the time average blends
         // every element.
         if !averaged {
@@ -272,7 +272,6 @@ impl StressField {
             self.smoothed = None;
             Vec::new()
         } else {
-            let average = averaged.then_some(a);
             if averaged {
                 self.smoothed_at = now;
             }

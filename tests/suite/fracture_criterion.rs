@@ -248,7 +248,7 @@ fn the_candidates_are_those_of_blending_every_element_with_its_neighbours() {
 /// first update past `t = τ ln 3` (≈ 1.10 τ: the 11th at Δt = τ/10, the 4th at τ/3),
 /// at 1.2 × past `τ ln 6` (≈ 1.79 τ: the 18th, the 6th), where without smoothing it
 /// cracks at the first. A weight per update (what this setting was) would crack at
-/// the same update count at either step, three times later at the smaller one.
+/// the same update at either step, so 3.3 times sooner in time at the smaller one.
 /// Updates without the time advancing leave the average as it was.
 #[test]
 fn temporal_smoothing_delays_a_crack_by_its_time_constant_whatever_the_step() {

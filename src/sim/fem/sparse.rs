@@ -26,7 +26,7 @@ pub struct BlockPattern {
 impl BlockPattern {
     /// The pattern of node pairs that share an element.
     pub fn from_elements(nodes: usize, tets: &[[u32; 4]]) -> Self {
-        Self::build(nodes, tets, false).0
+        Self::with_element_slots(nodes, tets).0
     }
 
     /// [`BlockPattern::from_elements`] with every element's
@@ -34,10 +34,6 @@ impl BlockPattern {
     /// elements are at hand) rather than searched for afterwards: a 61K-element
     /// remnant's pattern and slots in 4.3 ms against 8.2 (medians of 15).
     pub fn with_element_slots(nodes: usize, tets: &[[u32; 4]]) -> (Self, Vec<[u32; 16]>) {
-        Self::build(nodes, tets, true)
-    }
-
-    fn build(nodes: usize, tets: &[[u32; 4]], slots: bool) -> (Self, Vec<[u32; 16]>) {
         // Each column node's rows (with repeats), bucketed by a counting sort, then
         // each column's distinct rows kept (marked by the column they were last met
         // in) and sorted: a neighbour is met once for each element the two share, so
@@ -54,23 +50,21 @@ impl BlockPattern {
         }
         let mut fill = start.clone();
         let mut rows = vec![0u32; start[nodes]];
-        // With the slots: where each element's four groups of rows are, one a node.
-        let mut groups = vec![[0usize; 4]; if slots { tets.len() } else { 0 }];
+        // Where each element's four groups of rows are, one a node.
+        let mut groups = vec![[0usize; 4]; tets.len()];
         for (e, t) in tets.iter().enumerate() {
             for (b, &n) in t.iter().enumerate() {
                 let at = &mut fill[n as usize];
                 rows[*at..*at + 4].copy_from_slice(t);
-                if slots {
-                    groups[e][b] = *at;
-                }
+                groups[e][b] = *at;
                 *at += 4;
             }
         }
         let mut adj_ptr = vec![0usize; nodes + 1];
         let mut adj: Vec<u32> = Vec::with_capacity(rows.len() / 2);
         let mut met_in = vec![u32::MAX; nodes];
-        // With the slots: each row node's slot in the column being built.
-        let mut slot_of = vec![0u32; if slots { nodes } else { 0 }];
+        // Each row node's slot in the column being built.
+        let mut slot_of = vec![0u32; nodes];
         for j in 0..nodes {
             let first = adj.len();
             for &i in &rows[start[j]..start[j + 1]] {
@@ -81,14 +75,12 @@ impl BlockPattern {
             }
             adj[first..].sort_unstable();
             adj_ptr[j + 1] = adj.len();
-            if slots {
-                // The column's rows, read, become their slots in it.
-                for (slot, &i) in adj[first..].iter().enumerate() {
-                    slot_of[i as usize] = slot as u32;
-                }
-                for row in &mut rows[start[j]..start[j + 1]] {
-                    *row = slot_of[*row as usize];
-                }
+            // The column's rows, read, become their slots in it.
+            for (slot, &i) in adj[first..].iter().enumerate() {
+                slot_of[i as usize] = slot as u32;
+            }
+            for row in &mut rows[start[j]..start[j + 1]] {
+                *row = slot_of[*row as usize];
             }
         }
         let element_slots = groups

@@ -1263,7 +1263,7 @@ fn fractured_surface(
         // A replica's corner is one vertex wherever its polygons meet it: each is looked
         // up once a replica (a 56K-replica remnant's 282K triangles looked cut points
         // and face centres up 444K times rather than 565K).
-        let mut known = [u32::MAX; 25];
+        let mut known = [u32::MAX; CORNER_CODES];
         for (crack, corners) in polygons(drawing) {
             ids.clear();
             ids.extend(corners.iter().map(|&c| {
@@ -1427,6 +1427,9 @@ fn corner_code(c: super::Corner) -> u8 {
         Corner::Centroid => 24,
     }
 }
+
+/// How many codes [`corner_code`] gives (0–24).
+const CORNER_CODES: usize = 25;
 
 /// The corner of [`corner_code`] `code`.
 fn corner_of(code: u8) -> super::Corner {

@@ -175,6 +175,13 @@ fn permuted_triangles(
     let mut up = triangle(upper_source);
     let mut low = if lower { triangle(true) } else { Default::default() };
     let mut near: Vec<(u32, u32)> = Vec::new();
+    // A neighbour's three rows (and where they are in the full matrix's values).
+    let block = |t: &mut Triangle, i: u32, at: u32, source: bool| {
+        t.1.extend_from_slice(&[3 * i, 3 * i + 1, 3 * i + 2]);
+        if source {
+            t.2.extend_from_slice(&[at, at + 1, at + 2]);
+        }
+    };
     for (k, &j) in order.iter().enumerate() {
         let k = k as u32;
         near.clear();
@@ -186,31 +193,40 @@ fn permuted_triangles(
                 .map(|(slot, &i)| (rank[i as usize], slot as u32)),
         );
         near.sort_unstable();
-        // The neighbours ranked at most k (upper) and at least k (lower).
-        let (to, from) = (
-            near.partition_point(|&(r, _)| r <= k),
-            near.partition_point(|&(r, _)| r < k),
-        );
+        // The neighbours ranked before k, the node itself (the diagonal block), and
+        // those ranked after.
+        let split = near.partition_point(|&(r, _)| r < k);
+        let own = near.get(split).filter(|&&(r, _)| r == k).map(|&(_, slot)| slot);
+        let (before, after) = (&near[..split], &near[split + own.is_some() as usize..]);
         for c in 0..3u32 {
             let base = pattern.col_ptr[3 * j as usize + c as usize] as u32;
-            // The diagonal block's entries on the triangle's side of the diagonal.
-            let emit = |t: &mut Triangle, part: &[(u32, u32)], is_lower: bool, source: bool| {
-                for &(i, slot) in part {
-                    for r in 0..3u32 {
-                        if i == k && (if is_lower { r < c } else { r > c }) {
-                            continue;
-                        }
-                        t.1.push(3 * i + r);
-                        if source {
-                            t.2.push(base + 3 * slot + r);
-                        }
+            // The upper triangle's column: the rows of the nodes before, then the
+            // diagonal block's rows down to the diagonal.
+            for &(i, slot) in before {
+                block(&mut up, i, base + 3 * slot, upper_source);
+            }
+            if let Some(own) = own {
+                for r in 0..=c {
+                    up.1.push(3 * k + r);
+                    if upper_source {
+                        up.2.push(base + 3 * own + r);
                     }
                 }
-                t.0.push(t.1.len() as u32);
-            };
-            emit(&mut up, &near[..to], false, upper_source);
+            }
+            up.0.push(up.1.len() as u32);
             if lower {
-                emit(&mut low, &near[from..], true, true);
+                // The lower's: the diagonal block's rows from the diagonal, then the
+                // rows of the nodes after.
+                if let Some(own) = own {
+                    for r in c..3 {
+                        low.1.push(3 * k + r);
+                        low.2.push(base + 3 * own + r);
+                    }
+                }
+                for &(i, slot) in after {
+                    block(&mut low, i, base + 3 * slot, true);
+                }
+                low.0.push(low.1.len() as u32);
             }
         }
     }

@@ -1065,3 +1065,47 @@ fn the_time_averaged_stress_survives_each_topology_change_in_the_replicas_holdin
         );
     }
 }
+
+#[test]
+fn every_replica_keeps_the_strength_drawn_for_its_root_element_through_re_splits_and_break_offs() {
+    // With a Weibull spread each element's strength is drawn from its root element, so
+    // material keeps its strength wherever it goes: every replica of every body —
+    // the remnant re-split again and again, fragments on domains of their own, their
+    // own re-splits — must carry exactly the strength a fresh field keyed by root
+    // element gives it (the domains keep the draws rather than drawing again).
+    use bevy_fracture::sim::fracture::{StrengthSpread, StressField};
+    use bevy_fracture::sim::mesh::box_lattice;
+    let mesh = box_lattice(Vec3::zeros(), Vec3::new(2.0, 1.0, 1.0), [12, 6, 6]).unwrap();
+    let (lo, hi) = mesh.bounds();
+    let material = ElasticMaterial::new(1e8, 0.25, 2000.0).with_fracture_stress(1e5);
+    let mut body = Body::new(mesh, material, BodySettings::default()).unwrap();
+    body.apply_explosion((lo + hi) / 2.0, 20.0 * body.total_mass(), 0.75 * (hi - lo).max());
+    let criterion = CrackCriterion {
+        spread: StrengthSpread::Weibull { modulus: 6.0, seed: 7 },
+        max_cracks_per_step: 256,
+        ..Default::default()
+    };
+    let mut set = FractureSet::new(body, criterion);
+    let mut replicas = 0;
+    for _ in 0..10 {
+        set.step(1e-3).unwrap();
+        for (body, fracture) in &set.bodies {
+            let roots = fracture.root_elements();
+            let fresh = StressField::for_mesh(body.mesh(), 1e5, criterion, |r| roots[r] as u64);
+            for r in 0..body.mesh().tet_count() {
+                assert_eq!(
+                    fracture.field().strength(r).to_bits(),
+                    fresh.strength(r).to_bits(),
+                    "replica {r} of root element {}",
+                    roots[r]
+                );
+            }
+            replicas += fracture.split().map_or(0, |s| s.mesh.tet_count());
+        }
+    }
+    assert!(
+        set.bodies.len() > 20 && replicas > 10_000,
+        "{} bodies",
+        set.bodies.len()
+    );
+}

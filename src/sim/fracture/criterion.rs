@@ -175,15 +175,12 @@ impl StressField {
     /// `d_max`, Pa: made from the mesh alone, so fracture builds it while the body is
     /// assembled.
     pub fn for_mesh(mesh: &TetMesh, d_max: Real, criterion: CrackCriterion, key: impl Fn(usize) -> u64) -> Self {
-        let strength: Vec<Real> = match criterion.spread {
-            StrengthSpread::None => vec![d_max; mesh.tet_count()],
-            StrengthSpread::Weibull { modulus, seed } => {
-                let weibull = Weibull::unit_mean(modulus);
-                (0..mesh.tet_count())
-                    .map(|e| d_max * weibull.draw(seed, key(e)))
-                    .collect()
-            }
-        };
+        let strength = strengths(mesh.tet_count(), d_max, criterion.spread, key);
+        Self::with_strengths(mesh, criterion, strength)
+    }
+
+    /// As [`StressField::for_mesh`], with each element's strength given (Pa).
+    pub(crate) fn with_strengths(mesh: &TetMesh, criterion: CrackCriterion, strength: Vec<Real>) -> Self {
         let neighbours = Neighbours::new(mesh);
         let volumes: Vec<Real> = (0..mesh.tet_count())
             .map(|e| mesh.tet_volume(e) * mesh.material_fraction(e))
@@ -451,6 +448,18 @@ fn below_strength(s: &Mat3, strength: Real) -> bool {
     let t = strength - 1e-9 * (strength + norm);
     let m = Mat3::identity() * t - s;
     m[(0, 0)] > 0.0 && m[(0, 0)] * m[(1, 1)] - m[(0, 1)] * m[(1, 0)] > 0.0 && m.determinant() > 0.0
+}
+
+/// The strengths of `count` elements, Pa: `d_max` each, or with a Weibull spread
+/// `d_max` times a draw keyed by `key(e)` for element `e`.
+pub(crate) fn strengths(count: usize, d_max: Real, spread: StrengthSpread, key: impl Fn(usize) -> u64) -> Vec<Real> {
+    match spread {
+        StrengthSpread::None => vec![d_max; count],
+        StrengthSpread::Weibull { modulus, seed } => {
+            let weibull = Weibull::unit_mean(modulus);
+            (0..count).map(|e| d_max * weibull.draw(seed, key(e))).collect()
+        }
+    }
 }
 
 /// The Weibull distribution of modulus `m` scaled to unit mean: draws

@@ -10,7 +10,9 @@
 //! the same material before (pieces only ever get smaller).
 
 use super::virtual_nodes::split_domain_with;
-use super::{CrackCriterion, Domain, EdgeCuts, SplitError, SplitMesh, StressField, TET_EDGES, split_domain};
+use super::{
+    CrackCriterion, Domain, EdgeCuts, SplitError, SplitMesh, StrengthSpread, StressField, TET_EDGES, split_domain,
+};
 use crate::sim::{Body, BodyError, Real, Vec3};
 
 /// Why fracture could not proceed. The body is left as it was.
@@ -574,10 +576,14 @@ fn join_if<A: Send, B: Send>(parallel: bool, a: impl FnOnce() -> A + Send, b: im
 /// The stress field of a body rebuilt on `split` of `domain` with fracture stress
 /// `d_max` (Pa), its random strengths keyed by root element.
 fn keyed_field(split: &SplitMesh, d_max: Real, criterion: CrackCriterion, domain: &Domain) -> StressField {
-    let roots = domain.root_elements();
-    StressField::for_mesh(&split.mesh, d_max, criterion, |r| {
-        roots[split.element_origin[r] as usize] as u64
-    })
+    let strength = match criterion.spread {
+        StrengthSpread::None => vec![d_max; split.mesh.tet_count()],
+        spread => {
+            let per_element = domain.strengths(d_max, spread);
+            split.element_origin.iter().map(|&e| per_element[e as usize]).collect()
+        }
+    };
+    StressField::with_strengths(&split.mesh, criterion, strength)
 }
 
 /// Bodies breaking together without Bevy (tests, tools, the benchmark): each

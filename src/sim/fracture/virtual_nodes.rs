@@ -19,7 +19,7 @@ use rustc_hash::FxHashMap as HashMap;
 
 use super::fine_clip::{self, GeoKey, Vtx};
 use super::fine_surface::{FineSurface, Support};
-use super::{EdgeCuts, TET_EDGES, TET_FACES};
+use super::{EdgeCuts, StrengthSpread, TET_EDGES, TET_FACES};
 use crate::sim::mesh::EmbeddedSurface;
 use crate::sim::mesh::solid::Solid;
 use crate::sim::{MeshError, Real, TetMesh, Vec3};
@@ -328,6 +328,9 @@ pub struct Domain {
     drawings: Kept<Drawings>,
     /// The mesh's edges, numbered, made at the first split ([`Domain::cut_signatures`]).
     edges: std::sync::OnceLock<Edges>,
+    /// Each element's strength under a fracture stress and a spread of strengths,
+    /// drawn by its root element ([`Domain::strengths`]).
+    strengths: Kept<Option<(Real, StrengthSpread, std::sync::Arc<[Real]>)>>,
 }
 
 /// A mesh's edges: each element's six ([`TET_EDGES`] order) as numbers, and each
@@ -473,6 +476,7 @@ impl Domain {
             volumes: Kept::default(),
             drawings: Kept::default(),
             edges: Default::default(),
+            strengths: Kept::default(),
             mesh,
         }
     }
@@ -524,6 +528,25 @@ impl Domain {
         &self.root_element
     }
 
+    /// Each element's strength (Pa) with fracture stress `d_max` (Pa) and `spread`,
+    /// drawn by its root element: a body's replicas take their element's, and every
+    /// split of this domain reads the same ones (drawn again, a Weibull spread's
+    /// logarithm and power for each element were 1.4–2.4 ms of a 56K-replica
+    /// remnant's 10–13 ms stress field, at every re-split).
+    pub(crate) fn strengths(&self, d_max: Real, spread: StrengthSpread) -> std::sync::Arc<[Real]> {
+        let mut kept = self.strengths.lock().unwrap_or_else(|e| e.into_inner());
+        match &*kept {
+            Some((d, s, strengths)) if d.to_bits() == d_max.to_bits() && *s == spread => strengths.clone(),
+            _ => {
+                let roots = &self.root_element;
+                let strengths: std::sync::Arc<[Real]> =
+                    super::criterion::strengths(roots.len(), d_max, spread, |e| roots[e] as u64).into();
+                *kept = Some((d_max, spread, strengths.clone()));
+                strengths
+            }
+        }
+    }
+
     /// [`EdgeCuts::piece_volumes`] of element `e` under cuts that may be undone (a
     /// crack being tried): taken from those a split kept (the domain's `volumes`) if
     /// its cuts are the same, but not kept, so it does not displace the volumes the
@@ -569,6 +592,7 @@ impl Domain {
         let mut local_element = vec![NONE; n];
         let mut local_node = vec![NONE; self.mesh.node_count()];
         let mut out = Vec::with_capacity(split.fragments.len());
+        let strengths = self.strengths.lock().unwrap_or_else(|e| e.into_inner()).clone();
         // How many fragments hold material of each element: the last to take an
         // element's kept volumes and drawings takes them from this domain (a cache: the
         // domain is replaced by the fragments' and only ever loses what it would
@@ -718,6 +742,10 @@ impl Domain {
                 volumes: kept_volumes,
                 drawings: kept_drawings,
                 edges: Default::default(),
+                // Its elements' strengths are theirs in the parent (drawn by root).
+                strengths: Kept(std::sync::Mutex::new(strengths.as_ref().map(|(d, spread, all)| {
+                    (*d, *spread, elements.iter().map(|&e| all[e as usize]).collect())
+                }))),
                 mesh,
             };
             // Reset the scratch maps for the next fragment.

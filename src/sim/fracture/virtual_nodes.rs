@@ -330,8 +330,11 @@ pub struct Domain {
     edges: std::sync::OnceLock<Edges>,
     /// Each element's strength under a fracture stress and a spread of strengths,
     /// drawn by its root element ([`Domain::strengths`]).
-    strengths: Kept<Option<(Real, StrengthSpread, std::sync::Arc<[Real]>)>>,
+    strengths: Kept<Option<Strengths>>,
 }
+
+/// Every element's strength (Pa) under a fracture stress (Pa) and a spread.
+type Strengths = (Real, StrengthSpread, std::sync::Arc<[Real]>);
 
 /// A mesh's edges: each element's six ([`TET_EDGES`] order) as numbers, and each
 /// edge's number by its nodes (lower first).

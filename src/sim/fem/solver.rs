@@ -4,7 +4,7 @@
 
 use std::sync::Arc;
 
-use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::dyn_stack::{MemBuffer, MemStack, StackReq};
 use faer::sparse::linalg::SupernodalThreshold;
 use faer::sparse::linalg::cholesky::{
     CholeskySymbolicParams, LltRef, SymbolicCholesky, SymbolicCholeskyRaw, SymmetricOrdering,
@@ -121,25 +121,67 @@ impl Analysis {
     fn solve_in_place(&self, values: &[Real], x: &mut [Real], columns: usize) {
         let n = self.fwd.len();
         let par = solve_parallelism();
-        let mut permuted = vec![0.0; n * columns];
-        for (p, x) in permuted.chunks_exact_mut(n).zip(x.chunks_exact(n)) {
-            for (p, &old) in p.iter_mut().zip(&self.fwd) {
-                *p = x[old as usize];
+        let req = self.symbolic.solve_in_place_scratch::<Real>(columns, par);
+        SOLVE_SCRATCH.with(|kept| {
+            // Memory for a large solve (many columns: contact's response of a large
+            // body) is not kept; a solve inside a solve (none is made) would find the
+            // kept memory taken.
+            let mut fresh = SolveScratch::default();
+            let small = n * columns * size_of::<Real>() + req.size_bytes() <= KEPT_SOLVE_SCRATCH;
+            let mut kept = kept.try_borrow_mut().ok().filter(|_| small);
+            let scratch = kept.as_deref_mut().unwrap_or(&mut fresh);
+            let (permuted, mem) = scratch.take(n * columns, req);
+            for (p, x) in permuted.chunks_exact_mut(n).zip(x.chunks_exact(n)) {
+                for (p, &old) in p.iter_mut().zip(&self.fwd) {
+                    *p = x[old as usize];
+                }
             }
-        }
-        let mut mem = MemBuffer::new(self.symbolic.solve_in_place_scratch::<Real>(columns, par));
-        LltRef::new(&self.symbolic, values).solve_in_place_with_conj(
-            Conj::No,
-            MatMut::from_column_major_slice_mut(&mut permuted, n, columns),
-            par,
-            MemStack::new(&mut mem),
-        );
-        for (p, x) in permuted.chunks_exact(n).zip(x.chunks_exact_mut(n)) {
-            for (&p, &old) in p.iter().zip(&self.fwd) {
-                x[old as usize] = p;
+            LltRef::new(&self.symbolic, values).solve_in_place_with_conj(
+                Conj::No,
+                MatMut::from_column_major_slice_mut(permuted, n, columns),
+                par,
+                MemStack::new(mem),
+            );
+            for (p, x) in permuted.chunks_exact(n).zip(x.chunks_exact_mut(n)) {
+                for (&p, &old) in p.iter().zip(&self.fwd) {
+                    x[old as usize] = p;
+                }
             }
-        }
+        });
     }
+}
+
+/// The memory a thread's solves permute their right-hand sides into and faer's
+/// scratch for them, kept from solve to solve: a shattered body's thousands of small
+/// fragments each solve every step, and two allocations a solve (one aligned) were
+/// a tenth of their time in the allocator.
+#[derive(Default)]
+struct SolveScratch {
+    permuted: Vec<Real>,
+    mem: Option<(StackReq, MemBuffer)>,
+}
+
+impl SolveScratch {
+    /// `len` entries to permute into (their values stale) and scratch for `req`.
+    fn take(&mut self, len: usize, req: StackReq) -> (&mut [Real], &mut MemBuffer) {
+        if self.permuted.len() < len {
+            self.permuted.resize(len, 0.0);
+        }
+        let fits = |kept: &StackReq| kept.size_bytes() >= req.size_bytes() && kept.align_bytes() >= req.align_bytes();
+        if !self.mem.as_ref().is_some_and(|(kept, _)| fits(kept)) {
+            self.mem = Some((req, MemBuffer::new(req)));
+        }
+        let (_, mem) = self.mem.as_mut().expect("made above");
+        (&mut self.permuted[..len], mem)
+    }
+}
+
+/// Most bytes of solve memory a thread keeps (8 MiB: a 100K-element body's
+/// single right-hand side and scratch are a few).
+const KEPT_SOLVE_SCRATCH: usize = 8 << 20;
+
+thread_local! {
+    static SOLVE_SCRATCH: std::cell::RefCell<SolveScratch> = Default::default();
 }
 
 /// The shared symbolic analysis of a pattern.

@@ -829,24 +829,29 @@ pub(crate) fn split_domain_with<R: Send, S: Send>(
     first_replica.push(replicas.len());
     // 2. Glue replicas across shared faces where their material meets.
     let mut parent: Vec<u32> = (0..(4 * replicas.len()) as u32).collect();
-    let slot = |e: usize, node: u32| tets[e].iter().position(|&n| n == node).expect("face node in element");
     for e1 in 0..tets.len() {
         for (f, face) in TET_FACES.iter().enumerate() {
             let e2 = domain.adjacent[e1][f] as usize;
             if domain.adjacent[e1][f] == NONE || e2 < e1 {
                 continue;
             }
-            let nodes = face.map(|k| tets[e1][k]);
+            // The face's nodes' places in each element, found once a face (not once a
+            // pair of replicas and node).
+            let (k1, k2) = (
+                *face,
+                face.map(|k| {
+                    tets[e2]
+                        .iter()
+                        .position(|&n| n == tets[e1][k])
+                        .expect("face node in element")
+                }),
+            );
             for r1 in first_replica[e1]..first_replica[e1 + 1] {
                 for r2 in first_replica[e2]..first_replica[e2 + 1] {
-                    let holds = |r: usize, e: usize, n: u32| replicas[r].1 & (1 << slot(e, n)) != 0;
-                    if nodes.iter().any(|&n| holds(r1, e1, n) && holds(r2, e2, n)) {
-                        for &n in &nodes {
-                            union(
-                                &mut parent,
-                                (4 * r1 + slot(e1, n)) as u32,
-                                (4 * r2 + slot(e2, n)) as u32,
-                            );
+                    let (m1, m2) = (replicas[r1].1, replicas[r2].1);
+                    if (0..3).any(|i| m1 & (1 << k1[i]) != 0 && m2 & (1 << k2[i]) != 0) {
+                        for i in 0..3 {
+                            union(&mut parent, (4 * r1 + k1[i]) as u32, (4 * r2 + k2[i]) as u32);
                         }
                     }
                 }

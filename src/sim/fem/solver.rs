@@ -153,8 +153,9 @@ impl Analysis {
 
 /// The memory a thread's solves permute their right-hand sides into and faer's
 /// scratch for them, kept from solve to solve: a shattered body's thousands of small
-/// fragments each solve every step, and two allocations a solve (one aligned) were
-/// a tenth of their time in the allocator.
+/// fragments each solve every step, and the two allocations a solve made (one of
+/// them aligned) were a fifth of their step (the 10K explode's 218 fragments under
+/// 50 elements: 2.4–2.7 µs a body-step with them, 1.85–1.9 without).
 #[derive(Default)]
 struct SolveScratch {
     permuted: Vec<Real>,
@@ -177,7 +178,7 @@ impl SolveScratch {
 }
 
 /// Most bytes of solve memory a thread keeps (8 MiB: a 100K-element body's
-/// single right-hand side and scratch are a few).
+/// single right-hand side is under one; many columns at once are not kept).
 const KEPT_SOLVE_SCRATCH: usize = 8 << 20;
 
 thread_local! {

@@ -808,8 +808,12 @@ fn a_large_body_that_comes_apart_keeps_its_largest_fragment_on_that_fragments_ow
     // fragment's own: the elements, material and surface of its split, each node
     // where the material it holds was (the stretched rest shape), the mass of the
     // whole less what broke off, and it must step on with its energy bounded.
-    // Strengths are spread (Weibull), as a game would set them.
-    let mut body = large_bar().0;
+    // Strengths are spread (Weibull), as a game would set them, and each replica
+    // keeps its root element's. The body is built while the split's surface is
+    // drawn, its solver prepared for the last step's Δt: its first step solves with
+    // that factor, as a body built on the same mesh and state and factorised there
+    // does.
+    let (mut body, material, settings) = large_bar();
     let mass = body.total_mass();
     let criterion = CrackCriterion {
         max_cracks_per_step: 4096,
@@ -864,6 +868,25 @@ fn a_large_body_that_comes_apart_keeps_its_largest_fragment_on_that_fragments_ow
     assert!(
         (total - mass).abs() <= 1e-12 * mass,
         "mass conserved: {total} vs {mass}"
+    );
+    let roots = fracture.root_elements();
+    let fresh = bevy_fracture::sim::fracture::StressField::for_mesh(body.mesh(), 1.5e6, criterion, |r| roots[r] as u64);
+    assert!(
+        (0..body.mesh().tet_count()).all(|r| fracture.field().strength(r).to_bits() == fresh.strength(r).to_bits()),
+        "each replica keeps the strength drawn for its root element"
+    );
+    let mut twin = Body::new(body.mesh().clone(), material, settings).unwrap();
+    let (p, v) = (body.positions(), body.velocities_flat().to_vec());
+    twin.set_positions(|i, _| p[i]);
+    twin.set_velocities(|i, _| Vec3::new(v[3 * i], v[3 * i + 1], v[3 * i + 2]));
+    let (mine, theirs) = (body.step(1e-3).unwrap(), twin.step(1e-3).unwrap());
+    assert!(!mine.refactored && theirs.refactored, "{mine:?} / {theirs:?}");
+    let (a, b) = (body.velocities_flat(), twin.velocities_flat());
+    let scale = b.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    let diff = a.iter().zip(b).fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+    assert!(
+        diff <= 1e-12 * scale,
+        "the same step to round-off: {diff:e} of {scale:e}"
     );
     steps_on_with_bounded_energy(&mut body);
 }

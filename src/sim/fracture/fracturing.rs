@@ -9,11 +9,11 @@
 //! Each node copy of a new split takes the position and velocity of the copy that held
 //! the same material before (pieces only ever get smaller).
 
-use super::virtual_nodes::split_domain_with;
+use super::virtual_nodes::{Early, Meanwhile, split_domain_with};
 use super::{
     CrackCriterion, Domain, EdgeCuts, SplitError, SplitMesh, StrengthSpread, StressField, TET_EDGES, split_domain,
 };
-use crate::sim::{Body, BodyError, Real, Vec3};
+use crate::sim::{Body, BodyError, Real, TetMesh, Vec3};
 
 /// Why fracture could not proceed. The body is left as it was.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -40,10 +40,11 @@ pub struct FractureEvents {
     pub broken_off: usize,
     /// Of this step's fracture time, the seconds spent building the new bodies
     /// (element matrices and assembly; their factorisation happens in their next
-    /// step, but for a large body left in one piece, whose solver is prepared here —
-    /// ordering, symbolic analysis and, for the linear model, the factor for the last
-    /// step's Δt — while the split's surface is drawn on another thread: these
-    /// seconds overlap the drawing's).
+    /// step, but for a large body left in one piece, and for the largest fragment of
+    /// a large body that came apart, whose solvers are prepared here — ordering,
+    /// symbolic analysis and, for the linear model, the factor for the last step's
+    /// Δt — while the split's surface is drawn on another thread: these seconds
+    /// overlap the drawing's).
     pub rebuild_seconds: Real,
     /// Of this step's fracture time, the seconds spent finding the overstressed
     /// elements (stresses, smoothing, principal stresses; every step, whether
@@ -266,18 +267,58 @@ impl Fracturing {
             opened(next).then(|| {
                 let old_replica = this.old_replicas(next);
                 let old_copy = this.old_copies(next, &old_replica);
-                let mut seconds = 0.0;
-                let rebuilt = carry_over(parent, next, |i| old_copy[i] as usize, &mut seconds).map(|mut b| {
-                    let t = std::time::Instant::now();
+                let t = std::time::Instant::now();
+                let rebuilt = carry_over(parent, next.mesh.clone(), |i| old_copy[i] as usize).map(|mut b| {
                     b.prepare_solver(parent.system_dt());
-                    seconds += t.elapsed().as_secs_f64();
                     b
                 });
-                (rebuilt, (old_replica, old_copy), seconds)
+                (rebuilt, (old_replica, old_copy), t.elapsed().as_secs_f64())
             })
         };
         let field = |next: &SplitMesh| opened(next).then(|| keyed_field(next, d_max, this.criterion, &this.domain));
-        let (next, early) = split_domain_with(&self.domain, &cuts, large.then_some((rebuild, field)))?;
+        // A large body that comes apart keeps its largest fragment, which is built the
+        // same way (assembled, its solver prepared) and given its stress field while
+        // the split's surface is drawn, on its elements alone: with no surface, which
+        // it gets after (the surface is the only part of its split the drawing makes).
+        // The other fragments, smaller, are built after the drawing.
+        let apart = |next: &SplitMesh| {
+            let old_replica = this.old_replicas(next);
+            let old_copy = this.old_copies(next, &old_replica);
+            let volumes: Vec<Real> = (0..next.fragments.len()).map(|f| next.fragment_volume(f)).collect();
+            let kept = largest(&volumes);
+            let mut seconds = 0.0;
+            let body = next.fragment_elements(kept).ok().map(|(mesh, copies)| {
+                let elements = next.fragments[kept].iter().map(|&r| next.element_origin[r as usize]);
+                let strength = strengths_of(elements, d_max, this.criterion, &this.domain);
+                let (body, field) = join_if(
+                    mesh.tet_count() >= PARALLEL_REBUILD,
+                    || {
+                        let t = std::time::Instant::now();
+                        let body =
+                            carry_over(parent, mesh.clone(), |i| old_copy[copies[i] as usize] as usize).map(|mut b| {
+                                b.prepare_solver(parent.system_dt());
+                                b
+                            });
+                        seconds += t.elapsed().as_secs_f64();
+                        body
+                    },
+                    || StressField::with_strengths(&mesh, this.criterion, strength),
+                );
+                EarlyFragment {
+                    fragment: kept,
+                    body,
+                    field,
+                    copies,
+                }
+            });
+            ((old_replica, old_copy), body, seconds)
+        };
+        let meanwhile = Meanwhile {
+            beside: rebuild,
+            after: field,
+            apart,
+        };
+        let (next, early) = split_domain_with(&self.domain, &cuts, large.then_some(meanwhile))?;
         if !opened(&next) {
             // A crack front inside the material: cut points recorded, nothing opened.
             self.cuts = cuts;
@@ -288,15 +329,19 @@ impl Fracturing {
         // Each replica and node of `next` and the current body's one holding its
         // material: the state is carried over by them, and with temporal smoothing
         // each new replica carries the average of the old one.
-        let (early, (old_replica, old_copy)) = match early {
-            Some((Some((rebuilt, olds, seconds)), Some(field))) => {
+        let (early, mut kept_early, (old_replica, old_copy)) = match early {
+            Some(Early::Whole(Some((rebuilt, olds, seconds)), Some(field))) => {
                 events.rebuild_seconds += seconds;
-                (Some((rebuilt, field)), olds)
+                (Some((rebuilt, field)), None, olds)
+            }
+            Some(Early::Apart((olds, kept, seconds))) => {
+                events.rebuild_seconds += seconds;
+                (None, kept, olds)
             }
             _ => {
                 let old_replica = self.old_replicas(&next);
                 let old_copy = self.old_copies(&next, &old_replica);
-                (None, (old_replica, old_copy))
+                (None, None, (old_replica, old_copy))
             }
         };
         if next.fragments.len() == 1 {
@@ -311,7 +356,11 @@ impl Fracturing {
                 None => {
                     let (rebuilt, field) = join_if(
                         large,
-                        || carry_over(body, &next, |i| old_copy[i] as usize, &mut events.rebuild_seconds),
+                        || {
+                            timed(&mut events.rebuild_seconds, || {
+                                carry_over(body, next.mesh.clone(), |i| old_copy[i] as usize)
+                            })
+                        },
                         || keyed_field(&next, d_max, self.criterion, &self.domain),
                     );
                     (rebuilt?, field)
@@ -337,7 +386,9 @@ impl Fracturing {
         let subs = self.domain.fragments(&next, &cuts);
         // Each fragment's split of its own domain, from this one where it can be.
         let mut restricted = next.restricted(&self.domain, &subs).map(Vec::into_iter);
-        for (domain, sub_cuts, parent_element) in subs {
+        // The early fragment was built on the elements of its restricted split.
+        let from_restricted = restricted.is_some();
+        for (f, (domain, sub_cuts, parent_element)) in subs.into_iter().enumerate() {
             let split = match restricted.as_mut().and_then(Iterator::next) {
                 Some(split) => split,
                 None => split_domain(&domain, &sub_cuts)?,
@@ -358,20 +409,33 @@ impl Fracturing {
                     to_next[*a as usize] = b;
                 }
             }
-            let (fragment, field) = join_if(
-                split.mesh.tet_count() >= PARALLEL_REBUILD,
-                || {
-                    carry_over(
-                        body,
-                        &split,
-                        |i| old_copy[to_next[i] as usize] as usize,
-                        &mut events.rebuild_seconds,
-                    )
-                },
-                || keyed_field(&split, d_max, self.criterion, &domain),
-            );
-            let fragment = fragment?;
-            let mut field = field;
+            // (Its nodes are numbered as its split's by construction; checked, since
+            // a mismatch would carry the wrong state.)
+            let early = kept_early.take_if(|k| k.fragment == f && from_restricted && k.copies == to_next);
+            let (fragment, mut field) = match early {
+                Some(EarlyFragment {
+                    body: fragment, field, ..
+                }) => {
+                    let mut fragment = fragment?;
+                    debug_assert_eq!(fragment.mesh().tets(), split.mesh.tets());
+                    fragment
+                        .replace_surface(split.mesh.surface().clone())
+                        .map_err(SplitError::from)?;
+                    (fragment, field)
+                }
+                None => {
+                    let (fragment, field) = join_if(
+                        split.mesh.tet_count() >= PARALLEL_REBUILD,
+                        || {
+                            timed(&mut events.rebuild_seconds, || {
+                                carry_over(body, split.mesh.clone(), |i| old_copy[to_next[i] as usize] as usize)
+                            })
+                        },
+                        || keyed_field(&split, d_max, self.criterion, &domain),
+                    );
+                    (fragment?, field)
+                }
+            };
             self.carry_smoothed(&mut field, &old_replica, |r| replica_in_next[r] as usize);
             let fracture = Fracturing {
                 may_crack: any_may_crack(&split, &domain),
@@ -390,10 +454,7 @@ impl Fracturing {
         }
         // The body keeps the largest piece (the first of equals).
         let volumes: Vec<Real> = pieces.iter().map(|p| p.body.mesh().material_volume()).collect();
-        let largest = (0..pieces.len())
-            .max_by(|&a, &b| volumes[a].total_cmp(&volumes[b]).then(b.cmp(&a)))
-            .unwrap_or(0);
-        let kept = pieces.remove(largest);
+        let kept = pieces.remove(largest(&volumes));
         let large = body.mesh().tet_count() >= PARALLEL_REBUILD;
         let old_body = std::mem::replace(body, kept.body);
         let broken_off = std::mem::take(&mut self.broken_off);
@@ -540,19 +601,40 @@ fn plane_normal(points: &[Vec3]) -> Option<Vec3> {
     n.try_normalize(1e-12 * (b - a).norm_squared())
 }
 
-/// A body on `split` with `body`'s material and settings, each node taking the
-/// position, velocity and pin of `body`'s node `old(i)`, and `body`'s time; adds the
-/// time spent building it to `seconds`.
-fn carry_over(
-    body: &Body,
-    split: &SplitMesh,
-    old: impl Fn(usize) -> usize,
-    seconds: &mut Real,
-) -> Result<Body, BodyError> {
+/// The index of the largest of `volumes` (the first of equals): the piece a body
+/// that comes apart keeps.
+fn largest(volumes: &[Real]) -> usize {
+    (0..volumes.len())
+        .max_by(|&a, &b| volumes[a].total_cmp(&volumes[b]).then(b.cmp(&a)))
+        .unwrap_or(0)
+}
+
+/// `f()`, adding the seconds it took to `seconds`.
+fn timed<T>(seconds: &mut Real, f: impl FnOnce() -> T) -> T {
     let t = std::time::Instant::now();
-    let mut rebuilt = Body::new(split.mesh.clone(), *body.material(), *body.settings())?;
-    rebuilt.inherit_ordering(body, &old);
+    let out = f();
     *seconds += t.elapsed().as_secs_f64();
+    out
+}
+
+/// The largest fragment of a large body that came apart, built while the split's
+/// surface was drawn (see [`Fracturing::step`]).
+struct EarlyFragment {
+    /// Its index among the split's fragments.
+    fragment: usize,
+    /// Its body, on its elements with no surface yet, the solver prepared.
+    body: Result<Body, BodyError>,
+    field: StressField,
+    /// For each of its nodes, the node of the split it is.
+    copies: Vec<u32>,
+}
+
+/// A body on `mesh` (a split's, or a fragment's part of it) with `body`'s material
+/// and settings, each node taking the position, velocity and pin of `body`'s node
+/// `old(i)`, and `body`'s time.
+fn carry_over(body: &Body, mesh: TetMesh, old: impl Fn(usize) -> usize) -> Result<Body, BodyError> {
+    let mut rebuilt = Body::new(mesh, *body.material(), *body.settings())?;
+    rebuilt.inherit_ordering(body, &old);
     let (p, v) = (body.positions_flat(), body.velocities_flat());
     let at = |flat: &[Real], i: usize| Vec3::new(flat[3 * i], flat[3 * i + 1], flat[3 * i + 2]);
     rebuilt.set_positions(|i, _| at(p, old(i)));
@@ -576,14 +658,25 @@ fn join_if<A: Send, B: Send>(parallel: bool, a: impl FnOnce() -> A + Send, b: im
 /// The stress field of a body rebuilt on `split` of `domain` with fracture stress
 /// `d_max` (Pa), its random strengths keyed by root element.
 fn keyed_field(split: &SplitMesh, d_max: Real, criterion: CrackCriterion, domain: &Domain) -> StressField {
-    let strength = match criterion.spread {
-        StrengthSpread::None => vec![d_max; split.mesh.tet_count()],
+    let strength = strengths_of(split.element_origin.iter().copied(), d_max, criterion, domain);
+    StressField::with_strengths(&split.mesh, criterion, strength)
+}
+
+/// The strengths (Pa) of replicas of `domain`'s elements `elements`, one each, with
+/// fracture stress `d_max` (Pa): each its root element's draw.
+fn strengths_of(
+    elements: impl ExactSizeIterator<Item = u32>,
+    d_max: Real,
+    criterion: CrackCriterion,
+    domain: &Domain,
+) -> Vec<Real> {
+    match criterion.spread {
+        StrengthSpread::None => vec![d_max; elements.len()],
         spread => {
             let per_element = domain.strengths(d_max, spread);
-            split.element_origin.iter().map(|&e| per_element[e as usize]).collect()
+            elements.map(|e| per_element[e as usize]).collect()
         }
-    };
-    StressField::with_strengths(&split.mesh, criterion, strength)
+    }
 }
 
 /// Bodies breaking together without Bevy (tests, tools, the benchmark): each

@@ -80,6 +80,26 @@ impl SplitMesh {
         ))
     }
 
+    /// Fragment `fragment`'s elements on their own, with no surface (a fragment's
+    /// body can be built on them while the split's surface is drawn), and for each
+    /// of their nodes, the node copy of this split it is: the mesh of its
+    /// [`SplitMesh::restricted`] split, its surface aside.
+    pub(crate) fn fragment_elements(&self, fragment: usize) -> Result<(TetMesh, Vec<u32>), MeshError> {
+        let mut scratch = PartScratch::for_split(self);
+        let part = self.part(&self.fragments[fragment], Some(&[]), &mut scratch);
+        let mesh = TetMesh::fractured_from_checked(part.nodes, part.tets, part.fraction, EmbeddedSurface::default())?;
+        Ok((mesh, part.copies))
+    }
+
+    /// Fragment `fragment`'s material volume, m³: its mesh's
+    /// [`TetMesh::material_volume`], to the bit (the same terms in the same order).
+    pub(crate) fn fragment_volume(&self, fragment: usize) -> Real {
+        self.fragments[fragment]
+            .iter()
+            .map(|&r| self.mesh.material_fraction(r as usize) * self.mesh.tet_volume(r as usize))
+            .sum()
+    }
+
     /// The elements `replicas` (one fragment's, in order) on their own: their node
     /// copies numbered by first use, replica by replica, and the drawn surface's
     /// triangles on them (`triangles`, in order, or found among all), vertices numbered
@@ -771,19 +791,54 @@ pub fn split(mesh: &TetMesh, cuts: &EdgeCuts) -> Result<SplitMesh, SplitError> {
 
 /// Splits the material `domain` owns along `cuts` (see the module docs).
 pub fn split_domain(domain: &Domain, cuts: &EdgeCuts) -> Result<SplitMesh, SplitError> {
-    split_domain_with(domain, cuts, None::<(fn(&SplitMesh), fn(&SplitMesh))>).map(|(split, _)| split)
+    split_domain_with(
+        domain,
+        cuts,
+        None::<Meanwhile<fn(&SplitMesh), fn(&SplitMesh), fn(&SplitMesh)>>,
+    )
+    .map(|(split, _)| split)
 }
 
-/// [`split_domain`], running `meanwhile.0` (if given) on the split while its surface
-/// is drawn, on another of rayon's threads, and `meanwhile.1` after the drawing on the
-/// drawing's thread, when the material holds together in one fragment of a mesh
-/// drawn by its own boundary: the split they see has every part but the surface
-/// (empty). Returns what they returned, if they ran.
-pub(crate) fn split_domain_with<R: Send, S: Send>(
+/// What [`split_domain_with`] runs while a split's surface is drawn (the split they
+/// see has every part but the surface, which is empty).
+pub(crate) struct Meanwhile<B, A, P> {
+    /// Run on another of rayon's threads when the material holds together in one
+    /// fragment.
+    pub beside: B,
+    /// Run after the drawing, on the drawing's thread, when it holds together.
+    pub after: A,
+    /// Run on another of rayon's threads when the material came apart.
+    pub apart: P,
+}
+
+/// A split, with what its [`Meanwhile`] returned if it ran.
+pub(crate) type SplitWith<R, S, T> = (SplitMesh, Option<Early<R, S, T>>);
+
+/// What the closures of a [`Meanwhile`] returned: `beside`'s and `after`'s, or
+/// `apart`'s.
+pub(crate) enum Early<R, S, T> {
+    /// The material holds together.
+    Whole(R, S),
+    /// It came apart.
+    Apart(T),
+}
+
+/// [`split_domain`], running `meanwhile`'s closures (if given) on the split while its
+/// surface is drawn, for a mesh drawn by its own boundary: `beside` on another of
+/// rayon's threads and `after` after the drawing on the drawing's thread when the
+/// material holds together in one fragment, `apart` on another thread when it came
+/// apart. Returns what they returned, if they ran.
+pub(crate) fn split_domain_with<R: Send, S: Send, T: Send>(
     domain: &Domain,
     cuts: &EdgeCuts,
-    meanwhile: Option<(impl FnOnce(&SplitMesh) -> R + Send, impl FnOnce(&SplitMesh) -> S + Send)>,
-) -> Result<(SplitMesh, Option<(R, S)>), SplitError> {
+    meanwhile: Option<
+        Meanwhile<
+            impl FnOnce(&SplitMesh) -> R + Send,
+            impl FnOnce(&SplitMesh) -> S + Send,
+            impl FnOnce(&SplitMesh) -> T + Send,
+        >,
+    >,
+) -> Result<SplitWith<R, S, T>, SplitError> {
     let mesh = &domain.mesh;
     let tets = mesh.tets();
     // 1. Replicas: (element, local nodes of its piece as bits, material fraction).
@@ -899,31 +954,38 @@ pub(crate) fn split_domain_with<R: Send, S: Send>(
     let mut meanwhile = meanwhile;
     loop {
         let mut built = build_split(domain, &replicas, &first_replica, with_links(&links));
+        // (A domain drawn by its own boundary has no scaffolding: nothing is glued
+        // after the drawing, so the split is final before it.)
         if domain.boundary_drawn
-            && built.fragments.len() == 1
-            && let Some((beside, after)) = meanwhile.take()
+            && let Some(Meanwhile { beside, after, apart }) = meanwhile.take()
         {
             let mut split = built.finish()?;
-            let ((surface, then), out) = rayon::join(
+            let whole = split.fragments.len() == 1;
+            let at = &split;
+            let ((surface, seconds, then), side) = rayon::join(
                 || {
                     let t = std::time::Instant::now();
                     let surface = fractured_surface(
                         domain,
                         cuts,
                         &signatures,
-                        split.mesh.tets(),
-                        &split.element_origin,
-                        &split.element_piece,
-                        &split.first_replica,
+                        at.mesh.tets(),
+                        &at.element_origin,
+                        &at.element_piece,
+                        &at.first_replica,
                     );
-                    ((surface, t.elapsed().as_secs_f64()), after(&split))
+                    let seconds = t.elapsed().as_secs_f64();
+                    (surface, seconds, whole.then(|| after(at)))
                 },
-                || beside(&split),
+                || if whole { Ok(beside(at)) } else { Err(apart(at)) },
             );
-            let (surface, seconds) = surface;
             split.surface_seconds = seconds;
             split.mesh.set_surface(surface)?;
-            return Ok((split, Some((out, then))));
+            let early = match side {
+                Ok(out) => then.map(|then| Early::Whole(out, then)),
+                Err(out) => Some(Early::Apart(out)),
+            };
+            return Ok((split, early));
         }
         if scaffolding.is_empty() || built.fragments.len() < 2 {
             built.draw(domain, cuts, &signatures);

@@ -736,6 +736,26 @@ fn large_bar() -> (Body, ElasticMaterial, BodySettings) {
     (Body::new(mesh, material, settings).unwrap(), material, settings)
 }
 
+/// The body's first step (1 ms) solves with the factor fracture prepared (it does not
+/// refactor) and gives, to 1e-12 of the largest speed, the velocities of a body built
+/// afresh on its mesh and state and factorised in its own first step.
+fn first_step_solves_with_the_prepared_factor(body: &mut Body, material: ElasticMaterial, settings: BodySettings) {
+    let mut twin = Body::new(body.mesh().clone(), material, settings).unwrap();
+    let (p, v) = (body.positions(), body.velocities_flat().to_vec());
+    twin.set_positions(|i, _| p[i]);
+    twin.set_velocities(|i, _| Vec3::new(v[3 * i], v[3 * i + 1], v[3 * i + 2]));
+    let (mine, theirs) = (body.step(1e-3).unwrap(), twin.step(1e-3).unwrap());
+    assert!(!mine.refactored && theirs.refactored, "{mine:?} / {theirs:?}");
+    let (a, b) = (body.velocities_flat(), twin.velocities_flat());
+    let scale = b.iter().fold(0.0f64, |m, x| m.max(x.abs()));
+    let diff = a.iter().zip(b).fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
+    eprintln!("first step against a freshly factorised twin: |Δv| {diff:.2e} of {scale:.2e} m/s");
+    assert!(
+        diff <= 1e-12 * scale,
+        "the same step to round-off: {diff:e} of {scale:e}"
+    );
+}
+
 /// Five more free steps of 1 ms: finite, and no energy gained (implicit Euler only
 /// dissipates).
 fn steps_on_with_bounded_energy(body: &mut Body) {
@@ -783,20 +803,7 @@ fn a_large_body_cracked_open_in_one_piece_is_rebuilt_with_the_surface_its_split_
     // the same mesh and state and factorised there does — to round-off, since the
     // rebuilt body eliminates in the order it inherited from the uncracked one
     // (`a_body_cracked_a_little_keeps_its_parents_elimination_order_and_its_fill`).
-    let mut twin = Body::new(body.mesh().clone(), material, settings).unwrap();
-    let (p, v) = (body.positions(), body.velocities_flat().to_vec());
-    twin.set_positions(|i, _| p[i]);
-    twin.set_velocities(|i, _| Vec3::new(v[3 * i], v[3 * i + 1], v[3 * i + 2]));
-    let (mine, theirs) = (body.step(1e-3).unwrap(), twin.step(1e-3).unwrap());
-    assert!(!mine.refactored && theirs.refactored, "{mine:?} / {theirs:?}");
-    let (a, b) = (body.velocities_flat(), twin.velocities_flat());
-    let scale = b.iter().fold(0.0f64, |m, x| m.max(x.abs()));
-    let diff = a.iter().zip(b).fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
-    eprintln!("first step against a freshly factorised twin: |Δv| {diff:.2e} of {scale:.2e} m/s");
-    assert!(
-        diff <= 1e-12 * scale,
-        "the same step to round-off: {diff:e} of {scale:e}"
-    );
+    first_step_solves_with_the_prepared_factor(&mut body, material, settings);
     steps_on_with_bounded_energy(&mut body);
 }
 
@@ -875,19 +882,7 @@ fn a_large_body_that_comes_apart_keeps_its_largest_fragment_on_that_fragments_ow
         (0..body.mesh().tet_count()).all(|r| fracture.field().strength(r).to_bits() == fresh.strength(r).to_bits()),
         "each replica keeps the strength drawn for its root element"
     );
-    let mut twin = Body::new(body.mesh().clone(), material, settings).unwrap();
-    let (p, v) = (body.positions(), body.velocities_flat().to_vec());
-    twin.set_positions(|i, _| p[i]);
-    twin.set_velocities(|i, _| Vec3::new(v[3 * i], v[3 * i + 1], v[3 * i + 2]));
-    let (mine, theirs) = (body.step(1e-3).unwrap(), twin.step(1e-3).unwrap());
-    assert!(!mine.refactored && theirs.refactored, "{mine:?} / {theirs:?}");
-    let (a, b) = (body.velocities_flat(), twin.velocities_flat());
-    let scale = b.iter().fold(0.0f64, |m, x| m.max(x.abs()));
-    let diff = a.iter().zip(b).fold(0.0f64, |m, (x, y)| m.max((x - y).abs()));
-    assert!(
-        diff <= 1e-12 * scale,
-        "the same step to round-off: {diff:e} of {scale:e}"
-    );
+    first_step_solves_with_the_prepared_factor(&mut body, material, settings);
     steps_on_with_bounded_energy(&mut body);
 }
 

@@ -364,6 +364,10 @@ fn break_figures(set: &bevy_fracture::sim::fracture::FractureSet, run: &BreakRun
         "open_fragments": open, "inside_out_fragments": surfaced.len() - watertight - open,
         "largest_fragment_tets": set.bodies.iter().map(|(b, _)| b.mesh().tet_count()).max().unwrap_or(0),
         "ms_per_step": median(settled), "ms_per_step_all": median(run.total_ms.clone()),
+        // The mean of all steps (the run's time over its steps): steadier than the
+        // medians where steps fall into two groups (re-splitting or not), whose
+        // median can jump between them from run to run.
+        "ms_per_step_mean": run.total_ms.iter().sum::<f64>() / steps,
         "fracture_ms": run.fracture_ms.iter().sum::<f64>() / steps,
         "topology_ms": topology.iter().sum::<f64>() / steps,
         "rebuild_ms": run.rebuild_ms.iter().sum::<f64>() / steps,

@@ -265,13 +265,9 @@ impl Fracturing {
         let opened = |next: &SplitMesh| (next.mesh.node_count(), next.mesh.tet_count()) != before;
         let rebuild = |next: &SplitMesh| {
             opened(next).then(|| {
-                let old_replica = this.old_replicas(next);
-                let old_copy = this.old_copies(next, &old_replica);
+                let (old_replica, old_copy) = this.old_maps(next);
                 let t = std::time::Instant::now();
-                let rebuilt = carry_over(parent, next.mesh.clone(), |i| old_copy[i] as usize).map(|mut b| {
-                    b.prepare_solver(parent.system_dt());
-                    b
-                });
+                let rebuilt = carry_over_prepared(parent, next.mesh.clone(), |i| old_copy[i] as usize);
                 (rebuilt, (old_replica, old_copy), t.elapsed().as_secs_f64())
             })
         };
@@ -282,8 +278,7 @@ impl Fracturing {
         // it gets after (the surface is the only part of its split the drawing makes).
         // The other fragments, smaller, are built after the drawing.
         let apart = |next: &SplitMesh| {
-            let old_replica = this.old_replicas(next);
-            let old_copy = this.old_copies(next, &old_replica);
+            let (old_replica, old_copy) = this.old_maps(next);
             let volumes: Vec<Real> = (0..next.fragments.len()).map(|f| next.fragment_volume(f)).collect();
             let kept = largest(&volumes);
             let mut seconds = 0.0;
@@ -293,14 +288,9 @@ impl Fracturing {
                 let (body, field) = join_if(
                     mesh.tet_count() >= PARALLEL_REBUILD,
                     || {
-                        let t = std::time::Instant::now();
-                        let body =
-                            carry_over(parent, mesh.clone(), |i| old_copy[copies[i] as usize] as usize).map(|mut b| {
-                                b.prepare_solver(parent.system_dt());
-                                b
-                            });
-                        seconds += t.elapsed().as_secs_f64();
-                        body
+                        timed(&mut seconds, || {
+                            carry_over_prepared(parent, mesh.clone(), |i| old_copy[copies[i] as usize] as usize)
+                        })
                     },
                     || StressField::with_strengths(&mesh, this.criterion, strength),
                 );
@@ -338,21 +328,11 @@ impl Fracturing {
                 events.rebuild_seconds += seconds;
                 (None, kept, olds)
             }
-            _ => {
-                let old_replica = self.old_replicas(&next);
-                let old_copy = self.old_copies(&next, &old_replica);
-                (None, None, (old_replica, old_copy))
-            }
+            _ => (None, None, self.old_maps(&next)),
         };
         if next.fragments.len() == 1 {
             let (rebuilt, mut field) = match early {
-                Some((rebuilt, field)) => {
-                    let mut rebuilt = rebuilt?;
-                    rebuilt
-                        .replace_surface(next.mesh.surface().clone())
-                        .map_err(SplitError::from)?;
-                    (rebuilt, field)
-                }
+                Some((rebuilt, field)) => (with_surface(rebuilt, &next)?, field),
                 None => {
                     let (rebuilt, field) = join_if(
                         large,
@@ -415,14 +395,7 @@ impl Fracturing {
             let (fragment, mut field) = match early {
                 Some(EarlyFragment {
                     body: fragment, field, ..
-                }) => {
-                    let mut fragment = fragment?;
-                    debug_assert_eq!(fragment.mesh().tets(), split.mesh.tets());
-                    fragment
-                        .replace_surface(split.mesh.surface().clone())
-                        .map_err(SplitError::from)?;
-                    (fragment, field)
-                }
+                }) => (with_surface(fragment, &split)?, field),
                 None => {
                     let (fragment, field) = join_if(
                         split.mesh.tet_count() >= PARALLEL_REBUILD,
@@ -544,6 +517,15 @@ impl Fracturing {
         })
     }
 
+    /// For each replica of `next`, the current body's replica holding its material
+    /// ([`Self::old_replicas`]), and for each node of `next`, the current body's node
+    /// ([`Self::old_copies`]).
+    fn old_maps(&self, next: &SplitMesh) -> (Vec<u32>, Vec<u32>) {
+        let old_replica = self.old_replicas(next);
+        let old_copy = self.old_copies(next, &old_replica);
+        (old_replica, old_copy)
+    }
+
     /// For each replica of `next`, the replica of the current body whose piece holds
     /// its material (pieces only get smaller, so one does).
     fn old_replicas(&self, next: &SplitMesh) -> Vec<u32> {
@@ -607,6 +589,24 @@ fn largest(volumes: &[Real]) -> usize {
     (0..volumes.len())
         .max_by(|&a, &b| volumes[a].total_cmp(&volumes[b]).then(b.cmp(&a)))
         .unwrap_or(0)
+}
+
+/// A body built before its split's surface was drawn, on that split's elements,
+/// given the surface.
+fn with_surface(body: Result<Body, BodyError>, split: &SplitMesh) -> Result<Body, FractureError> {
+    let mut body = body?;
+    debug_assert_eq!(body.mesh().tets(), split.mesh.tets());
+    body.replace_surface(split.mesh.surface().clone())
+        .map_err(SplitError::from)?;
+    Ok(body)
+}
+
+/// [`carry_over`], with the solver prepared for `body`'s last step's Δt (ordering,
+/// symbolic analysis and, for the linear model, the factor).
+fn carry_over_prepared(body: &Body, mesh: TetMesh, old: impl Fn(usize) -> usize) -> Result<Body, BodyError> {
+    let mut rebuilt = carry_over(body, mesh, old)?;
+    rebuilt.prepare_solver(body.system_dt());
+    Ok(rebuilt)
 }
 
 /// `f()`, adding the seconds it took to `seconds`.
